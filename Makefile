@@ -1,0 +1,45 @@
+# The two commands a newcomer types: `make run` and `make test`.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: setup run test lint format unit integration bench clean docs
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+setup: $(STAMP) ## virtual environment with the pinned dependencies
+
+run: $(STAMP) ## walk the default scenario in physics, every service its own process
+	$(BIN)/hexapod run flat-straight --summary runs/flat-straight.json --record runs/flat-straight.mcap
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+format: $(STAMP)
+	$(BIN)/ruff check --fix .
+	$(BIN)/ruff format .
+
+unit: $(STAMP)
+	$(BIN)/pytest -q -m "not integration"
+
+integration: $(STAMP)
+	$(BIN)/pytest -q -m integration
+
+test: lint $(STAMP) ## lint, unit and integration tests: one gate
+	$(BIN)/pytest -q
+
+bench: $(STAMP) ## benchmarks (reported, never asserted)
+	$(BIN)/hexapod bench height
+
+docs: $(STAMP)
+	$(BIN)/python -m shared.keys > docs/keys.md
+	$(BIN)/python -m hexapod.cli config --docs > docs/config.md
+
+clean:
+	rm -rf $(VENV) runs .pytest_cache .ruff_cache

@@ -1,0 +1,99 @@
+# Robot config: the single source of truth (shared/config.py defines the schema).
+# Every key states its unit; `hexapod config --check FILE` validates a file.
+
+name: hx1  # -: robot id in the key space
+leg:  # Link lengths of one leg (all six legs are alike).
+  coxa_m: 0.052  # m [0.005, 0.5]: coxa length, hip yaw axis to femur pitch axis
+  coxa_drop_m: 0.0  # m [-0.2, 0.2]: femur axis height above the hip (L1z)
+  femur_m: 0.066  # m [0.01, 0.5]: femur length, femur axis to tibia axis
+  tibia_m: 0.133  # m [0.01, 0.5]: tibia length, tibia axis to foot tip
+  foot_radius_m: 0.01  # m [0.001, 0.05]: radius of the spherical foot tip
+body:  # Body and hip mounts. Hips are listed for legs 1..6 (see the module docstring).
+  length_m: 0.24  # m [0.05, 1.0]: body box length along x
+  width_m: 0.14  # m [0.05, 1.0]: body box width along y
+  thickness_m: 0.04  # m [0.005, 0.3]: body box thickness along z
+  mass_kg: 2.0  # kg [0.1, 50.0]: body mass without legs
+  leg_mass_kg: 0.07  # kg [0.001, 5.0]: mass of one leg, shared over its links
+  hip_x_m: [0.12, 0.0, -0.12, -0.12, 0.0, 0.12]  # m [-1.0, 1.0]: hip x, legs 1..6
+  hip_y_m: [-0.06, -0.1, -0.06, 0.06, 0.1, 0.06]  # m [-1.0, 1.0]: hip y, legs 1..6
+  hip_yaw_deg: [-45.0, -90.0, -135.0, 135.0, 90.0, 45.0]  # deg [-180.0, 180.0]: mount yaw of each coxa, counter-clockwise from body +x
+joints:  # Joint angle limits. Angles: coxa about +z; femur and tibia positive upwards.
+  coxa_min_deg: -75.0  # deg [-180.0, 0.0]: coxa lower limit
+  coxa_max_deg: 75.0  # deg [0.0, 180.0]: coxa upper limit
+  femur_min_deg: -90.0  # deg [-180.0, 0.0]: femur lower limit
+  femur_max_deg: 90.0  # deg [0.0, 180.0]: femur upper limit
+  tibia_min_deg: -150.0  # deg [-180.0, 0.0]: tibia lower limit (knee bent down)
+  tibia_max_deg: 0.0  # deg [-90.0, 180.0]: tibia upper limit (leg straight)
+servo:  # Servo capability, applied by the simulator and the hardware gateway alike.
+  stall_torque_nm: 1.5  # N m [0.05, 50.0]: servo stall torque (AX-12A)
+  max_speed_dps: 354.0  # deg/s [10.0, 3600.0]: no-load speed (59 rpm)
+  pulse_center_us: 1500.0  # us [500.0, 2500.0]: PWM pulse at joint angle 0
+  pulse_per_rad_us: 636.6  # us/rad [50.0, 2000.0]: PWM pulse change per rad
+  pulse_min_us: 500.0  # us [100.0, 3000.0]: shortest pulse ever sent
+  pulse_max_us: 2500.0  # us [100.0, 3000.0]: longest pulse ever sent
+gait:  # Tripod gait of the foot trajectory planner (paper eqs. 1-5).
+  step_size_m: 0.1  # m [0.01, 0.3]: S_s, stride length of the fastest foot
+  step_height_m: 0.04  # m [0.005, 0.2]: S_h, swing apex above the support plane
+  body_height_m: 0.1  # m [0.03, 0.4]: H, body centre above the support plane
+  foot_reach_m: 0.13  # m [0.05, 0.6]: horizontal distance from hip to the neutral foot position
+  duty_factor: 0.5  # 1 [0.5, 0.5]: beta; the tripod gait has 0.5
+  max_step_frequency_hz: 1.5  # Hz [0.1, 5.0]: stride frequency limit (what the servos can follow)
+  max_speed_mps: 0.25  # m/s [0.01, 2.0]: commanded speed limit
+  max_yaw_rate_dps: 30.0  # deg/s [1.0, 180.0]: commanded yaw rate limit
+  accel_mps2: 0.2  # m/s^2 [0.01, 5.0]: speed ramp for smooth start and stop
+  max_step_up_m: 0.08  # m [0.0, 0.3]: highest terrain step the planner accepts
+camera:  # Depth camera mount and model (paper eq. 12, Fig. 6).
+  height_m: 0.06  # m [0.0, 1.0]: H_cam: camera optical centre above the body origin
+  forward_m: 0.12  # m [-0.5, 1.0]: L: camera optical centre ahead of the body origin
+  tilt_deg: 45.0  # deg [0.0, 90.0]: theta_cam: downward tilt from horizontal
+  left_imager_m: 0.0  # m [-0.1, 0.1]: L_I: depth origin offset to the left imager
+  width_px: 424  # px [16, 1920]: image width
+  height_px: 240  # px [16, 1080]: image height
+  fx_px: 213.5  # px [10.0, 5000.0]: focal length x
+  fy_px: 213.5  # px [10.0, 5000.0]: focal length y
+  cx_px: 211.0  # px [0.0, 1920.0]: principal point x
+  cy_px: 117.0  # px [0.0, 1080.0]: principal point y
+  min_range_m: 0.17  # m [0.01, 5.0]: nearest valid depth (closer reads 0)
+  max_range_m: 3.0  # m [0.1, 20.0]: farthest valid depth (farther reads 0)
+  rate_hz: 10.0  # Hz [0.5, 90.0]: depth frames per second
+  baseline_m: 0.05  # m [0.01, 0.3]: stereo baseline B for the noise model
+  noise_subpixel: 0.0  # px [0.0, 1.0]: disparity RMS; 0.08 like a D435, 0 = off
+  median_filter_px: 0  # px [0, 7]: median filter kernel (odd, 0 = off)
+  fill_holes: false  # -: fill zero pixels
+timing:  # Rates and maximum input ages (design point 7).
+  control_rate_hz: 50.0  # Hz [10.0, 500.0]: control tick rate (the clock)
+  physics_substeps: 5  # 1 [1, 50]: physics steps per control tick
+  lps_rate_hz: 10.0  # Hz [1.0, 50.0]: LPS fix rate (Marvelmind-like)
+  lockstep_timeout_s: 0.5  # s [0.01, 10.0]: sim waits this long for a command
+  sync_timeout_s: 0.5  # s [0.01, 10.0]: a controller waits this long for inputs
+  max_age_imu_s: 0.1  # s [0.005, 5.0]: IMU older than this is stale
+  max_age_lps_s: 0.5  # s [0.05, 10.0]: LPS fix older than this is stale
+  max_age_command_s: 0.2  # s [0.01, 5.0]: motion/tilt command max age
+  max_age_feet_s: 0.1  # s [0.01, 5.0]: foot targets max age (legs hold after)
+  max_age_joints_s: 0.1  # s [0.01, 5.0]: joint command max age (sim/hw hold after)
+  max_age_depth_s: 0.5  # s [0.05, 10.0]: depth image max age for a snapshot
+tilt:  # Body tilt controller (paper section 3.4).
+  kp: 0.3  # rad/rad [0.0, 10.0]: proportional gain on the attitude error
+  ki: 2.0  # 1/s [0.0, 100.0]: integral gain (rad of command per rad s of error)
+  max_deg: 15.0  # deg [0.0, 45.0]: roll/pitch command saturation
+  deadband_deg: 0.2  # deg [0.0, 5.0]: errors below this are ignored
+  stale_hold_s: 0.5  # s [0.0, 10.0]: hold the last command this long on stale IMU
+  ease_rate_dps: 5.0  # deg/s [0.1, 100.0]: then ease to zero at this rate
+guidance:  # Waypoint guidance (paper section 3.3).
+  cruise_speed_mps: 0.1  # m/s [0.01, 2.0]: speed along the track
+  k_cross_track: 3.0  # rad/m [0.0, 100.0]: heading correction per m cross-track
+  max_intercept_deg: 45.0  # deg [0.0, 90.0]: saturation of that correction
+  k_heading: 1.0  # 1/s [0.0, 20.0]: yaw rate per rad of heading error
+  slow_radius_m: 0.2  # m [0.0, 5.0]: slow down within this of the last waypoint
+  min_speed_mps: 0.03  # m/s [0.0, 1.0]: slowest approach speed
+  lps_filter_tau_s: 0.3  # s [0.0, 5.0]: low-pass time constant of LPS position
+  walk_mode: crab  # -: crab: hold yaw and walk at a crab angle; turn: face the track
+sim:  # Simulator physics and sensor noise.
+  gravity_mps2: 9.81  # m/s^2 [0.0, 20.0]: gravity
+  foot_friction: 1.0  # 1 [0.0, 5.0]: lateral friction of the feet
+  ground_friction: 1.0  # 1 [0.0, 5.0]: lateral friction of the terrain
+  servo_gain: 0.4  # 1 [0.01, 1.0]: position gain of the simulated servo
+  imu_noise_deg: 0.05  # deg [0.0, 10.0]: IMU roll/pitch/yaw noise (1 sigma)
+  gyro_noise_dps: 0.1  # deg/s [0.0, 50.0]: gyro noise (1 sigma)
+  lps_noise_m: 0.005  # m [0.0, 0.5]: LPS position noise (1 sigma)
+  seed: 1  # 1 [0, 2147483647]: noise seed

@@ -1,0 +1,29 @@
+"""The local Zenoh hub (`hexapod router`): a router-mode session on `tcp/127.0.0.1:7447` that
+the service peers connect to and learn each other from (gossip); data then flows peer to peer,
+so it keeps flowing while the router restarts. On a robot and in Docker the `eclipse/zenoh`
+router of the same version (`zenohd`) takes this place."""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+
+import zenoh
+
+from shared.runtime import hub_endpoint, zenoh_config
+
+
+def run_router(config_file: str | None = None) -> int:
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    try:
+        session = zenoh.open(zenoh_config("router", config_file))
+    except zenoh.ZError as exc:
+        print(f"router: cannot listen on {hub_endpoint()}: {exc}", file=sys.stderr)
+        return 1
+    print(f"router: listening on {hub_endpoint()}", flush=True)
+    stop.wait()
+    session.close()
+    return 0

@@ -1,0 +1,415 @@
+"""The robot config: one YAML file, the single source of truth for geometry, limits, gains and
+the camera mount (DEVELOPERS.md, design point 6).
+
+Every key states its unit in its name (`_m`, `_deg`, `_hz`, `_s`, ...) and in `docs/config.md`.
+The schema below is the definition: each section is a frozen dataclass, each field carries its
+unit, range and meaning. `load_config` checks a YAML file against it and raises `ConfigError`
+naming the key and the expected range for any missing, unknown or out-of-range value.
+
+Frames (used everywhere in the project):
+
+        +x (forward)                 legs, seen from above, numbered clockwise
+          ^                          from the front right (paper Fig. 5):
+          |                               6 ---- 1
+  +y <----o  body frame, z up              |      |
+   (left)                             5 --+      +-- 2
+                                          |      |
+                                          4 ---- 3
+  Tripod A = legs 1, 3, 5; tripod B = legs 2, 4, 6. The world frame is ENU (x east, y north,
+  z up); yaw is counter-clockwise from world +x.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent.parent / "config" / "robot.yaml"
+
+
+class ConfigError(ValueError):
+    """A config value is missing, unknown, of the wrong type or out of range."""
+
+
+def _f(default: Any, unit: str, lo: float | None, hi: float | None, doc: str) -> Any:
+    """A field with its unit, inclusive range [lo, hi] and meaning."""
+    return field(default=default, metadata={"unit": unit, "min": lo, "max": hi, "doc": doc})
+
+
+def _v(default: list[float], unit: str, lo: float, hi: float, n: int, doc: str) -> Any:
+    """A fixed-length list field of numbers, each within [lo, hi]."""
+    return field(
+        default_factory=lambda: list(default),
+        metadata={"unit": unit, "min": lo, "max": hi, "len": n, "doc": doc},
+    )
+
+
+@dataclass(frozen=True)
+class LegGeometry:
+    """Link lengths of one leg (all six legs are alike)."""
+
+    coxa_m: float = _f(0.052, "m", 0.005, 0.5, "coxa length, hip yaw axis to femur pitch axis")
+    coxa_drop_m: float = _f(0.0, "m", -0.2, 0.2, "femur axis height above the hip (L1z)")
+    femur_m: float = _f(0.066, "m", 0.01, 0.5, "femur length, femur axis to tibia axis")
+    tibia_m: float = _f(0.133, "m", 0.01, 0.5, "tibia length, tibia axis to foot tip")
+    foot_radius_m: float = _f(0.01, "m", 0.001, 0.05, "radius of the spherical foot tip")
+
+
+@dataclass(frozen=True)
+class BodyGeometry:
+    """Body and hip mounts. Hips are listed for legs 1..6 (see the module docstring)."""
+
+    length_m: float = _f(0.24, "m", 0.05, 1.0, "body box length along x")
+    width_m: float = _f(0.14, "m", 0.05, 1.0, "body box width along y")
+    thickness_m: float = _f(0.04, "m", 0.005, 0.3, "body box thickness along z")
+    mass_kg: float = _f(2.0, "kg", 0.1, 50.0, "body mass without legs")
+    leg_mass_kg: float = _f(0.07, "kg", 0.001, 5.0, "mass of one leg, shared over its links")
+    hip_x_m: list[float] = _v(
+        [0.12, 0.0, -0.12, -0.12, 0.0, 0.12], "m", -1.0, 1.0, 6, "hip x, legs 1..6"
+    )
+    hip_y_m: list[float] = _v(
+        [-0.06, -0.10, -0.06, 0.06, 0.10, 0.06], "m", -1.0, 1.0, 6, "hip y, legs 1..6"
+    )
+    hip_yaw_deg: list[float] = _v(
+        [-45.0, -90.0, -135.0, 135.0, 90.0, 45.0],
+        "deg",
+        -180.0,
+        180.0,
+        6,
+        "mount yaw of each coxa, counter-clockwise from body +x",
+    )
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Joint angle limits. Angles: coxa about +z; femur and tibia positive upwards."""
+
+    coxa_min_deg: float = _f(-75.0, "deg", -180.0, 0.0, "coxa lower limit")
+    coxa_max_deg: float = _f(75.0, "deg", 0.0, 180.0, "coxa upper limit")
+    femur_min_deg: float = _f(-90.0, "deg", -180.0, 0.0, "femur lower limit")
+    femur_max_deg: float = _f(90.0, "deg", 0.0, 180.0, "femur upper limit")
+    tibia_min_deg: float = _f(-150.0, "deg", -180.0, 0.0, "tibia lower limit (knee bent down)")
+    tibia_max_deg: float = _f(0.0, "deg", -90.0, 180.0, "tibia upper limit (leg straight)")
+
+
+@dataclass(frozen=True)
+class Servo:
+    """Servo capability, applied by the simulator and the hardware gateway alike."""
+
+    stall_torque_nm: float = _f(1.5, "N m", 0.05, 50.0, "servo stall torque (AX-12A)")
+    max_speed_dps: float = _f(354.0, "deg/s", 10.0, 3600.0, "no-load speed (59 rpm)")
+    pulse_center_us: float = _f(1500.0, "us", 500.0, 2500.0, "PWM pulse at joint angle 0")
+    pulse_per_rad_us: float = _f(636.6, "us/rad", 50.0, 2000.0, "PWM pulse change per rad")
+    pulse_min_us: float = _f(500.0, "us", 100.0, 3000.0, "shortest pulse ever sent")
+    pulse_max_us: float = _f(2500.0, "us", 100.0, 3000.0, "longest pulse ever sent")
+
+
+@dataclass(frozen=True)
+class Gait:
+    """Tripod gait of the foot trajectory planner (paper eqs. 1-5)."""
+
+    step_size_m: float = _f(0.10, "m", 0.01, 0.3, "S_s, stride length of the fastest foot")
+    step_height_m: float = _f(0.04, "m", 0.005, 0.2, "S_h, swing apex above the support plane")
+    body_height_m: float = _f(0.10, "m", 0.03, 0.4, "H, body centre above the support plane")
+    foot_reach_m: float = _f(
+        0.13, "m", 0.05, 0.6, "horizontal distance from hip to the neutral foot position"
+    )
+    duty_factor: float = _f(0.5, "1", 0.5, 0.5, "beta; the tripod gait has 0.5")
+    max_step_frequency_hz: float = _f(
+        1.5, "Hz", 0.1, 5.0, "stride frequency limit (what the servos can follow)"
+    )
+    max_speed_mps: float = _f(0.25, "m/s", 0.01, 2.0, "commanded speed limit")
+    max_yaw_rate_dps: float = _f(30.0, "deg/s", 1.0, 180.0, "commanded yaw rate limit")
+    accel_mps2: float = _f(0.2, "m/s^2", 0.01, 5.0, "speed ramp for smooth start and stop")
+    max_step_up_m: float = _f(0.08, "m", 0.0, 0.3, "highest terrain step the planner accepts")
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Depth camera mount and model (paper eq. 12, Fig. 6)."""
+
+    height_m: float = _f(0.06, "m", 0.0, 1.0, "H_cam: camera optical centre above the body origin")
+    forward_m: float = _f(0.12, "m", -0.5, 1.0, "L: camera optical centre ahead of the body origin")
+    tilt_deg: float = _f(45.0, "deg", 0.0, 90.0, "theta_cam: downward tilt from horizontal")
+    left_imager_m: float = _f(0.0, "m", -0.1, 0.1, "L_I: depth origin offset to the left imager")
+    width_px: int = _f(424, "px", 16, 1920, "image width")
+    height_px: int = _f(240, "px", 16, 1080, "image height")
+    fx_px: float = _f(213.5, "px", 10.0, 5000.0, "focal length x")
+    fy_px: float = _f(213.5, "px", 10.0, 5000.0, "focal length y")
+    cx_px: float = _f(211.0, "px", 0.0, 1920.0, "principal point x")
+    cy_px: float = _f(117.0, "px", 0.0, 1080.0, "principal point y")
+    min_range_m: float = _f(0.17, "m", 0.01, 5.0, "nearest valid depth (closer reads 0)")
+    max_range_m: float = _f(3.0, "m", 0.1, 20.0, "farthest valid depth (farther reads 0)")
+    rate_hz: float = _f(10.0, "Hz", 0.5, 90.0, "depth frames per second")
+    baseline_m: float = _f(0.05, "m", 0.01, 0.3, "stereo baseline B for the noise model")
+    noise_subpixel: float = _f(0.0, "px", 0.0, 1.0, "disparity RMS; 0.08 like a D435, 0 = off")
+    median_filter_px: int = _f(0, "px", 0, 7, "median filter kernel (odd, 0 = off)")
+    fill_holes: bool = field(default=False, metadata={"unit": "-", "doc": "fill zero pixels"})
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Rates and maximum input ages (design point 7)."""
+
+    control_rate_hz: float = _f(50.0, "Hz", 10.0, 500.0, "control tick rate (the clock)")
+    physics_substeps: int = _f(5, "1", 1, 50, "physics steps per control tick")
+    lps_rate_hz: float = _f(10.0, "Hz", 1.0, 50.0, "LPS fix rate (Marvelmind-like)")
+    lockstep_timeout_s: float = _f(0.5, "s", 0.01, 10.0, "sim waits this long for a command")
+    sync_timeout_s: float = _f(0.5, "s", 0.01, 10.0, "a controller waits this long for inputs")
+    max_age_imu_s: float = _f(0.1, "s", 0.005, 5.0, "IMU older than this is stale")
+    max_age_lps_s: float = _f(0.5, "s", 0.05, 10.0, "LPS fix older than this is stale")
+    max_age_command_s: float = _f(0.2, "s", 0.01, 5.0, "motion/tilt command max age")
+    max_age_feet_s: float = _f(0.1, "s", 0.01, 5.0, "foot targets max age (legs hold after)")
+    max_age_joints_s: float = _f(0.1, "s", 0.01, 5.0, "joint command max age (sim/hw hold after)")
+    max_age_depth_s: float = _f(0.5, "s", 0.05, 10.0, "depth image max age for a snapshot")
+
+
+@dataclass(frozen=True)
+class TiltGains:
+    """Body tilt controller (paper section 3.4)."""
+
+    kp: float = _f(0.3, "rad/rad", 0.0, 10.0, "proportional gain on the attitude error")
+    ki: float = _f(2.0, "1/s", 0.0, 100.0, "integral gain (rad of command per rad s of error)")
+    max_deg: float = _f(15.0, "deg", 0.0, 45.0, "roll/pitch command saturation")
+    deadband_deg: float = _f(0.2, "deg", 0.0, 5.0, "errors below this are ignored")
+    stale_hold_s: float = _f(0.5, "s", 0.0, 10.0, "hold the last command this long on stale IMU")
+    ease_rate_dps: float = _f(5.0, "deg/s", 0.1, 100.0, "then ease to zero at this rate")
+
+
+@dataclass(frozen=True)
+class GuidanceGains:
+    """Waypoint guidance (paper section 3.3)."""
+
+    cruise_speed_mps: float = _f(0.1, "m/s", 0.01, 2.0, "speed along the track")
+    k_cross_track: float = _f(3.0, "rad/m", 0.0, 100.0, "heading correction per m cross-track")
+    max_intercept_deg: float = _f(45.0, "deg", 0.0, 90.0, "saturation of that correction")
+    k_heading: float = _f(1.0, "1/s", 0.0, 20.0, "yaw rate per rad of heading error")
+    slow_radius_m: float = _f(0.2, "m", 0.0, 5.0, "slow down within this of the last waypoint")
+    min_speed_mps: float = _f(0.03, "m/s", 0.0, 1.0, "slowest approach speed")
+    lps_filter_tau_s: float = _f(0.3, "s", 0.0, 5.0, "low-pass time constant of LPS position")
+    walk_mode: str = field(
+        default="crab",
+        metadata={
+            "unit": "-",
+            "choices": ("crab", "turn"),
+            "doc": "crab: hold yaw and walk at a crab angle; turn: face the track",
+        },
+    )
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """Simulator physics and sensor noise."""
+
+    gravity_mps2: float = _f(9.81, "m/s^2", 0.0, 20.0, "gravity")
+    foot_friction: float = _f(1.0, "1", 0.0, 5.0, "lateral friction of the feet")
+    ground_friction: float = _f(1.0, "1", 0.0, 5.0, "lateral friction of the terrain")
+    servo_gain: float = _f(0.4, "1", 0.01, 1.0, "position gain of the simulated servo")
+    imu_noise_deg: float = _f(0.05, "deg", 0.0, 10.0, "IMU roll/pitch/yaw noise (1 sigma)")
+    gyro_noise_dps: float = _f(0.1, "deg/s", 0.0, 50.0, "gyro noise (1 sigma)")
+    lps_noise_m: float = _f(0.005, "m", 0.0, 0.5, "LPS position noise (1 sigma)")
+    seed: int = _f(1, "1", 0, 2**31 - 1, "noise seed")
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """The whole robot config file."""
+
+    name: str = field(default="hx1", metadata={"unit": "-", "doc": "robot id in the key space"})
+    leg: LegGeometry = field(default_factory=LegGeometry)
+    body: BodyGeometry = field(default_factory=BodyGeometry)
+    joints: JointLimits = field(default_factory=JointLimits)
+    servo: Servo = field(default_factory=Servo)
+    gait: Gait = field(default_factory=Gait)
+    camera: Camera = field(default_factory=Camera)
+    timing: Timing = field(default_factory=Timing)
+    tilt: TiltGains = field(default_factory=TiltGains)
+    guidance: GuidanceGains = field(default_factory=GuidanceGains)
+    sim: SimSettings = field(default_factory=SimSettings)
+
+    @property
+    def control_period_s(self) -> float:
+        return 1.0 / self.timing.control_rate_hz
+
+
+def _is_section(tp: Any) -> bool:
+    return isinstance(tp, type) and dataclasses.is_dataclass(tp)
+
+
+def _check_value(path: str, value: Any, tp: Any, meta: typing.Mapping[str, Any]) -> Any:
+    """Check one leaf value against its declared type and range; return it normalised."""
+    unit = meta.get("unit", "")
+    lo, hi = meta.get("min"), meta.get("max")
+    rng = f"[{lo}, {hi}] {unit}".strip()
+    origin = typing.get_origin(tp)
+    if origin in (list, types.GenericAlias) or tp is list or origin is list:
+        n = meta["len"]
+        if not isinstance(value, list) or len(value) != n:
+            raise ConfigError(f"{path}: expected a list of {n} numbers in {rng}, got {value!r}")
+        return [_check_value(f"{path}[{i}]", v, float, meta) for i, v in enumerate(value)]
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{path}: expected true or false, got {value!r}")
+        return value
+    if tp is str:
+        choices = meta.get("choices")
+        if not isinstance(value, str) or (choices and value not in choices):
+            want = f"one of {list(choices)}" if choices else "a string"
+            raise ConfigError(f"{path}: expected {want}, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{path}: expected an integer in {rng}, got {value!r}")
+    elif isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{path}: expected a number in {rng}, got {value!r}")
+    if (
+        not math.isfinite(value)
+        or (lo is not None and value < lo)
+        or (hi is not None and value > hi)
+    ):
+        raise ConfigError(f"{path}: {value!r} is out of range, expected {rng}")
+    return tp(value)
+
+
+def _build(cls: type, data: Any, path: str) -> Any:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path or 'config'}: expected a mapping, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(known))
+    if unknown:
+        where = f"{path}." if path else ""
+        raise ConfigError(f"unknown key {where}{unknown[0]} (known: {', '.join(sorted(known))})")
+    kwargs = {}
+    for name, f in known.items():
+        key = f"{path}.{name}" if path else name
+        tp = hints[name]
+        if name not in data:
+            raise ConfigError(f"missing key {key} ({f.metadata.get('doc', 'section')})")
+        if _is_section(tp):
+            kwargs[name] = _build(tp, data[name], key)
+        else:
+            kwargs[name] = _check_value(key, data[name], tp, f.metadata)
+    return cls(**kwargs)
+
+
+def _check_relations(cfg: RobotConfig) -> None:
+    """Checks across keys that a per-key range cannot express."""
+    j, s, leg = cfg.joints, cfg.servo, cfg.leg
+    if s.pulse_min_us >= s.pulse_max_us:
+        raise ConfigError("servo.pulse_min_us must be below servo.pulse_max_us")
+    if cfg.camera.median_filter_px not in (0, 3, 5, 7):
+        raise ConfigError("camera.median_filter_px: expected one of 0, 3, 5, 7")
+    reach = leg.femur_m + leg.tibia_m
+    if cfg.gait.body_height_m >= reach:
+        raise ConfigError(
+            f"gait.body_height_m: {cfg.gait.body_height_m} m must be below femur_m + tibia_m"
+            f" = {reach:.3f} m"
+        )
+    for name in ("coxa", "femur", "tibia"):
+        if getattr(j, f"{name}_min_deg") >= getattr(j, f"{name}_max_deg"):
+            raise ConfigError(f"joints.{name}_min_deg must be below joints.{name}_max_deg")
+
+
+def as_dict(cfg: Any) -> dict[str, Any]:
+    """The config as plain data (what the YAML file holds)."""
+    return dataclasses.asdict(cfg)
+
+
+def from_dict(data: dict[str, Any]) -> RobotConfig:
+    """Build and check a config from plain data."""
+    cfg = _build(RobotConfig, data, "")
+    _check_relations(cfg)
+    return cfg
+
+
+def apply_overrides(data: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """Return a copy of `data` with dotted-key overrides (`{"gait.step_size_m": 0.08}`) set."""
+    out = yaml.safe_load(yaml.safe_dump(data))
+    for dotted, value in overrides.items():
+        node = out
+        parts = dotted.split(".")
+        for part in parts[:-1]:
+            if not isinstance(node.get(part), dict):
+                raise ConfigError(f"override {dotted}: no section {part}")
+            node = node[part]
+        if parts[-1] not in node:
+            raise ConfigError(f"override {dotted}: unknown key")
+        node[parts[-1]] = value
+    return out
+
+
+def load_config(
+    path: str | Path | None = None, overrides: dict[str, Any] | None = None
+) -> RobotConfig:
+    """Load and check the robot config (default `config/robot.yaml`, or `$HEXAPOD_CONFIG`)."""
+    import os
+
+    path = Path(path or os.environ.get("HEXAPOD_CONFIG") or DEFAULT_CONFIG_PATH)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path} not found") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"config file {path} is not valid YAML: {exc}") from None
+    if overrides:
+        data = apply_overrides(data, overrides)
+    return from_dict(data)
+
+
+def describe(cls: type = RobotConfig, prefix: str = "") -> list[tuple[str, str, str, str, str]]:
+    """Rows (key, type, default, range, meaning) for the config documentation."""
+    rows = []
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        key = f"{prefix}{f.name}"
+        tp = hints[f.name]
+        if _is_section(tp):
+            rows += describe(tp, key + ".")
+            continue
+        m = f.metadata
+        default = f.default_factory() if f.default is dataclasses.MISSING else f.default
+        if "choices" in m:
+            rng = " | ".join(m["choices"])
+        elif m.get("min") is not None:
+            rng = f"[{m['min']}, {m['max']}] {m['unit']}"
+        else:
+            rng = m.get("unit", "")
+        name = getattr(tp, "__name__", str(tp))
+        rows.append((key, name, repr(default), rng, m.get("doc", "")))
+    return rows
+
+
+def default_yaml() -> str:
+    """The default config as commented YAML: each key with its unit, range and meaning."""
+    lines = [
+        "# Robot config: the single source of truth (shared/config.py defines the schema).",
+        "# Every key states its unit; `hexapod config --check FILE` validates a file.",
+        "",
+    ]
+
+    def walk(cls: type, obj: Any, indent: str) -> None:
+        hints = typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            v = getattr(obj, f.name)
+            if _is_section(hints[f.name]):
+                lines.append(f"{indent}{f.name}:  # {(hints[f.name].__doc__ or '').strip()}")
+                walk(hints[f.name], v, indent + "  ")
+                continue
+            m = f.metadata
+            rng = f" [{m['min']}, {m['max']}]" if m.get("min") is not None else ""
+            rendered = yaml.safe_dump(v, default_flow_style=True).strip().removesuffix("...")
+            lines.append(
+                f"{indent}{f.name}: {rendered.strip()}  # {m.get('unit', '')}{rng}: "
+                f"{m.get('doc', '')}"
+            )
+
+    walk(RobotConfig, RobotConfig(), "")
+    return "\n".join(lines) + "\n"

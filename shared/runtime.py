@@ -1,0 +1,426 @@
+"""The service runtime: what every service node shares (design points 3, 4 and 7).
+
+A node owns one Zenoh session (peer mode, connecting to the local hub `hexapod router`,
+multicast off; `ZENOH_CONFIG` or `--zenoh-config` replaces all of that with a config file).
+It declares
+
+- inputs (`node.subscribe`): decoded and schema-checked on arrival; a malformed payload is
+  counted in `decode_errors`, logged and dropped. Each input keeps its latest message, knows
+  its maximum age and can wait, in lockstep, until a message of the current tick has arrived;
+- outputs (`node.publisher`): msgpack with encoding `application/msgpack;<MessageName>`;
+- triggers (`node.on(input, handler)`): the handler runs on the node's main thread for each
+  message of that input, never on a Zenoh thread, so it may block on synced inputs. If a
+  newer message of the same trigger arrives before the handler took the older one, the older
+  is dropped and counted in `overruns`;
+- a liveliness token `alive/<service>` and a status message about once a second.
+
+SIGTERM and SIGINT stop the main loop; the session closes cleanly. An exception in a handler
+is fatal: logged, exit code 1, so a supervisor restarts the service.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
+from typing import Any, Generic, TypeVar
+
+import zenoh
+
+from shared import keys
+from shared.config import ConfigError, RobotConfig, load_config
+from shared.messages import Clock, DecodeError, Message, ServiceStatus, decode
+
+M = TypeVar("M", bound=Message)
+REPLAY_ATTACHMENT = b"replay"
+DEFAULT_HUB_PORT = 7447
+STATUS_PERIOD_S = 1.0
+_STAMP_EPS = 1e-6
+
+
+def hub_endpoint() -> str:
+    """The local hub every peer connects to (`HEXAPOD_ZENOH_PORT` moves it, for tests)."""
+    port = int(os.environ.get("HEXAPOD_ZENOH_PORT", DEFAULT_HUB_PORT))
+    return f"tcp/127.0.0.1:{port}"
+
+
+def zenoh_config(mode: str = "peer", config_file: str | None = None) -> zenoh.Config:
+    """Zenoh config: a file if given (or `$ZENOH_CONFIG`), else loopback defaults."""
+    path = config_file or os.environ.get("ZENOH_CONFIG")
+    if path:
+        return zenoh.Config.from_file(path)
+    c = zenoh.Config()
+    c.insert_json5("mode", f'"{mode}"')
+    c.insert_json5("scouting/multicast/enabled", "false")
+    if mode == "router":
+        c.insert_json5("listen/endpoints", f'["{hub_endpoint()}"]')
+    else:
+        c.insert_json5("connect/endpoints", f'["{hub_endpoint()}"]')
+        c.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
+        c.insert_json5("scouting/gossip/enabled", "true")
+    # A frozen peer is declared gone after ~0.9 x lease (REFERENCE.md); 2 s, not 10 s.
+    c.insert_json5("transport/link/tx/lease", "2000")
+    return c
+
+
+class Counters:
+    """Thread-safe named counters, reported in the status message."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._c: collections.Counter[str] = collections.Counter()
+
+    def add(self, name: str, n: int = 1) -> None:
+        with self._lock:
+            self._c[name] += n
+
+    def snapshot(self) -> dict[str, int]:
+        with self._lock:
+            return dict(self._c)
+
+    def __getitem__(self, name: str) -> int:
+        with self._lock:
+            return self._c[name]
+
+
+class Input(Generic[M]):
+    """One subscribed key: its latest message, its maximum age, lockstep waiting."""
+
+    def __init__(
+        self, node: Node, suffix: str, spec: keys.KeySpec, max_age_s: float | None, actuating: bool
+    ) -> None:
+        self.node = node
+        self.suffix = suffix
+        self.spec = spec
+        self.max_age_s = max_age_s
+        self.actuating = actuating
+        self.latest: M | None = None
+        self.received = 0
+        self._cond = threading.Condition()
+        self._listeners: list[Callable[[M], None]] = []
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        node = self.node
+        node.counters.add("msgs_in")
+        if (
+            self.actuating
+            and sample.attachment is not None
+            and (sample.attachment.to_bytes() == REPLAY_ATTACHMENT)
+        ):
+            node.counters.add("replayed_ignored")
+            return
+        try:
+            msg = decode(self.spec.message, sample.payload.to_bytes())
+        except DecodeError as exc:
+            node.counters.add("decode_errors")
+            node.log_limited(f"decode:{self.suffix}", f"dropped a malformed {self.suffix}: {exc}")
+            return
+        with self._cond:
+            self.latest = msg
+            self.received += 1
+            self._cond.notify_all()
+        for fn in self._listeners:
+            fn(msg)
+
+    def age(self, now: float) -> float:
+        """Bus-time age of the latest message (inf if none)."""
+        return float("inf") if self.latest is None else now - self.latest.stamp
+
+    def fresh(self, now: float) -> M | None:
+        """The latest message if it is within its maximum age at bus time `now`, else None
+        (and a `stale_<key>` count)."""
+        msg = self.latest
+        if msg is not None and (self.max_age_s is None or now - msg.stamp <= self.max_age_s):
+            return msg
+        self.node.counters.add("stale_inputs")
+        self.node.counters.add(f"stale:{self.suffix}")
+        return None
+
+    def publisher_alive(self) -> bool:
+        return any(p in self.node.alive for p in self.spec.publishers)
+
+    def wait_stamp(self, stamp: float, timeout_s: float | None = None) -> M | None:
+        """Block until a message stamped at or after `stamp` arrived, while its publisher is
+        alive, at most `timeout_s` (default `timing.sync_timeout_s`); returns the latest."""
+        timeout_s = self.node.cfg.timing.sync_timeout_s if timeout_s is None else timeout_s
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while self.latest is None or self.latest.stamp < stamp - _STAMP_EPS:
+                left = deadline - time.monotonic()
+                if not self.publisher_alive():
+                    break
+                if left <= 0:
+                    self.node.counters.add("sync_timeouts")
+                    self.node.counters.add(f"sync_timeout:{self.suffix}")
+                    break
+                self._cond.wait(min(left, 0.05))
+            return self.latest
+
+
+class Output(Generic[M]):
+    """A declared publisher for one key."""
+
+    def __init__(self, node: Node, suffix: str, spec: keys.KeySpec, full_key: str) -> None:
+        self.node = node
+        self.spec = spec
+        self.key = full_key
+        enc = zenoh.Encoding("application/msgpack").with_schema(spec.message.NAME)
+        self._pub = node.session.declare_publisher(full_key, encoding=enc)
+
+    def put(self, msg: M, attachment: bytes | None = None) -> None:
+        if not isinstance(msg, self.spec.message):
+            raise TypeError(f"{self.key} carries {self.spec.message.NAME}, not {type(msg)}")
+        self._pub.put(msg.encode(), attachment=attachment)
+        self.node.counters.add("msgs_out")
+
+
+class Node:
+    """A service process on the bus; see the module docstring."""
+
+    def __init__(
+        self,
+        name: str,
+        cfg: RobotConfig,
+        *,
+        zenoh_config_file: str | None = None,
+        robot: str | None = None,
+    ) -> None:
+        self.name = name
+        self.cfg = cfg
+        self.robot = robot or os.environ.get("HEXAPOD_ROBOT") or cfg.name
+        self.log = logging.getLogger(name)
+        self.counters = Counters()
+        self.state = "starting"
+        self.details: dict[str, Any] = {}
+        self.bus_time = 0.0
+        self.alive: set[str] = set()
+        self._stop = threading.Event()
+        self._events: collections.OrderedDict[int, tuple[Callable[[Any], None], Any]] = (
+            collections.OrderedDict()
+        )
+        self._events_cond = threading.Condition()
+        self._limited: dict[str, float] = {}
+        self._shutdown_hooks: list[Callable[[], None]] = []
+        self.session = zenoh.open(zenoh_config("peer", zenoh_config_file))
+        self._subs: list[Any] = []
+        self._subs.append(
+            self.session.liveliness().declare_subscriber(
+                keys.alive_key("*", self.robot), self._on_alive, history=True
+            )
+        )
+        self._token = self.session.liveliness().declare_token(keys.alive_key(name, self.robot))
+        self._status_pub = self.session.declare_publisher(
+            keys.status_key(name, self.robot),
+            encoding=zenoh.Encoding("application/msgpack").with_schema(ServiceStatus.NAME),
+        )
+
+    # --- bus wiring -----------------------------------------------------------------------
+
+    def key(self, suffix: str) -> str:
+        return keys.key(suffix, self.robot)
+
+    def subscribe(
+        self, suffix: str, *, max_age_s: float | None = None, actuating: bool = False
+    ) -> Input[Any]:
+        """Subscribe to a key of the table; `actuating` inputs ignore replayed samples."""
+        spec = keys.KEYS[suffix]
+        inp: Input[Any] = Input(self, suffix, spec, max_age_s, actuating)
+        self._subs.append(self.session.declare_subscriber(self.key(suffix), inp._on_sample))
+        return inp
+
+    def publisher(self, suffix: str) -> Output[Any]:
+        return Output(self, suffix, keys.KEYS[suffix], self.key(suffix))
+
+    def on(self, inp: Input[M], handler: Callable[[M], None]) -> None:
+        """Run `handler(msg)` on the main thread for each message of `inp` (conflated)."""
+        slot = id(inp)
+
+        def enqueue(msg: M) -> None:
+            with self._events_cond:
+                if slot in self._events:
+                    self.counters.add("overruns")
+                self._events[slot] = (handler, msg)
+                self._events_cond.notify()
+
+        inp._listeners.append(enqueue)
+
+    def on_clock(self, handler: Callable[[Clock], None]) -> Input[Clock]:
+        """The usual trigger: the bus clock; also keeps `bus_time` current."""
+        clock: Input[Clock] = self.subscribe("clock")
+
+        def tick(msg: Clock) -> None:
+            self.bus_time = msg.stamp
+            handler(msg)
+
+        self.on(clock, tick)
+        return clock
+
+    def sync(self, clock: Clock, *inputs: Input[Any]) -> None:
+        """In lockstep, wait until each input has a message of this tick (design point 4)."""
+        if clock.lockstep:
+            for inp in inputs:
+                inp.wait_stamp(clock.stamp)
+
+    def on_shutdown(self, fn: Callable[[], None]) -> None:
+        self._shutdown_hooks.append(fn)
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        service = str(sample.key_expr).rsplit("/", 1)[-1]
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.alive.add(service)
+        else:
+            self.alive.discard(service)
+
+    # --- logging and status ---------------------------------------------------------------
+
+    def log_limited(self, tag: str, text: str, period_s: float = 5.0) -> None:
+        """Log a warning at most once per `period_s` per tag."""
+        now = time.monotonic()
+        if now - self._limited.get(tag, -1e9) >= period_s:
+            self._limited[tag] = now
+            self.log.warning(text)
+
+    def status(self) -> ServiceStatus:
+        return ServiceStatus(
+            stamp=time.time(),
+            service=self.name,
+            pid=os.getpid(),
+            state=self.state,
+            bus_time=self.bus_time,
+            counters=self.counters.snapshot(),
+            details=dict(self.details),
+        )
+
+    def _status_loop(self) -> None:
+        while not self._stop.wait(STATUS_PERIOD_S):
+            try:
+                self._status_pub.put(self.status().encode())
+            except zenoh.ZError:
+                return
+
+    # --- main loop ------------------------------------------------------------------------
+
+    def stop(self) -> None:
+        self._stop.set()
+        with self._events_cond:
+            self._events_cond.notify_all()
+
+    @property
+    def stopping(self) -> bool:
+        return self._stop.is_set()
+
+    def run(self, step: Callable[[], None] | None = None) -> None:
+        """Handle trigger events until stopped; a node that drives itself (the sim) passes
+        `step`, which is called in a loop instead and does its own waiting."""
+        threading.Thread(target=self._status_loop, name="status", daemon=True).start()
+        if self.state == "starting":
+            self.state = "running"
+        try:
+            while not self._stop.is_set():
+                if step is not None:
+                    step()
+                    continue
+                with self._events_cond:
+                    if not self._events:
+                        self._events_cond.wait(0.1)
+                    event = self._events.popitem(last=False)[1] if self._events else None
+                if event is not None:
+                    event[0](event[1])
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        self._stop.set()
+        for fn in self._shutdown_hooks:
+            fn()
+        self._shutdown_hooks.clear()
+        try:
+            self._token.undeclare()
+            self.session.close()
+        except zenoh.ZError:
+            pass
+
+
+def install_signal_handlers(node: Node) -> None:
+    def handler(signum: int, _frame: Any) -> None:
+        node.log.info("signal %s: stopping", signal.Signals(signum).name)
+        node.stop()
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+
+
+def base_parser(name: str, description: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=f"python -m services.{name}", description=description)
+    p.add_argument(
+        "--config", help="robot config YAML (default config/robot.yaml or $HEXAPOD_CONFIG)"
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config key, e.g. --set gait.step_size_m=0.08 (repeatable)",
+    )
+    p.add_argument(
+        "--robot", help="robot id in the key space (default: config name or $HEXAPOD_ROBOT)"
+    )
+    p.add_argument(
+        "--zenoh-config", help="Zenoh config file (default: loopback peer; $ZENOH_CONFIG)"
+    )
+    p.add_argument(
+        "--log-level",
+        default=os.environ.get("HEXAPOD_LOG", "INFO"),
+        help="logging level (default INFO)",
+    )
+    return p
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    import yaml
+
+    out = {}
+    for item in items:
+        k, sep, v = item.partition("=")
+        if not sep:
+            raise ConfigError(f"--set {item}: expected KEY=VALUE")
+        out[k] = yaml.safe_load(v)
+    return out
+
+
+def service_main(
+    name: str,
+    description: str,
+    build: Callable[[Node, argparse.Namespace], Callable[[], None] | None],
+    add_args: Callable[[argparse.ArgumentParser], None] | None = None,
+    argv: list[str] | None = None,
+) -> int:
+    """Entry point of a service: parse args, load config, open the node, `build` it, run."""
+    parser = base_parser(name, description)
+    if add_args:
+        add_args(parser)
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=args.log_level.upper(), format=f"%(asctime)s {name} %(levelname)s %(message)s"
+    )
+    try:
+        cfg = load_config(args.config, parse_overrides(args.set))
+    except ConfigError as exc:
+        print(f"{name}: config error: {exc}", file=sys.stderr)
+        return 2
+    node = Node(name, cfg, zenoh_config_file=args.zenoh_config, robot=args.robot)
+    install_signal_handlers(node)
+    try:
+        step = build(node, args)
+        node.run(step if callable(step) else None)
+    except Exception:
+        node.log.exception("fatal error")
+        node.close()
+        return 1
+    return 0
