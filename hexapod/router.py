@@ -5,6 +5,7 @@ router of the same version (`zenohd`) takes this place."""
 
 from __future__ import annotations
 
+import argparse
 import signal
 import sys
 import threading
@@ -27,3 +28,11 @@ def run_router(config_file: str | None = None) -> int:
     stop.wait()
     session.close()
     return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "router", help="run the local Zenoh hub the services connect to", description=__doc__
+    )
+    p.add_argument("--zenoh-config", help="Zenoh config file for the router")
+    p.set_defaults(func=lambda a: run_router(a.zenoh_config))

@@ -1,0 +1,5 @@
+import sys
+
+from hexapod.cli import main
+
+sys.exit(main())

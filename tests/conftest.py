@@ -1,0 +1,52 @@
+"""Test fixtures: an isolated bus (own hub port and robot id) for tests that start processes."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_port(port: int, timeout_s: float = 10.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.05)
+    raise TimeoutError(f"nothing listens on port {port}")
+
+
+@pytest.fixture
+def bus_env() -> Iterator[dict[str, str]]:
+    """Environment for processes on a private bus: a fresh hub port and robot id; the hub
+    (`hexapod router`) runs for the test's duration."""
+    port = free_port()
+    env = dict(
+        os.environ,
+        HEXAPOD_ZENOH_PORT=str(port),
+        HEXAPOD_ROBOT=f"t{uuid.uuid4().hex[:8]}",
+        PYTHONUNBUFFERED="1",
+    )
+    router = subprocess.Popen([sys.executable, "-m", "hexapod", "router"], env=env, cwd=ROOT)
+    try:
+        wait_port(port)
+        yield env
+    finally:
+        router.terminate()
+        router.wait(10)
