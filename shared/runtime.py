@@ -214,7 +214,7 @@ class Node:
                 keys.alive_key("*", self.robot), self._on_alive, history=True
             )
         )
-        self._token = self.session.liveliness().declare_token(keys.alive_key(name, self.robot))
+        self._token: Any = None
         self._status_pub = self.session.declare_publisher(
             keys.status_key(name, self.robot),
             encoding=zenoh.Encoding("application/msgpack").with_schema(ServiceStatus.NAME),
@@ -318,6 +318,8 @@ class Node:
     def run(self, step: Callable[[], None] | None = None) -> None:
         """Handle trigger events until stopped; a node that drives itself (the sim) passes
         `step`, which is called in a loop instead and does its own waiting."""
+        # Alive only once built: a peer that waits for us then finds our subscribers declared.
+        self._token = self.session.liveliness().declare_token(keys.alive_key(self.name, self.robot))
         threading.Thread(target=self._status_loop, name="status", daemon=True).start()
         if self.state == "starting":
             self.state = "running"
@@ -341,7 +343,8 @@ class Node:
             fn()
         self._shutdown_hooks.clear()
         try:
-            self._token.undeclare()
+            if self._token is not None:
+                self._token.undeclare()
             self.session.close()
         except zenoh.ZError:
             pass

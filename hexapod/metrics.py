@@ -1,0 +1,238 @@
+"""Run metrics computed from an MCAP log alone, the same way for simulated and real runs
+(design point 8). Ground-truth metrics appear only when the log has `truth/` keys.
+
+Conventions: `travel_direction_deg` is the direction of the overall displacement relative to
+the start yaw (so it compares with the crab angle); `body_height_error_mm` is the largest
+deviation of the body's height above its supporting feet from `gait.body_height_m`, after the
+first `SETTLE_S` seconds (the drop onto the feet at spawn is not walking).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.reader import make_reader
+
+from shared import keys
+from shared import messages as m
+from shared.config import RobotConfig
+
+SETTLE_S = 1.0
+FALL_TILT_DEG = 45.0
+STANDSTILL_MPS = 0.005
+
+
+@dataclass
+class Log:
+    """The decoded messages of one recording, by key suffix, in log order."""
+
+    robot: str = ""
+    by_key: dict[str, list[m.Message]] = field(default_factory=lambda: defaultdict(list))
+    status: dict[str, m.ServiceStatus] = field(default_factory=dict)
+    undecodable: int = 0
+
+    def get(self, suffix: str) -> list[Any]:
+        return self.by_key.get(suffix, [])
+
+
+def read_log(path: str | Path) -> Log:
+    log = Log()
+    with open(path, "rb") as f:
+        for _schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
+            if channel.message_encoding != "msgpack":
+                continue
+            parts = channel.topic.split("/")
+            if len(parts) < 3 or parts[0] != keys.PREFIX:
+                continue
+            log.robot = parts[1]
+            suffix = "/".join(parts[2:])
+            spec = keys.spec_for(channel.topic, parts[1])
+            if spec is None:
+                continue
+            try:
+                msg = m.decode(spec.message, message.data)
+            except m.DecodeError:
+                log.undecodable += 1
+                continue
+            if isinstance(msg, m.ServiceStatus):
+                log.status[msg.service] = msg
+            else:
+                log.by_key[suffix].append(msg)
+    return log
+
+
+def _stats(values: list[float] | np.ndarray) -> dict[str, float] | None:
+    v = np.abs(np.asarray(values, dtype=float))
+    if v.size == 0:
+        return None
+    return {
+        "rms": round(float(np.sqrt(np.mean(v**2))), 3),
+        "max": round(float(v.max()), 3),
+        "n": int(v.size),
+    }
+
+
+def _core(log: Log, cfg: RobotConfig) -> dict[str, Any]:
+    clocks: list[m.Clock] = log.get("clock")
+    runs: list[m.RunInfo] = log.get("run")
+    end = next((r for r in reversed(runs) if r.event == "end"), None)
+    sim_time = clocks[-1].stamp if clocks else 0.0
+    wall = float(end.details.get("wall_time_s", 0.0)) if end else 0.0
+    period = clocks[-1].period_s if clocks else cfg.control_period_s
+    out: dict[str, Any] = {
+        "scenario": runs[0].scenario if runs else None,
+        "sim_time_s": round(sim_time, 3),
+        "wall_time_s": round(wall, 3),
+        "real_time_factor": round(sim_time / wall, 2) if wall > 0 else None,
+        "control_rate_hz": round(1.0 / period, 3),
+        "ticks": len(clocks),
+        "missed_ticks": end.missed_ticks if end else None,
+        "decode_errors": {s: st.counters.get("decode_errors", 0) for s, st in log.status.items()},
+        "undecodable_in_log": log.undecodable,
+    }
+    return out
+
+
+def _truth(log: Log, cfg: RobotConfig) -> dict[str, Any]:
+    states: list[m.TruthState] = log.get("truth/state")
+    if not states:
+        return {}
+    t = np.array([s.stamp for s in states])
+    pos = np.array([s.position for s in states])
+    rpy = np.degrees(np.array([s.rpy for s in states]))
+    d = pos[-1, :2] - pos[0, :2]
+    yaw0 = math.radians(rpy[0, 2])
+    direction = math.degrees(math.atan2(d[1], d[0]) - yaw0)
+    direction = (direction + 180.0) % 360.0 - 180.0
+    settled = t >= t[0] + SETTLE_S
+    heights = []
+    for s, ok in zip(states, settled, strict=True):
+        if ok and s.contact.any():
+            ground = float(np.mean(s.feet[s.contact, 2])) - cfg.leg.foot_radius_m
+            heights.append(s.position[2] - ground - cfg.gait.body_height_m)
+    fell = any(s.body_ground_contact for s in states) or bool(
+        np.any(np.abs(rpy[:, :2]) > FALL_TILT_DEG)
+    )
+    return {
+        "distance_m": round(float(np.hypot(*d)), 4),
+        "travel_direction_deg": round(direction, 2),
+        "max_abs_roll_deg": round(float(np.abs(rpy[settled, 0]).max(initial=0.0)), 3),
+        "max_abs_pitch_deg": round(float(np.abs(rpy[settled, 1]).max(initial=0.0)), 3),
+        "body_height_error_mm": round(1000 * float(np.abs(heights).max(initial=0.0)), 2),
+        "body_tilt_deg": {"roll": _stats(rpy[settled, 0]), "pitch": _stats(rpy[settled, 1])},
+        "yaw_change_deg": round(float(rpy[-1, 2] - rpy[0, 2]), 2),
+        "fell": fell,
+    }
+
+
+def _match_touchdowns(log: Log) -> list[tuple[m.Footholds, int, m.TruthTouchdown]]:
+    """Each predicted foothold with the first touchdown of that leg after the prediction."""
+    touchdowns: list[m.TruthTouchdown] = log.get("truth/touchdown")
+    out = []
+    for fh in log.get("control/footholds"):
+        for i, leg in enumerate(fh.legs):
+            td = next((x for x in touchdowns if x.leg == leg and x.stamp > fh.stamp), None)
+            if td is not None:
+                out.append((fh, i, td))
+    return out
+
+
+def _footholds(log: Log) -> dict[str, Any]:
+    if not log.get("control/footholds"):
+        return {}
+    pairs = _match_touchdowns(log)
+    errors = [1000 * float(np.hypot(*(fh.world_xy[i] - td.position[:2]))) for fh, i, td in pairs]
+    replies = {r.step_index: r for r in log.get("height/reply")}
+    h_err, unknown = [], 0
+    for fh, i, td in pairs:
+        r = replies.get(fh.step_index)
+        if r is None:
+            continue
+        j = int(np.flatnonzero(r.legs == fh.legs[i])[0])
+        if r.valid[j]:
+            h_err.append(1000 * (float(r.height[j]) - td.terrain_height))
+        else:
+            unknown += 1
+    query = {}
+    if "height" in log.status:
+        query = log.status["height"].details.get("height_query_ms", {})
+    return {
+        "foothold_error_mm": _stats(errors),
+        "terrain_height_error_mm": _stats(h_err),
+        "unknown_heights": unknown,
+        "swing_collisions": len(log.get("truth/collision")),
+        "height_query_ms": query,
+    }
+
+
+def _cross_track(points: np.ndarray, waypoints: np.ndarray) -> np.ndarray:
+    """Distance of each point to the nearest segment of the polyline (m)."""
+    best = np.full(len(points), np.inf)
+    for a, b in itertools.pairwise(waypoints):
+        ab = b - a
+        s = np.clip(((points - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+        best = np.minimum(best, np.linalg.norm(points - (a + s[:, None] * ab), axis=1))
+    return best
+
+
+def _guidance(log: Log) -> dict[str, Any]:
+    progress: list[m.GuidanceProgress] = log.get("guidance/progress")
+    if not progress or progress[-1].waypoints_total == 0:
+        return {}
+    last = progress[-1]
+    done = next((p for p in progress if p.done), None)
+    out: dict[str, Any] = {
+        "waypoints_reached": last.waypoints_reached,
+        "waypoints_total": last.waypoints_total,
+        "completion_time_s": round(done.stamp, 3) if done else None,
+    }
+    missions: list[m.Mission] = log.get("mission")
+    states: list[m.TruthState] = log.get("truth/state")
+    if states and missions:
+        # Truth against the ground track, from the start position through the waypoints.
+        pts = np.array([s.position[:2] for s in states if not done or s.stamp <= done.stamp])
+        track = np.vstack([pts[:1], missions[-1].waypoints])
+        out["cross_track_error_m"] = _stats(_cross_track(pts[1:], track))
+    else:
+        walking = [p.cross_track_m for p in progress if not p.done]
+        out["cross_track_error_m"] = _stats(walking)
+    out["stopped_on_stale_s"] = _stopped_on_stale(log)
+    return out
+
+
+def _stopped_on_stale(log: Log) -> float | None:
+    """Time from the last LPS fix before a dropout to standstill (truth speed), or None."""
+    fixes = [f.stamp for f in log.get("sensors/lps")]
+    states: list[m.TruthState] = log.get("truth/state")
+    limit = 0.5
+    if len(fixes) < 2 or not states:
+        return None
+    gaps = [(a, b) for a, b in itertools.pairwise(fixes) if b - a > 2 * limit]
+    if not gaps:
+        return None
+    last_fix, _ = gaps[0]
+    t = np.array([s.stamp for s in states])
+    p = np.array([s.position[:2] for s in states])
+    speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.maximum(np.diff(t), 1e-9)
+    # Standstill: speed below the threshold for a whole stride-free 0.2 s window.
+    win = max(1, round(0.2 / max(float(np.median(np.diff(t))), 1e-6)))
+    for k in np.flatnonzero(t[1:] > last_fix):
+        if k + win <= len(speed) and np.all(speed[k : k + win] < STANDSTILL_MPS):
+            return round(float(t[k + 1] - last_fix), 3)
+    return None
+
+
+def summarize(path: str | Path, cfg: RobotConfig) -> dict[str, Any]:
+    """The run summary of one recording (see the module docstring for the conventions)."""
+    log = read_log(path)
+    out = _core(log, cfg)
+    out.update(_truth(log, cfg))
+    out.update(_footholds(log))
+    out.update(_guidance(log))
+    return out

@@ -1,0 +1,129 @@
+"""`hexapod up`: start every service as its own OS process and supervise them: a service that
+dies is reported and restarted within a second; Ctrl-C stops them all cleanly."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import threading
+import time
+from pathlib import Path
+
+from hexapod.supervisor import HARDWARE_SERVICES, SERVICES, Supervisor
+
+DEFAULT_SCENARIO = "flat-straight"
+
+
+def choose_services(only: list[str] | None, without: list[str] | None, hardware: bool) -> list[str]:
+    """The services to start, in start order (the clock source last)."""
+    pool = [s for s in SERVICES if s != "sim"] + (list(HARDWARE_SERVICES) if hardware else ["sim"])
+    for name in (only or []) + (without or []):
+        if name not in pool:
+            raise SystemExit(f"hexapod: unknown service {name!r} (services: {', '.join(pool)})")
+    chosen = [s for s in pool if not only or s in only]
+    return [s for s in chosen if s not in (without or [])]
+
+
+def service_args(
+    name: str,
+    common: list[str],
+    *,
+    scenario: str | None,
+    record: str | None,
+    duration: float,
+    realtime: bool,
+    gui: bool,
+    wait_for: list[str],
+) -> list[str]:
+    """Command-line arguments of one service."""
+    extra = list(common)
+    if name == "recorder":
+        extra += ["--out", record or "runs/up.mcap"]
+        extra += ["--scenario", scenario] if scenario else []
+    elif name == "guidance" and scenario:
+        extra += ["--scenario", scenario]
+    elif name == "sim":
+        extra += ["--scenario", scenario or DEFAULT_SCENARIO, "--duration", str(duration)]
+        extra += ["--wait-for", ",".join(wait_for)] if wait_for else []
+        extra += ["--realtime"] if realtime else []
+        extra += ["--gui"] if gui else []
+    return extra
+
+
+def common_args(config: str | None, sets: list[str]) -> list[str]:
+    out = ["--config", config] if config else []
+    for item in sets:
+        out += ["--set", item]
+    return out
+
+
+def cmd_up(args: argparse.Namespace) -> int:
+    names = choose_services(args.only, args.without, args.hardware)
+    sup = Supervisor()
+    if not args.no_router:
+        sup.add("router")
+    common = common_args(args.config, args.set)
+    controllers = [n for n in names if n not in ("sim", "hw_gateway")]
+    for name in names:
+        sup.add(
+            name,
+            service_args(
+                name,
+                common,
+                scenario=args.scenario,
+                record=args.record,
+                duration=0.0,
+                realtime=not args.fast,
+                gui=args.gui,
+                wait_for=controllers,
+            ),
+        )
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    if args.record:
+        Path(args.record).parent.mkdir(parents=True, exist_ok=True)
+    sup.start_all()
+    sup.report(f"up: {', '.join(c.name for c in sup.children)}; Ctrl-C stops")
+    try:
+        sup.supervise(stop.is_set)
+    finally:
+        sup.report("stopping all services")
+        sup.stop_all()
+        time.sleep(0)
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("up", help="start and supervise every service", description=__doc__)
+    p.add_argument("--only", nargs="+", metavar="SERVICE", help="start only these services")
+    p.add_argument("--without", nargs="+", metavar="SERVICE", help="start all but these")
+    p.add_argument(
+        "--hardware", action="store_true", help="the real robot: hw_gateway instead of sim"
+    )
+    p.add_argument(
+        "--scenario",
+        default=DEFAULT_SCENARIO,
+        help=f"scenario for the sim and guidance (default {DEFAULT_SCENARIO})",
+    )
+    p.add_argument("--record", metavar="FILE.mcap", help="recorder output (default runs/up.mcap)")
+    p.add_argument(
+        "--fast",
+        action="store_true",
+        help="lockstep as fast as possible instead of wall-clock pacing",
+    )
+    p.add_argument("--gui", action="store_true", help="pybullet GUI window")
+    p.add_argument(
+        "--no-router",
+        action="store_true",
+        help="do not start the local Zenoh hub (one runs already, e.g. zenohd)",
+    )
+    p.add_argument("--config", help="robot config YAML")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="config override passed to every service (repeatable)",
+    )
+    p.set_defaults(func=cmd_up)
