@@ -97,3 +97,15 @@ sim:  # Simulator physics and sensor noise.
   gyro_noise_dps: 0.1  # deg/s [0.0, 50.0]: gyro noise (1 sigma)
   lps_noise_m: 0.005  # m [0.0, 0.5]: LPS position noise (1 sigma)
   seed: 1  # 1 [0, 2147483647]: noise seed
+hardware:  # The real robot's devices, read by services/hw_gateway only (the sim ignores them).
+  servo_baud: 115200  # baud [9600, 4000000]: Teensy link (its USB serial ignores it)
+  lps_baud: 500000  # baud [9600, 4000000]: Marvelmind UART (USB CDC ignores it)
+  servo_direction: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0,
+  1.0]  # 1 [-1.0, 1.0]: +1 or -1 per joint (legs 1..6 x coxa, femur, tibia): sign of pulse change per rad
+  servo_trim_us: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+  0.0]  # us [-500.0, 500.0]: per-joint pulse trim added at angle 0 (calibration)
+  imu_accel_mps2_per_count: 0.00980665  # m/s^2 [1e-06, 1.0]: Marvelmind raw accel per count (1 mg assumed; calibrate)
+  imu_gyro_dps_per_count: 0.0175  # deg/s [1e-06, 10.0]: Marvelmind raw gyro per count (assumed; calibrate)
+  depth_decimation: 1  # 1 [1, 8]: RealSense decimation filter factor (1 = off)
+  depth_spatial_filter: false  # -: RealSense spatial edge-preserving filter
+  depth_temporal_filter: false  # -: RealSense temporal filter

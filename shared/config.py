@@ -219,6 +219,38 @@ class SimSettings:
 
 
 @dataclass(frozen=True)
+class Hardware:
+    """The real robot's devices, read by services/hw_gateway only (the sim ignores them)."""
+
+    servo_baud: int = _f(115200, "baud", 9600, 4000000, "Teensy link (its USB serial ignores it)")
+    lps_baud: int = _f(500000, "baud", 9600, 4000000, "Marvelmind UART (USB CDC ignores it)")
+    servo_direction: list[float] = _v(
+        [1.0] * 18,
+        "1",
+        -1.0,
+        1.0,
+        18,
+        "+1 or -1 per joint (legs 1..6 x coxa, femur, tibia): sign of pulse change per rad",
+    )
+    servo_trim_us: list[float] = _v(
+        [0.0] * 18, "us", -500.0, 500.0, 18, "per-joint pulse trim added at angle 0 (calibration)"
+    )
+    imu_accel_mps2_per_count: float = _f(
+        0.00980665, "m/s^2", 1e-6, 1.0, "Marvelmind raw accel per count (1 mg assumed; calibrate)"
+    )
+    imu_gyro_dps_per_count: float = _f(
+        0.0175, "deg/s", 1e-6, 10.0, "Marvelmind raw gyro per count (assumed; calibrate)"
+    )
+    depth_decimation: int = _f(1, "1", 1, 8, "RealSense decimation filter factor (1 = off)")
+    depth_spatial_filter: bool = field(
+        default=False, metadata={"unit": "-", "doc": "RealSense spatial edge-preserving filter"}
+    )
+    depth_temporal_filter: bool = field(
+        default=False, metadata={"unit": "-", "doc": "RealSense temporal filter"}
+    )
+
+
+@dataclass(frozen=True)
 class RobotConfig:
     """The whole robot config file."""
 
@@ -233,6 +265,7 @@ class RobotConfig:
     tilt: TiltGains = field(default_factory=TiltGains)
     guidance: GuidanceGains = field(default_factory=GuidanceGains)
     sim: SimSettings = field(default_factory=SimSettings)
+    hardware: Hardware = field(default_factory=Hardware)
 
     @property
     def control_period_s(self) -> float:
@@ -305,6 +338,8 @@ def _check_relations(cfg: RobotConfig) -> None:
     j, s, leg = cfg.joints, cfg.servo, cfg.leg
     if s.pulse_min_us >= s.pulse_max_us:
         raise ConfigError("servo.pulse_min_us must be below servo.pulse_max_us")
+    if any(d not in (-1.0, 1.0) for d in cfg.hardware.servo_direction):
+        raise ConfigError("hardware.servo_direction: expected +1 or -1 for each joint")
     if cfg.camera.median_filter_px not in (0, 3, 5, 7):
         raise ConfigError("camera.median_filter_px: expected one of 0, 3, 5, 7")
     reach = leg.femur_m + leg.tibia_m
