@@ -1,0 +1,82 @@
+"""The robot config: defaults load, and every kind of bad value is named with its key."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from hexapod.config import docs_markdown
+from shared.config import (
+    DEFAULT_CONFIG_PATH,
+    ConfigError,
+    RobotConfig,
+    as_dict,
+    default_yaml,
+    from_dict,
+    load_config,
+)
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_shipped_config_is_the_schema_default() -> None:
+    assert load_config(DEFAULT_CONFIG_PATH) == RobotConfig()
+    assert DEFAULT_CONFIG_PATH.read_text() == default_yaml()
+
+
+def test_config_docs_are_current() -> None:
+    assert (ROOT / "docs" / "config.md").read_text() == docs_markdown()
+
+
+# (dotted key, bad value, words the error must contain)
+BAD_VALUES = [
+    ("leg.femur_m", -0.1, ["leg.femur_m", "out of range", "m"]),
+    ("gait.step_size_m", "big", ["gait.step_size_m", "expected a number"]),
+    ("camera.width_px", 424.5, ["camera.width_px", "integer"]),
+    ("body.hip_x_m", [0.1, 0.2], ["body.hip_x_m", "list of 6"]),
+    ("timing.control_rate_hz", float("nan"), ["timing.control_rate_hz", "out of range"]),
+    ("guidance.walk_mode", "fly", ["guidance.walk_mode", "crab", "turn"]),
+    ("camera.fill_holes", 1, ["camera.fill_holes", "true or false"]),
+    ("gait.body_height_m", 0.35, ["gait.body_height_m", "femur_m + tibia_m"]),
+]
+
+
+@pytest.mark.parametrize(("key", "value", "words"), BAD_VALUES)
+def test_bad_value_names_key_and_range(key: str, value: object, words: list[str]) -> None:
+    data = as_dict(RobotConfig())
+    section, name = key.split(".")
+    data[section][name] = value
+    with pytest.raises(ConfigError) as err:
+        from_dict(data)
+    for w in words:
+        assert w in str(err.value)
+
+
+def test_missing_and_unknown_keys_are_named(tmp_path: Path) -> None:
+    data = as_dict(RobotConfig())
+    del data["gait"]["step_height_m"]
+    with pytest.raises(ConfigError, match=r"missing key gait\.step_height_m"):
+        from_dict(data)
+    data = as_dict(RobotConfig())
+    data["tilt"]["kd"] = 1.0
+    with pytest.raises(ConfigError, match=r"unknown key tilt\.kd"):
+        from_dict(data)
+    bad = tmp_path / "robot.yaml"
+    bad.write_text("leg: [1, 2\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_config(bad)
+
+
+def test_overrides_apply_and_are_checked() -> None:
+    cfg = load_config(overrides={"gait.step_size_m": 0.08})
+    assert cfg.gait.step_size_m == 0.08
+    with pytest.raises(ConfigError, match=r"gait\.nope"):
+        load_config(overrides={"gait.nope": 1})
+    with pytest.raises(ConfigError, match=r"gait\.step_size_m"):
+        load_config(overrides={"gait.step_size_m": 5.0})
+
+
+def test_yaml_roundtrip_of_defaults() -> None:
+    assert from_dict(yaml.safe_load(default_yaml())) == RobotConfig()
