@@ -1,0 +1,134 @@
+"""The service runtime over a real Zenoh hub: malformed payloads are counted and dropped,
+lockstep waits follow the publisher's liveliness, triggers run on the node's main thread."""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+import zenoh
+
+from shared import messages as m
+from shared.config import RobotConfig
+from shared.runtime import REPLAY_ATTACHMENT, Node, zenoh_config
+
+
+@pytest.fixture
+def nodes(bus_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[list[Node]]:
+    for k in ("HEXAPOD_ZENOH_PORT", "HEXAPOD_ROBOT"):
+        monkeypatch.setenv(k, bus_env[k])
+    made: list[Node] = []
+    yield made
+    for n in made:
+        n.close()
+
+
+def make(nodes: list[Node], name: str) -> Node:
+    node = Node(name, RobotConfig())
+    nodes.append(node)
+    return node
+
+
+def run_in_thread(node: Node) -> threading.Thread:
+    t = threading.Thread(target=node.run, daemon=True)
+    t.start()
+    return t
+
+
+def wait_until(cond, timeout_s: float = 5.0) -> bool:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def feet(stamp: float) -> m.FootTargets:
+    return m.FootTargets(
+        stamp=stamp,
+        tick=int(stamp * 50),
+        feet=np.zeros((6, 3)),
+        swing=np.zeros(6, bool),
+        body_pose=np.zeros(4),
+        phase=0.0,
+        step_frequency_hz=0.0,
+        step_index=0,
+        state="walking",
+    )
+
+
+def test_malformed_payload_is_counted_and_dropped(nodes: list[Node]) -> None:
+    sub = make(nodes, "legs")
+    pub = make(nodes, "planner")
+    inp = sub.subscribe("control/feet")
+    out = pub.publisher("control/feet")
+    raw = pub.session.declare_publisher(pub.key("control/feet"))
+    assert wait_until(lambda: (out.put(feet(0.1)), inp.latest is not None)[1])
+    for junk in (
+        b"\x00\x01garbage",
+        m.Clock(stamp=1.0, tick=1, period_s=0.02, lockstep=True).encode(),
+    ):
+        raw.put(junk)
+    assert wait_until(lambda: sub.counters["decode_errors"] == 2)
+    out.put(feet(0.5))
+    assert wait_until(lambda: inp.latest.stamp == 0.5)
+    assert sub.status().counters["decode_errors"] == 2
+
+
+def test_sync_waits_only_while_the_publisher_is_alive(nodes: list[Node]) -> None:
+    sub = make(nodes, "legs")
+    inp = sub.subscribe("control/feet")
+    t0 = time.monotonic()
+    assert inp.wait_stamp(1.0, timeout_s=2.0) is None  # no planner alive: no wait
+    assert time.monotonic() - t0 < 0.5
+    pub = make(nodes, "planner")
+    out = pub.publisher("control/feet")
+    run_in_thread(pub)  # declares the liveliness token
+    assert wait_until(lambda: "planner" in sub.alive)
+    threading.Timer(0.3, lambda: out.put(feet(1.0))).start()
+    t0 = time.monotonic()
+    got = inp.wait_stamp(1.0, timeout_s=3.0)
+    assert got is not None and got.stamp == 1.0 and 0.2 < time.monotonic() - t0 < 2.0
+    t0 = time.monotonic()
+    inp.wait_stamp(2.0, timeout_s=0.3)  # alive but silent: times out and counts it
+    assert time.monotonic() - t0 >= 0.3 and sub.counters["sync_timeouts"] == 1
+    pub.stop()
+    assert wait_until(lambda: "planner" not in sub.alive)
+
+
+def test_trigger_runs_on_main_thread_and_replay_is_not_actuated(nodes: list[Node]) -> None:
+    sim = make(nodes, "sim")
+    cmd = sim.subscribe("cmd/joints", actuating=True)
+    seen: list[tuple[float, str]] = []
+    sim.on(cmd, lambda msg: seen.append((msg.stamp, threading.current_thread().name)))
+    runner = run_in_thread(sim)
+    legs = make(nodes, "legs")
+    out = legs.publisher("cmd/joints")
+    msg = m.JointCommand(stamp=0.0, tick=0, position=np.zeros(18))
+    assert wait_until(lambda: (out.put(msg), bool(seen))[1])
+    out.put(m.JointCommand(stamp=9.0, tick=450, position=np.ones(18)), attachment=REPLAY_ATTACHMENT)
+    assert wait_until(lambda: sim.counters["replayed_ignored"] == 1)
+    assert all(stamp == 0.0 for stamp, _ in seen)
+    assert {name for _, name in seen} == {runner.name}
+
+
+def test_status_is_published_about_once_a_second(nodes: list[Node]) -> None:
+    node = make(nodes, "tilt")
+    got: list[m.ServiceStatus] = []
+    listener = zenoh.open(zenoh_config("peer"))
+    try:
+        listener.declare_subscriber(
+            f"hexapod/{node.robot}/status/tilt",
+            lambda s: got.append(m.decode(m.ServiceStatus, s.payload.to_bytes())),
+        )
+        run_in_thread(node)
+        assert wait_until(lambda: len(got) >= 2, timeout_s=4.0)
+        assert got[-1].service == "tilt" and got[-1].pid == os.getpid()
+        assert "msgs_in" in got[-1].counters or got[-1].counters == {}
+    finally:
+        listener.close()
