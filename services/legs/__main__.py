@@ -1,0 +1,5 @@
+import sys
+
+from services.legs.node import main
+
+sys.exit(main())
