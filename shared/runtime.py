@@ -172,11 +172,16 @@ class Output(Generic[M]):
         self.key = full_key
         enc = zenoh.Encoding("application/msgpack").with_schema(spec.message.NAME)
         self._pub = node.session.declare_publisher(full_key, encoding=enc)
+        self._source_id = self._pub.id
+        self._sn = 0
 
     def put(self, msg: M, attachment: bytes | None = None) -> None:
         if not isinstance(msg, self.spec.message):
             raise TypeError(f"{self.key} carries {self.spec.message.NAME}, not {type(msg)}")
-        self._pub.put(msg.encode(), attachment=attachment)
+        # A sequence number per publisher lets the recorder count samples lost on the bus.
+        source = zenoh.SourceInfo(self._source_id, self._sn)
+        self._sn += 1
+        self._pub.put(msg.encode(), attachment=attachment, source_info=source)
         self.node.counters.add("msgs_out")
 
 

@@ -1,0 +1,180 @@
+"""The recorder process over a real Zenoh hub: what it writes, SIGTERM, SIGKILL, rotation."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import signal
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import msgpack
+import pytest
+import yaml
+import zenoh
+from recorder_support import StatusWatch, bus_node, clock, depth, imu, start_service, wait_until
+
+from shared import mcaplog
+from shared.runtime import Node
+
+SCENARIO = """name: tiny
+duration_s: 5
+terrain: []
+waypoints: [[0, 0], [1, 0]]
+"""
+
+
+@pytest.fixture
+def node(bus_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[Node]:
+    for k in ("HEXAPOD_ZENOH_PORT", "HEXAPOD_ROBOT"):
+        monkeypatch.setenv(k, bus_env[k])
+    n = bus_node(bus_env["HEXAPOD_ROBOT"])
+    yield n
+    n.close()
+
+
+def start_recorder(env: dict[str, str], node: Node, watch: StatusWatch, *args: str):  # type: ignore[no-untyped-def]
+    proc = start_service(env, "recorder", *args)
+    watch.wait("recorder")  # its status comes after its subscriber is declared
+    return proc
+
+
+def test_records_every_key_and_finishes_on_sigterm(
+    bus_env: dict[str, str], node: Node, tmp_path: Path
+) -> None:
+    out = tmp_path / "run.mcap"
+    scenario = tmp_path / "tiny.yaml"
+    scenario.write_text(SCENARIO)
+    watch = StatusWatch(node)
+    proc = start_recorder(
+        bus_env, node, watch, "--out", str(out), "--scenario", str(scenario),
+        "--set", "gait.step_size_m=0.08",
+    )  # fmt: skip
+    imu_out, clock_out, depth_out = (
+        node.publisher(k) for k in ("sensors/imu", "clock", "sensors/depth")
+    )
+    n = 200
+    for k in range(n):
+        imu_out.put(imu(k * 0.02))
+        clock_out.put(clock(k))
+        if k % 20 == 0:
+            depth_out.put(depth(k * 0.02))
+        time.sleep(0.001)  # a burst, yet not beyond what the bus takes without dropping
+    raw_key = f"hexapod/{node.robot}/debug/raw"
+    node.session.put(raw_key, b"\x01 not msgpack")
+    node.session.put(raw_key, msgpack.packb({"tick": 1}), encoding="application/msgpack")
+    status = watch.wait("recorder", lambda s: s.counters.get("recorded", 0) >= 2 * n + 10 + 2)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(10) == 0
+
+    assert status.counters.get("dropped", 0) == 0
+    assert status.counters["no_stamp"] == 2
+    log = mcaplog.LogFile(out)
+    recs = list(log.messages())
+    assert log.complete
+    by_topic: dict[str, list[mcaplog.Record]] = {}
+    for r in recs:
+        by_topic.setdefault(r.topic, []).append(r)
+    prefix = f"hexapod/{node.robot}/"
+    topics = {prefix + s for s in ("sensors/imu", "clock", "sensors/depth", "debug/raw")}
+    assert topics <= set(by_topic)
+    assert f"{prefix}status/recorder" in by_topic  # status keys are recorded too
+    for suffix, count, period in (
+        ("sensors/imu", n, 1),
+        ("clock", n, 1),
+        ("sensors/depth", 10, 20),
+    ):
+        got = by_topic[prefix + suffix]
+        assert len(got) == count, [r.publish_time for r in got]
+        assert [r.publish_time for r in got] == [
+            mcaplog.stamp_ns(k * period * 0.02) for k in range(count)
+        ]
+        assert [r.sequence for r in got] == list(range(1, count + 1))
+        assert {r.message_encoding for r in got} == {"msgpack"} and not got[0].schema_name
+    raw = by_topic[prefix + "debug/raw"]
+    assert [r.publish_time == r.log_time for r in raw] == [True, True]
+    assert all(a.log_time <= b.log_time for a, b in itertools.pairwise(recs))
+
+    with open(out, "rb") as f:  # the finished file has a summary with one channel per key
+        from mcap.reader import make_reader
+
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics.message_count == len(recs)
+    assert sorted(c.topic for c in summary.channels.values()) == sorted(by_topic)
+
+    meta = log.metadata()
+    run = meta["run_config"]
+    assert run["robot"] == node.robot and json.loads(run["set"]) == ["gait.step_size_m=0.08"]
+    assert yaml.safe_load(run["config_yaml"])["gait"]["step_size_m"] == 0.08
+    assert meta["scenario"] == {"name": "tiny", "yaml": SCENARIO}
+    assert meta["software"]["version"] and meta["software"]["zenoh"] == "1.10.2"
+
+
+def test_sigkill_loses_at_most_a_second(
+    bus_env: dict[str, str], node: Node, tmp_path: Path
+) -> None:
+    out = tmp_path / "killed.mcap"
+    watch = StatusWatch(node)
+    proc = start_recorder(bus_env, node, watch, "--out", str(out))
+    pub = node.publisher("sensors/imu")
+    sent: list[float] = []  # wall time of each put; message k has stamp k * 0.01
+    t_end = time.monotonic() + 2.5
+    while time.monotonic() < t_end:
+        pub.put(imu(len(sent) * 0.01))
+        sent.append(time.monotonic())
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGKILL)
+    killed_at = time.monotonic()
+    proc.wait(10)
+
+    log = mcaplog.LogFile(out)
+    got = [r.publish_time for r in log.messages({f"hexapod/{node.robot}/sensors/imu"})]
+    assert not log.complete
+    assert got == [mcaplog.stamp_ns(k * 0.01) for k in range(len(got))]  # a clean prefix
+    lost_since = sent[len(got)] if len(got) < len(sent) else killed_at
+    assert killed_at - lost_since <= 1.0, f"lost the last {killed_at - lost_since:.2f} s"
+    assert log.metadata()["run_config"]["robot"] == node.robot
+
+
+def test_rotates_by_time_into_numbered_files(
+    bus_env: dict[str, str], node: Node, tmp_path: Path
+) -> None:
+    out = tmp_path / "rot.mcap"
+    watch = StatusWatch(node)
+    proc = start_recorder(
+        bus_env, node, watch, "--out", str(out), "--max-seconds", "0.4", "--flush-s", "0.1"
+    )
+    pub = node.publisher("clock")
+    for k in range(120):
+        pub.put(clock(k))
+        time.sleep(0.01)
+    wait_until(lambda: (s := watch.latest["recorder"]).counters.get("recorded", 0) >= 120 and s)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(10) == 0
+
+    files = sorted(tmp_path.glob("rot_*.mcap"))
+    assert len(files) >= 3 and not out.exists()
+    ticks = []
+    for i, p in enumerate(files):
+        log = mcaplog.LogFile(p)
+        for _, msg in log.decoded({"clock"}):
+            ticks.append(msg.tick)
+        assert log.complete and log.metadata()["recorder"]["file_index"] == str(i)
+    assert ticks == list(range(120))
+
+
+def test_counts_samples_lost_on_the_bus(
+    bus_env: dict[str, str], node: Node, tmp_path: Path
+) -> None:
+    """Gaps in a publisher's sequence numbers are reported as dropped."""
+    watch = StatusWatch(node)
+    proc = start_recorder(bus_env, node, watch, "--out", str(tmp_path / "d.mcap"))
+    pub = node.session.declare_publisher(f"hexapod/{node.robot}/clock")
+    for sn in (0, 1, 2, 5, 6, 10):
+        pub.put(clock(sn).encode(), source_info=zenoh.SourceInfo(pub.id, sn))
+    status = watch.wait("recorder", lambda s: s.counters.get("recorded", 0) >= 6)
+    proc.terminate()
+    assert proc.wait(10) == 0
+    assert status.counters["dropped"] == status.counters["dropped_bus"] == 5
+    assert status.details["dropped_by_key"] == {f"hexapod/{node.robot}/clock": 5}
