@@ -1,0 +1,5 @@
+import sys
+
+from services.tilt.node import main
+
+sys.exit(main())
