@@ -1,0 +1,5 @@
+import sys
+
+from services.height.node import main
+
+sys.exit(main())

@@ -1,0 +1,166 @@
+"""The height node: at each tripod touchdown, a depth snapshot and the terrain heights of the
+next footholds (paper sec. 3.1.3).
+
+Inputs: sensors/depth (latest frame, at most timing.max_age_depth_s old at the touchdown),
+control/feet (the planner's per-tick world body pose estimate, kept as a short history) and
+control/footholds, the trigger. Each Footholds message (1) stores a snapshot of the latest
+fresh depth frame, (2) computes the heights of the requested footholds, (3) publishes
+height/reply stamped with the request's stamp, which the planner waits for.
+
+The snapshot's pose is the planner's estimate interpolated at the depth frame's own stamp
+(the frame is older than the touchdown). Not the raw LPS: it comes at ~10 Hz with ~5 mm noise
+and no yaw, and the footholds to look up are predicted in the planner's estimate, so tagging
+the snapshots with that same estimate keeps both in one frame (a slow estimate error moves
+footholds and terrain alike). The IMU and LPS are therefore not needed here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import time
+
+import numpy as np
+
+from services.height.depth import prepare_depth
+from services.height.frames import CameraMount
+from services.height.ring import PoseHistory, SnapshotRing
+from services.height.search import Heights, Sweep, terrain_heights
+from shared.messages import DepthImage, Footholds, FootTargets, HeightReply
+from shared.runtime import Node, service_main
+
+
+class Latency:
+    """Rolling median and p99 of a duration (ms), for the status details."""
+
+    def __init__(self, window: int = 1000) -> None:
+        self._ms: collections.deque[float] = collections.deque(maxlen=window)
+
+    def add(self, seconds: float) -> None:
+        self._ms.append(seconds * 1e3)
+
+    def summary(self) -> dict[str, float]:
+        if not self._ms:
+            return {"median": 0.0, "p99": 0.0, "n": 0}
+        ms = np.fromiter(self._ms, float)
+        return {
+            "median": round(float(np.median(ms)), 4),
+            "p99": round(float(np.percentile(ms, 99)), 4),
+            "n": len(ms),
+        }
+
+
+class HeightNode:
+    """Snapshot ring, pose history and the height query behind the bus handlers."""
+
+    def __init__(self, node: Node, sweep: Sweep) -> None:
+        cfg = node.cfg
+        self.node = node
+        self.mount = CameraMount.from_config(cfg.camera)
+        self.candidates = sweep.heights()
+        self.ring = SnapshotRing()
+        self.poses = PoseHistory()
+        self.pose_tolerance_s = cfg.timing.max_age_feet_s
+        self.query = Latency()
+        self.reply = Latency()
+        self.depth = node.subscribe("sensors/depth", max_age_s=cfg.timing.max_age_depth_s)
+        self.out = node.publisher("height/reply")
+        node.on(node.subscribe("control/feet"), self.on_feet)
+        node.on(node.subscribe("control/footholds"), self.on_footholds)
+        node.state = "waiting_depth"
+
+    def on_feet(self, msg: FootTargets) -> None:
+        self.poses.add(msg.stamp, msg.body_pose)
+
+    def on_footholds(self, req: Footholds) -> None:
+        t0 = time.perf_counter()
+        node = self.node
+        node.bus_time = req.stamp
+        node.counters.add("requests")
+        self.poses.add(req.stamp, req.body_pose)
+        if len(self.ring) and self.ring.view().stamp[-1] > req.stamp:  # time went back
+            self.ring.clear()
+        image = self.depth.fresh(req.stamp)
+        if image is not None:
+            self.take_snapshot(image)
+        if len(req.world_xy) == len(req.legs):
+            t1 = time.perf_counter()
+            heights = terrain_heights(req.world_xy, self.ring.view(), self.mount, self.candidates)
+            self.query.add(time.perf_counter() - t1)
+        else:
+            node.counters.add("bad_requests")
+            node.log_limited("bad_request", f"footholds step {req.step_index}: legs != world_xy")
+            heights = Heights.unknown(len(req.legs))
+        self.out.put(
+            HeightReply(
+                stamp=req.stamp,
+                step_index=req.step_index,
+                legs=req.legs.astype(np.int64),
+                height=heights.height,
+                valid=heights.valid,
+                snapshot=heights.seq,
+                snapshot_age_s=np.where(heights.valid, req.stamp - heights.stamp, 0.0),
+            )
+        )
+        node.counters.add("footholds_valid", int(heights.valid.sum()))
+        node.counters.add("footholds_unknown", int((~heights.valid).sum()))
+        self.reply.add(time.perf_counter() - t0)
+        node.details.update(
+            height_query_ms=self.query.summary(),
+            reply_ms=self.reply.summary(),
+            snapshots=len(self.ring),
+        )
+        node.state = "running" if len(self.ring) else "waiting_depth"
+
+    def take_snapshot(self, image: DepthImage) -> None:
+        """Store the frame with the pose at its stamp, unless it is already the newest."""
+        counters = self.node.counters
+        if len(self.ring) and image.stamp <= self.ring.view().stamp[-1]:
+            counters.add("snapshot_repeated")  # no new frame since the last touchdown
+            return
+        pose = self.poses.at(image.stamp, self.pose_tolerance_s)
+        if pose is None:
+            counters.add("snapshot_no_pose")
+            return
+        depth = prepare_depth(
+            image.depth, self.node.cfg.camera.median_filter_px, self.node.cfg.camera.fill_holes
+        )
+        intrinsics = np.array([image.fx, image.fy, image.cx, image.cy])
+        self.ring.push(depth, image.depth_scale_m, intrinsics, pose, image.stamp)
+        counters.add("snapshots_taken")
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not 0 < value < 1:
+        raise argparse.ArgumentTypeError(f"expected metres in (0, 1), got {text}")
+    return value
+
+
+def add_args(p: argparse.ArgumentParser) -> None:
+    sweep = Sweep(0.0)
+    for name, default, what in (
+        ("below", sweep.below_m, "candidate heights reach this far below the ground (m)"),
+        ("above", sweep.above_m, "candidate heights reach this far above the ground (m)"),
+        ("step", sweep.step_m, "candidate height step (m; 2-5 mm)"),
+    ):
+        p.add_argument(f"--sweep-{name}-m", type=_positive, default=default, help=what)
+
+
+def build(node: Node, args: argparse.Namespace) -> None:
+    sweep = Sweep(
+        ground_m=-node.cfg.gait.body_height_m,
+        below_m=args.sweep_below_m,
+        above_m=args.sweep_above_m,
+        step_m=args.sweep_step_m,
+    )
+    HeightNode(node, sweep)
+
+
+def main() -> int:
+    return service_main(
+        "height",
+        "Height adaptation: terrain heights at the next footholds (eqs. 11-14).",
+        build,
+        add_args,
+    )

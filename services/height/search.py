@@ -1,0 +1,137 @@
+"""The height search (paper eqs. 11-14), vectorised: every foothold x every candidate height x
+every snapshot in one numpy pass.
+
+For a foothold at (X_B, Y_B) in a snapshot's body frame, the terrain height h is unknown, so
+candidates h_k are swept along the vertical line above it. Each candidate is a body point
+(X_B, Y_B, h_k) -> camera point (eq. 12) -> pixel (u, v) and predicted depth z_c; the image
+gives the measured depth at (u, v). The residual r = measured - predicted tells free space
+from hidden space:
+
+        camera o                         r >= 0: the ray through the candidate ends beyond it
+                 \\  .                             (the candidate is in free space)
+                  \\    .                 r <  0: the ray ends before it (a nearer surface
+          h ^  +   \\      .                        hides it)
+            |  +    \\        .
+            |  +-----x------+             x: the first crossing from above, where r turns
+            |  -     | box  |                from >= 0 (above) to < 0 (below): the visible
+            |  -     |      |                terrain surface on that line
+        ----+--+-----+------+---- floor
+            foothold
+
+The FIRST crossing from above is the answer: the highest candidate pair (k, k + 1), both
+with valid depth, with r_k < 0 <= r_(k+1); linear interpolation of r between them gives the
+crossing, and its camera point (y_c, measured z_c) goes back to a body height by eq. 13 and to
+the world by eq. 14 (Z_w = Z_B + z of the snapshot body). Why the first from above: along the
+line the camera proves every candidate above that point to be free space, nothing below it.
+On open terrain that is the surface; for a foothold in an obstacle's shadow (hidden behind
+its top edge as seen from the camera) it is where the grazing ray passes over the edge, i.e.
+an upper bound of the hidden terrain: conservative for foot clearance, and a nearer (newer)
+view of the same spot has a shorter shadow.
+
+Unknown (valid false, height 0), never a guess: the foothold out of view, a 0 (no return)
+pixel at the crossing, a hole between the bracketing candidates, or no crossing in the sweep
+(terrain out of the candidate range). Per foothold the NEWEST snapshot with a crossing wins.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from services.height.depth import sample_bilinear
+from services.height.frames import (
+    CameraMount,
+    body_to_camera,
+    camera_to_body_height,
+    project,
+    world_to_snapshot_body,
+)
+from services.height.ring import Snapshots
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """Candidate heights in the snapshot body frame: ground_m +- the range, every step_m."""
+
+    ground_m: float  # body-frame height of the ground under the snapshot (-gait.body_height_m)
+    below_m: float = 0.15
+    above_m: float = 0.15
+    step_m: float = 0.003
+
+    def heights(self) -> np.ndarray:
+        """(K,) candidate heights, ascending."""
+        n = round((self.below_m + self.above_m) / self.step_m) + 1
+        return np.linspace(self.ground_m - self.below_m, self.ground_m + self.above_m, n)
+
+
+@dataclass(frozen=True)
+class Heights:
+    """Per foothold: world terrain height (0 where unknown), known or not, and the snapshot
+    that gave it (sequence number -1 and stamp 0 where none)."""
+
+    height: np.ndarray
+    valid: np.ndarray
+    seq: np.ndarray
+    stamp: np.ndarray
+
+    @classmethod
+    def unknown(cls, n: int) -> Heights:
+        return cls(np.zeros(n), np.zeros(n, bool), np.full(n, -1, np.int64), np.zeros(n))
+
+
+def terrain_heights(
+    world_xy: np.ndarray, snaps: Snapshots, mount: CameraMount, candidates: np.ndarray
+) -> Heights:
+    """World terrain heights at footholds world_xy (F, 2) from the snapshots (eqs. 11-14)."""
+    n_feet = len(world_xy)
+    if len(snaps) == 0 or n_feet == 0:
+        return Heights.unknown(n_feet)
+    z_body, found = crossing_heights(world_xy, snaps, mount, candidates)
+    newest = len(snaps) - 1 - np.argmax(found[::-1], axis=0)  # (F,) newest with a crossing
+    ok = found.any(axis=0)
+    feet = np.arange(n_feet)
+    z_world = z_body[newest, feet] + snaps.pose[newest, 2]  # eq. 14
+    return Heights(
+        height=np.where(ok, z_world, 0.0),
+        valid=ok,
+        seq=np.where(ok, snaps.seq[newest], -1),
+        stamp=np.where(ok, snaps.stamp[newest], 0.0),
+    )
+
+
+def crossing_heights(
+    world_xy: np.ndarray, snaps: Snapshots, mount: CameraMount, candidates: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Body-frame terrain height Z_B (S, F) of each foothold in each snapshot, and whether a
+    crossing was found there (S, F)."""
+    n_snap, rows, cols = snaps.depth.shape
+    k = len(candidates)
+    xy = world_to_snapshot_body(world_xy[None], snaps.pose[:, None])  # eq. 11, (S, F, 2)
+    points = np.empty((*xy.shape[:2], k, 3))
+    points[..., :2] = xy[:, :, None]
+    points[..., 2] = candidates
+    cam = body_to_camera(points, mount)  # eq. 12, (S, F, K, 3)
+    with np.errstate(divide="ignore", invalid="ignore"):  # z_c <= 0 is masked below
+        u, v = project(cam, snaps.intrinsics[:, None, None])
+    image = np.arange(n_snap)[:, None, None]
+    counts, ok = sample_bilinear(snaps.depth.reshape(-1), cols, rows, image, u, v)
+    ok &= cam[..., 2] > 0
+    measured = counts * snaps.scale_m[:, None, None]
+    residual = measured - cam[..., 2]
+
+    hidden = ok & (residual < 0)
+    j = k - 1 - np.argmax(hidden[..., ::-1], axis=-1)  # highest hidden candidate, (S, F)
+    row = np.arange(j.size).reshape(j.shape) * k  # flat indices of candidates j and j + 1
+    lo, hi = row + j, row + np.minimum(j + 1, k - 1)
+    found = hidden.any(axis=-1) & (j < k - 1) & ok.reshape(-1)[hi]
+    r = residual.reshape(-1)
+    t = np.divide(r[lo], r[lo] - r[hi], out=np.zeros(j.shape), where=found)  # r_j < 0 <= r_j+1
+    y_c, z_m = cam[..., 1].reshape(-1), measured.reshape(-1)
+    y_x = _lerp(y_c[lo], y_c[hi], t)
+    z_x = _lerp(z_m[lo], z_m[hi], t)  # measured = predicted z_c at the crossing
+    return camera_to_body_height(y_x, z_x, mount), found  # eq. 13
+
+
+def _lerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+    return a + t * (b - a)
