@@ -1,0 +1,5 @@
+import sys
+
+from services.guidance.node import main
+
+sys.exit(main())

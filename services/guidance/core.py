@@ -1,0 +1,244 @@
+"""Guidance controller core (paper sec. 3.3): pure numpy, no I/O.
+
+World ENU, headings counter-clockwise from world +x (like the IMU yaw). A mission is a list of
+world waypoints; the ground track is the straight line between consecutive track points.
+
+First-track rule: the first track runs from the robot's (filtered) position at mission start
+to waypoint 1, unless waypoint 1 is within AT_WAYPOINT_M of the robot, in which case it counts
+as reached and the first track is waypoint 1 -> waypoint 2. A waypoint within AT_WAYPOINT_M of
+the previous track point is reached with it (a zero-length track has no heading).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from shared.config import GuidanceGains
+from shared.geometry import wrap_angle
+from shared.scenario import Scenario
+
+AT_WAYPOINT_M = 0.05  # about half a step and well above the LPS noise: the robot is there
+
+
+@dataclass(frozen=True)
+class TrackErrors:
+    in_track: float  # m along the track from its source point (the robot's projection)
+    cross_track: float  # m, signed: positive = left of the track (seen along it)
+    length: float  # m, source to destination
+    heading: float  # rad, track direction
+
+
+def track_errors(source: np.ndarray, dest: np.ndarray, position: np.ndarray) -> TrackErrors:
+    """In-track distance and signed cross-track error of `position` on the ground track
+    source -> dest (sec. 3.3, Fig. 8). Needs source != dest."""
+    d = dest - source
+    length = float(np.hypot(*d))
+    ux, uy = d / length
+    rx, ry = position - source
+    return TrackErrors(
+        in_track=float(ux * rx + uy * ry),
+        cross_track=float(ux * ry - uy * rx),  # z of u x r: positive when r is left of u
+        length=length,
+        heading=math.atan2(uy, ux),
+    )
+
+
+def course_command(errors: TrackErrors, gains: GuidanceGains) -> float:
+    """Desired course (sec. 3.3): track heading minus a saturated correction proportional to
+    the cross-track error. With dy/dt = V sin(course - track), a robot left of the track
+    (y > 0) is steered right, so y decays to zero."""
+    limit = math.radians(gains.max_intercept_deg)
+    correction = float(np.clip(gains.k_cross_track * errors.cross_track, -limit, limit))
+    return float(wrap_angle(errors.heading - correction))
+
+
+def approach_speed(remaining_m: float, gains: GuidanceGains) -> float:
+    """Cruise speed, reduced linearly within slow_radius_m of the last waypoint (measured
+    along its track) but not below min_speed_mps, so the robot still arrives."""
+    if remaining_m >= gains.slow_radius_m:
+        return gains.cruise_speed_mps
+    scaled = gains.cruise_speed_mps * max(remaining_m, 0.0) / gains.slow_radius_m
+    return min(gains.cruise_speed_mps, max(gains.min_speed_mps, scaled))
+
+
+def walk_command(
+    course: float, yaw: float, yaw_hold: float, gains: GuidanceGains, max_yaw_rate: float
+) -> tuple[float, float]:
+    """(crab, yaw_rate) that walk the body along `course` (rad, world).
+
+    crab mode: keep the yaw at `yaw_hold` (its value at mission start) and walk sideways;
+    turn mode: turn to face the course while walking it. In both the crab angle is the course
+    relative to the body's current heading.
+    """
+    target_yaw = yaw_hold if gains.walk_mode == "crab" else course
+    yaw_rate = gains.k_heading * float(wrap_angle(target_yaw - yaw))
+    crab = float(wrap_angle(course - yaw))
+    return crab, float(np.clip(yaw_rate, -max_yaw_rate, max_yaw_rate))
+
+
+def mission_tracks(start: np.ndarray, waypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Track points for a mission started at `start` (the first-track rule, module docstring).
+
+    Returns (points (m, 2), destination (m - 1,)): track j runs points[j] -> points[j + 1]
+    and ends at waypoint index destination[j]."""
+    waypoints = np.asarray(waypoints, dtype=float)
+    at_robot = np.hypot(*(waypoints[0] - start)) <= AT_WAYPOINT_M
+    points, dest = [waypoints[0] if at_robot else np.asarray(start, dtype=float)], []
+    for i, wp in enumerate(waypoints):
+        if np.hypot(*(wp - points[-1])) > AT_WAYPOINT_M:
+            points.append(wp)
+            dest.append(i)
+    return np.array(points), np.array(dest, dtype=int)
+
+
+class PositionFilter:
+    """First-order low-pass of the LPS position (guidance.lps_filter_tau_s), updated once per
+    new fix; it restarts at the fix after a gap longer than `max_gap_s` (stale LPS), so it
+    never blends positions from before a dropout."""
+
+    def __init__(self, tau_s: float, max_gap_s: float) -> None:
+        self._tau = tau_s
+        self._max_gap = max_gap_s
+        self._stamp: float | None = None
+        self.position: np.ndarray | None = None
+
+    def update(self, stamp: float, xy: np.ndarray) -> np.ndarray:
+        if self._stamp is not None and stamp <= self._stamp:
+            return self.position  # the same fix again (LPS is slower than the clock)
+        if self._stamp is None or stamp - self._stamp > self._max_gap or self._tau == 0.0:
+            self.position = np.array(xy, dtype=float)
+        else:
+            alpha = 1.0 - math.exp(-(stamp - self._stamp) / self._tau)
+            self.position = self.position + alpha * (np.asarray(xy) - self.position)
+        self._stamp = stamp
+        return self.position
+
+
+class GuidanceState(Enum):
+    """What guidance does this tick."""
+
+    IDLE = "idle"  # no script and no mission: zero command
+    SCRIPT = "script"  # the scenario's timed commands, as they are
+    TRACKING = "tracking"  # following the ground track to the current waypoint
+    STALE_STOP = "stale_stop"  # mission, but the LPS fix (or IMU yaw) is stale: stand still
+    DONE = "done"  # the last waypoint is reached: zero command
+
+
+@dataclass(frozen=True)
+class GuidanceOutput:
+    speed: float  # m/s
+    crab: float  # rad from body +x, counter-clockwise
+    yaw_rate: float  # rad/s, counter-clockwise
+    state: GuidanceState
+    leg_index: int  # mission index of the destination waypoint
+    waypoints_total: int
+    waypoints_reached: int
+    cross_track: float  # m, positive = left of the track
+    in_track: float  # m from the track's source point
+
+
+class Guidance:
+    """Script mode (scenario commands) or waypoint mode (a mission), sec. 3.3."""
+
+    def __init__(
+        self,
+        gains: GuidanceGains,
+        max_yaw_rate: float,
+        max_fix_gap_s: float,
+        script: Scenario | None = None,
+    ) -> None:
+        """`script`: a scenario; its `commands` drive script mode, its `waypoints` are the
+        first mission. `max_yaw_rate` rad/s; `max_fix_gap_s`: LPS older than this is stale."""
+        self._gains = gains
+        self._max_yaw_rate = max_yaw_rate
+        self._filter = PositionFilter(gains.lps_filter_tau_s, max_fix_gap_s)
+        self._script = script if script is not None and script.commands else None
+        self.set_mission(np.array(script.waypoints if script is not None else []))
+
+    def set_mission(self, waypoints: np.ndarray) -> None:
+        """A new mission replaces the old one (it starts at the next tick with a fix); an empty
+        one cancels it (back to the script, or IDLE)."""
+        self._waypoints = np.asarray(waypoints, dtype=float) if len(waypoints) else None
+        self._points: np.ndarray | None = None  # track points, set at mission start
+        self._dest = np.zeros(0, dtype=int)
+        self._track = 0
+        self._yaw_hold = 0.0
+        self._errors = TrackErrors(0.0, 0.0, 0.0, 0.0)
+
+    @property
+    def done(self) -> bool:
+        """The mission's last waypoint is reached."""
+        return self._points is not None and self._track == len(self._dest)
+
+    def update(
+        self, t: float, fix: tuple[float, np.ndarray] | None, yaw: float | None
+    ) -> GuidanceOutput:
+        """One tick at bus time `t`. `fix` = (stamp, world xy) of a fresh valid LPS fix or
+        None; `yaw` = IMU yaw (rad) or None if stale."""
+        position = None if fix is None else self._filter.update(*fix)
+        if self._waypoints is None:
+            return self._scripted(t)
+        if self.done:
+            return self._output(GuidanceState.DONE)  # stays done whatever the sensors say
+        if position is None or yaw is None:
+            return self._output(GuidanceState.STALE_STOP)
+        if self._points is None:
+            self._points, self._dest = mission_tracks(position, self._waypoints)
+            self._yaw_hold = yaw
+        return self._follow(position, yaw)
+
+    def _scripted(self, t: float) -> GuidanceOutput:
+        if self._script is None:
+            return self._output(GuidanceState.IDLE)
+        cmd = self._script.command_at(t)
+        if cmd is None:  # before the first scripted command: stand
+            return self._output(GuidanceState.SCRIPT)
+        return self._output(
+            GuidanceState.SCRIPT,
+            cmd.speed_mps,
+            math.radians(cmd.crab_deg),
+            math.radians(cmd.yaw_rate_dps),
+        )
+
+    def _follow(self, position: np.ndarray, yaw: float) -> GuidanceOutput:
+        """Switch tracks while the in-track distance reaches the track length, then steer."""
+        while self._track < len(self._dest):
+            a, b = self._points[self._track], self._points[self._track + 1]
+            self._errors = track_errors(a, b, position)
+            if self._errors.in_track < self._errors.length:
+                break
+            self._track += 1
+        if self.done:
+            return self._output(GuidanceState.DONE)
+        course = course_command(self._errors, self._gains)
+        crab, yaw_rate = walk_command(course, yaw, self._yaw_hold, self._gains, self._max_yaw_rate)
+        speed = self._gains.cruise_speed_mps
+        if self._track == len(self._dest) - 1:
+            speed = approach_speed(self._errors.length - self._errors.in_track, self._gains)
+        return self._output(GuidanceState.TRACKING, speed, crab, yaw_rate)
+
+    def _output(
+        self, state: GuidanceState, speed: float = 0.0, crab: float = 0.0, yaw_rate: float = 0.0
+    ) -> GuidanceOutput:
+        total = 0 if self._waypoints is None else len(self._waypoints)
+        if self._points is None:
+            target = 0
+        elif self._track < len(self._dest):
+            target = int(self._dest[self._track])
+        else:
+            target = total
+        return GuidanceOutput(
+            speed=speed,
+            crab=crab,
+            yaw_rate=yaw_rate,
+            state=state,
+            leg_index=min(target, max(total - 1, 0)),
+            waypoints_total=total,
+            waypoints_reached=target,
+            cross_track=self._errors.cross_track,
+            in_track=self._errors.in_track,
+        )

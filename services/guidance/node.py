@@ -1,0 +1,90 @@
+"""Guidance controller node: clock-triggered, syncs sensors/imu, reads sensors/lps and
+`mission`, publishes control/motion and guidance/progress every tick.
+
+`--scenario` loads a scenario: its `commands` drive script mode, its `waypoints` are the first
+mission. A Mission message replaces the current mission at any time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+from services.guidance.core import Guidance, GuidanceOutput, GuidanceState
+from shared.messages import Clock, GuidanceProgress, LpsFix, MotionCommand
+from shared.runtime import Node, service_main
+from shared.scenario import Scenario, ScenarioError, load_scenario
+
+
+def scenario_arg(name_or_path: str) -> Scenario:
+    """argparse type: a bad scenario is a usage error, before the node opens."""
+    try:
+        return load_scenario(name_or_path)
+    except ScenarioError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--scenario",
+        type=scenario_arg,
+        metavar="NAME",
+        help="scenarios/<NAME>.yaml or a path to a scenario YAML: its commands (script mode) "
+        "or waypoints (the first mission); without it and without a mission: stand still",
+    )
+
+
+def fix_xy(msg: LpsFix | None) -> tuple[float, np.ndarray] | None:
+    """(stamp, world xy) of a valid fix, else None."""
+    return None if msg is None or not msg.valid else (msg.stamp, msg.position[:2])
+
+
+def progress(stamp: float, out: GuidanceOutput) -> GuidanceProgress:
+    return GuidanceProgress(
+        stamp=stamp,
+        leg_index=out.leg_index,
+        waypoints_total=out.waypoints_total,
+        waypoints_reached=out.waypoints_reached,
+        cross_track_m=out.cross_track,
+        in_track_m=out.in_track,
+        done=out.state is GuidanceState.DONE,
+        state=out.state.value,
+    )
+
+
+def build(node: Node, args: argparse.Namespace) -> None:
+    cfg = node.cfg
+    imu = node.subscribe("sensors/imu", max_age_s=cfg.timing.max_age_imu_s)
+    lps = node.subscribe("sensors/lps", max_age_s=cfg.timing.max_age_lps_s)
+    mission = node.subscribe("mission")
+    motion_out = node.publisher("control/motion")
+    progress_out = node.publisher("guidance/progress")
+    core = Guidance(
+        cfg.guidance,
+        max_yaw_rate=math.radians(cfg.gait.max_yaw_rate_dps),
+        max_fix_gap_s=cfg.timing.max_age_lps_s,
+        script=args.scenario,
+    )
+    node.on(mission, lambda msg: core.set_mission(msg.waypoints))
+
+    def on_tick(clock: Clock) -> None:
+        node.sync(clock, imu)
+        attitude = imu.fresh(clock.stamp)
+        out = core.update(
+            clock.stamp,
+            fix_xy(lps.fresh(clock.stamp)),
+            None if attitude is None else attitude.yaw,
+        )
+        node.state = out.state.value
+        motion_out.put(
+            MotionCommand(stamp=clock.stamp, speed=out.speed, crab=out.crab, yaw_rate=out.yaw_rate)
+        )
+        progress_out.put(progress(clock.stamp, out))
+
+    node.on_clock(on_tick)
+
+
+def main() -> int:
+    return service_main("guidance", "Guidance controller (paper sec. 3.3).", build, add_args)

@@ -1,0 +1,340 @@
+"""Guidance controller core (sec. 3.3): track geometry, course, waypoint switching, speed,
+first-track rule, stale LPS, script mode, missions."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from services.guidance.core import (
+    AT_WAYPOINT_M,
+    Guidance,
+    GuidanceState,
+    PositionFilter,
+    TrackErrors,
+    approach_speed,
+    course_command,
+    mission_tracks,
+    track_errors,
+    walk_command,
+)
+from services.guidance.node import fix_xy, scenario_arg
+from shared.config import RobotConfig
+from shared.messages import LpsFix
+from shared.scenario import parse
+
+CFG = RobotConfig()
+GAINS = CFG.guidance
+UNFILTERED = dataclasses.replace(GAINS, lps_filter_tau_s=0.0)
+MAX_YAW_RATE = math.radians(CFG.gait.max_yaw_rate_dps)
+MAX_GAP = CFG.timing.max_age_lps_s
+DT = CFG.control_period_s
+XY = np.array
+
+
+def guidance(gains=UNFILTERED, script=None) -> Guidance:
+    return Guidance(gains, MAX_YAW_RATE, MAX_GAP, script)
+
+
+def mission(*waypoints, gains=UNFILTERED) -> Guidance:
+    g = guidance(gains)
+    g.set_mission(np.array(waypoints, dtype=float))
+    return g
+
+
+# --- track geometry --------------------------------------------------------------------------
+
+# (source, dest, position, in_track, cross_track)
+TRACK_CASES = [
+    ((0, 0), (2, 0), (1.0, 0.3), 1.0, 0.3),  # left of an eastward track
+    ((0, 0), (2, 0), (1.0, -0.3), 1.0, -0.3),  # right of it
+    ((0, 0), (0, 2), (-0.2, 0.5), 0.5, 0.2),  # northward track: west is left
+    ((0, 0), (0, 2), (0.2, 0.5), 0.5, -0.2),
+    ((1, 1), (-1, 1), (0.0, 0.5), 1.0, 0.5),  # westward track: south is left
+    ((0, 0), (1, 1), (0.0, 1.0), math.sqrt(0.5), math.sqrt(0.5)),
+    ((0, 0), (1, 1), (1.0, 0.0), math.sqrt(0.5), -math.sqrt(0.5)),
+    ((0, 0), (2, 0), (-0.5, 0.0), -0.5, 0.0),  # behind the source
+    ((0, 0), (2, 0), (2.5, -0.1), 2.5, -0.1),  # past the destination
+]
+
+
+@pytest.mark.parametrize(("a", "b", "p", "in_track", "cross"), TRACK_CASES)
+def test_guidance_in_track_and_signed_cross_track(a, b, p, in_track, cross) -> None:
+    e = track_errors(XY(a, float), XY(b, float), XY(p))
+    assert e.in_track == pytest.approx(in_track)
+    assert e.cross_track == pytest.approx(cross)
+    assert e.length == pytest.approx(math.dist(a, b))
+
+
+@given(
+    st.floats(-math.pi, math.pi),
+    st.floats(0.1, 5.0),
+    st.floats(-3.0, 3.0),
+    st.floats(-2.0, 2.0),
+)
+def test_guidance_track_errors_recompose_the_position(heading, length, along, across) -> None:
+    a = XY([0.3, -0.7])
+    u, left = (
+        XY([math.cos(heading), math.sin(heading)]),
+        XY([-math.sin(heading), math.cos(heading)]),
+    )
+    e = track_errors(a, a + length * u, a + along * u + across * left)
+    assert e.in_track == pytest.approx(along, abs=1e-9)
+    assert e.cross_track == pytest.approx(across, abs=1e-9)
+    assert math.cos(e.heading - heading) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("cross", [0.05, -0.05, 0.5, -0.5, 3.0, -3.0])
+def test_guidance_course_steers_towards_the_track_and_saturates(cross: float) -> None:
+    heading = 0.4
+    course = course_command(TrackErrors(1.0, cross, 2.0, heading), GAINS)
+    correction = heading - course
+    assert math.copysign(1.0, correction) == math.copysign(1.0, cross)  # left -> steer right
+    limit = math.radians(GAINS.max_intercept_deg)
+    assert abs(correction) == pytest.approx(min(GAINS.k_cross_track * abs(cross), limit))
+    # dy/dt = V sin(course - track) has the opposite sign of y: the error shrinks.
+    assert math.sin(course - heading) * cross < 0
+
+
+# --- closed loop: a kinematic robot walking the commanded course ----------------------------
+
+
+def walk(g: Guidance, start, yaw: float, ticks: int, dt: float = DT, k0: int = 0):
+    """The robot walks at the commanded speed in direction yaw + crab and turns at the
+    commanded yaw rate; returns the outputs and final position and yaw."""
+    pos, outs = XY(start, float), []
+    for k in range(k0, k0 + ticks):
+        out = g.update(k * dt, (k * dt, pos.copy()), yaw)
+        outs.append(out)
+        heading = yaw + out.crab
+        pos = pos + out.speed * dt * XY([math.cos(heading), math.sin(heading)])
+        yaw = yaw + out.yaw_rate * dt
+    return outs, pos, yaw
+
+
+@pytest.mark.parametrize("walk_mode", ["crab", "turn"])
+@pytest.mark.parametrize("start", [(0.3, 0.4), (0.3, -0.4)])
+def test_guidance_converges_onto_the_track_from_either_side(walk_mode, start) -> None:
+    gains = dataclasses.replace(UNFILTERED, walk_mode=walk_mode)
+    g = mission((0.0, 0.0), (4.0, 0.0), gains=gains)
+    g.update(0.0, (0.0, XY([0.0, 0.0])), 0.3)  # the mission starts at waypoint 1
+    outs, pos, yaw = walk(g, start, yaw=0.3, ticks=int(60 / DT), k0=1)  # pushed off the track
+    cross = np.array([o.cross_track for o in outs if o.state is GuidanceState.TRACKING])
+    assert abs(cross[0]) == pytest.approx(0.4, abs=0.01)
+    assert np.all(np.abs(cross) <= 0.4 + 1e-9)  # never worse than at the start
+    assert np.all(np.abs(cross[len(cross) // 2 :]) < 0.02)
+    assert outs[-1].state is GuidanceState.DONE and outs[-1].speed == 0.0
+    assert pos[0] >= 4.0 and abs(pos[1]) < 0.02
+    if walk_mode == "crab":
+        assert yaw == pytest.approx(0.3, abs=1e-9)  # held at its value at mission start
+    else:
+        assert math.cos(yaw) == pytest.approx(1.0, abs=1e-3)  # faces the track
+
+
+def test_guidance_switches_waypoints_and_stops_at_the_last() -> None:
+    g = mission((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
+    outs, pos, _ = walk(g, (0.0, 0.0), yaw=0.0, ticks=int(80 / DT))
+    legs = [o.leg_index for o in outs]
+    assert legs[0] == 1 and sorted(set(legs)) == [1, 2, 3]
+    assert legs == sorted(legs)  # waypoints in order, never back
+    reached = [o.waypoints_reached for o in outs]
+    assert reached[0] == 1 and reached[-1] == 4 and reached == sorted(reached)
+    assert all(o.waypoints_total == 4 for o in outs)
+    done = [o for o in outs if o.state is GuidanceState.DONE]
+    assert done and all(o.speed == 0.0 and o.crab == 0.0 and o.yaw_rate == 0.0 for o in done)
+    assert math.dist(pos, (0.0, 1.0)) < 0.05
+
+
+def test_guidance_switches_when_in_track_reaches_the_track_length() -> None:
+    g = mission((0.0, 0.0), (1.0, 0.0), (1.0, 1.0))
+    assert g.update(0.0, (0.0, XY([0.0, 0.0])), 0.0).leg_index == 1
+    before = g.update(0.1, (0.1, XY([0.999, 0.3])), 0.0)
+    assert before.leg_index == 1 and before.in_track == pytest.approx(0.999)
+    after = g.update(0.2, (0.2, XY([1.0, 0.3])), 0.0)  # in-track = length, well off the point
+    assert after.leg_index == 2 and after.waypoints_reached == 2
+    assert after.in_track == pytest.approx(0.3) and after.cross_track == pytest.approx(0.0)
+    last = g.update(0.3, (0.3, XY([0.5, 1.2])), 0.0)  # past the last one at once
+    assert last.state is GuidanceState.DONE and last.speed == 0.0
+
+
+# (remaining along the last track m, expected speed m/s)
+SPEED_CASES = [
+    (5.0, GAINS.cruise_speed_mps),
+    (GAINS.slow_radius_m, GAINS.cruise_speed_mps),
+    (GAINS.slow_radius_m / 2, max(GAINS.min_speed_mps, GAINS.cruise_speed_mps / 2)),
+    (GAINS.slow_radius_m * 0.4, max(GAINS.min_speed_mps, GAINS.cruise_speed_mps * 0.4)),
+    (0.001, GAINS.min_speed_mps),
+    (-0.1, GAINS.min_speed_mps),
+]
+
+
+@pytest.mark.parametrize(("remaining", "speed"), SPEED_CASES)
+def test_guidance_slows_down_linearly_near_the_last_waypoint(remaining, speed) -> None:
+    assert approach_speed(remaining, GAINS) == pytest.approx(speed)
+
+
+def test_guidance_slows_only_on_the_last_track() -> None:
+    g = mission((0.0, 0.0), (1.0, 0.0), (1.0, 1.0))
+    g.update(0.0, (0.0, XY([0.0, 0.0])), 0.0)
+    near_first = g.update(0.05, (0.05, XY([0.95, 0.0])), 0.0)
+    assert near_first.leg_index == 1 and near_first.speed == GAINS.cruise_speed_mps
+    near_last = g.update(0.1, (0.1, XY([1.0, 0.9])), 0.0)
+    assert near_last.leg_index == 2
+    assert near_last.speed == pytest.approx(GAINS.cruise_speed_mps * 0.1 / GAINS.slow_radius_m)
+
+
+def test_guidance_walk_command_modes() -> None:
+    # crab: yaw held at 0.2 while walking north; turn: turn to face north.
+    crab, rate = walk_command(math.pi / 2, 0.25, 0.2, GAINS, MAX_YAW_RATE)
+    assert crab == pytest.approx(math.pi / 2 - 0.25)
+    assert rate == pytest.approx(GAINS.k_heading * -0.05)
+    turn_gains = dataclasses.replace(GAINS, walk_mode="turn")
+    crab, rate = walk_command(math.pi / 2, 0.25, 0.2, turn_gains, MAX_YAW_RATE)
+    assert crab == pytest.approx(math.pi / 2 - 0.25)
+    assert rate == pytest.approx(MAX_YAW_RATE)  # k_heading * 1.32 rad, clipped
+    crab, rate = walk_command(-3.0, 3.0, 0.0, turn_gains, MAX_YAW_RATE)
+    assert crab == pytest.approx(2 * math.pi - 6.0)  # wrapped: the short way round
+    assert rate > 0
+
+
+# --- first track, stale LPS, missions, script ------------------------------------------------
+
+
+def test_guidance_first_track_starts_at_the_robot() -> None:
+    g = mission((2.0, 1.0), (4.0, 1.0))
+    out = g.update(0.0, (0.0, XY([0.0, 0.0])), 0.0)
+    assert out.state is GuidanceState.TRACKING and out.leg_index == 0
+    assert out.waypoints_reached == 0 and out.cross_track == pytest.approx(0.0)
+    assert out.crab == pytest.approx(math.atan2(1.0, 2.0))  # straight at waypoint 1
+
+
+def test_guidance_first_waypoint_at_the_robot_counts_as_reached() -> None:
+    g = mission((0.02, -0.01), (2.0, 0.0))
+    out = g.update(0.0, (0.0, XY([0.0, 0.0])), 0.0)
+    assert out.leg_index == 1 and out.waypoints_reached == 1
+    # The first track is waypoint 1 -> waypoint 2; the robot is just left of it and behind.
+    assert out.cross_track == pytest.approx(0.01, abs=1e-3)
+    assert out.in_track == pytest.approx(-0.02, abs=1e-3)
+
+
+def test_guidance_mission_tracks_skip_zero_length_tracks() -> None:
+    points, dest = mission_tracks(XY([0.0, 0.0]), XY([[1.0, 0.0], [1.0, 0.01], [2.0, 0.0]]))
+    np.testing.assert_array_equal(points, [[0, 0], [1, 0], [2, 0]])
+    assert dest.tolist() == [0, 2]
+    points, dest = mission_tracks(XY([0.0, 0.0]), XY([[0.01, 0.0], [1.0, 0.0]]))
+    np.testing.assert_array_equal(points, [[0.01, 0], [1, 0]])  # from waypoint 1, not the robot
+    assert dest.tolist() == [1]
+    points, dest = mission_tracks(XY([0.0, 0.0]), XY([[AT_WAYPOINT_M / 2, 0.0]]))
+    assert len(points) == 1 and dest.size == 0
+
+
+def test_guidance_mission_at_the_robot_is_done_at_once() -> None:
+    out = mission((0.0, 0.01)).update(0.0, (0.0, XY([0.0, 0.0])), 0.0)
+    assert out.state is GuidanceState.DONE and out.waypoints_reached == 1
+
+
+def test_guidance_stale_lps_stops_and_resumes() -> None:
+    g = mission((0.0, 0.0), (3.0, 0.0))
+    assert g.update(0.0, None, 0.0).state is GuidanceState.STALE_STOP  # no fix yet
+    moving = g.update(0.1, (0.1, XY([0.5, 0.1])), 0.0)
+    assert moving.state is GuidanceState.TRACKING and moving.speed > 0
+    for t in (0.2, 0.3):
+        for fix, yaw in ((None, 0.0), ((t, XY([0.5, 0.1])), None)):
+            out = g.update(t, fix, yaw)
+            assert out.state is GuidanceState.STALE_STOP
+            assert (out.speed, out.crab, out.yaw_rate) == (0.0, 0.0, 0.0)
+    back = g.update(0.4, (0.4, XY([0.5, 0.1])), 0.0)
+    assert back.state is GuidanceState.TRACKING and back.speed == moving.speed
+    assert back.leg_index == moving.leg_index
+
+
+def test_guidance_done_stays_done_without_sensors() -> None:
+    g = mission((1.0, 0.0))
+    g.update(0.0, (0.0, XY([0.0, 0.0])), 0.0)
+    assert g.update(0.1, (0.1, XY([1.2, 0.0])), 0.0).state is GuidanceState.DONE
+    assert g.update(0.2, None, None).state is GuidanceState.DONE
+
+
+def test_guidance_new_mission_replaces_the_old_one() -> None:
+    g = mission((5.0, 0.0))
+    assert g.update(0.0, (0.0, XY([0.0, 0.0])), 0.0).crab == pytest.approx(0.0)
+    g.set_mission(XY([[0.0, 5.0], [0.0, 6.0]]))
+    out = g.update(0.1, (0.1, XY([1.0, 0.0])), 0.0)
+    assert out.waypoints_total == 2 and out.leg_index == 0
+    assert out.crab == pytest.approx(math.atan2(5.0, -1.0))  # from where the robot is now
+    g.set_mission(np.zeros((0, 2)))  # an empty mission cancels
+    out = g.update(0.2, (0.2, XY([1.0, 0.0])), 0.0)
+    assert out.state is GuidanceState.IDLE and out.speed == 0.0
+
+
+def scenario(**extra):
+    return parse({"name": "t", "duration_s": 10, **extra})
+
+
+def test_guidance_script_mode_publishes_the_timed_commands() -> None:
+    script = scenario(
+        commands=[
+            {"t_s": 1.0, "speed_mps": 0.1, "crab_deg": 30.0, "yaw_rate_dps": 0.0},
+            {"t_s": 3.0, "speed_mps": 0.05, "crab_deg": -90.0, "yaw_rate_dps": 10.0},
+        ]
+    )
+    g = guidance(script=script)
+    # (t, speed, crab rad, yaw rate rad/s); before the first command: stand
+    for t, speed, crab, rate in [
+        (0.5, 0.0, 0.0, 0.0),
+        (1.0, 0.1, math.radians(30), 0.0),
+        (2.9, 0.1, math.radians(30), 0.0),
+        (3.0, 0.05, -math.pi / 2, math.radians(10)),
+        (9.0, 0.05, -math.pi / 2, math.radians(10)),
+    ]:
+        out = g.update(t, None, None)  # no sensors needed
+        assert out.state is GuidanceState.SCRIPT
+        assert (out.speed, out.crab, out.yaw_rate) == pytest.approx((speed, crab, rate))
+
+
+def test_guidance_without_script_or_mission_is_idle() -> None:
+    out = guidance().update(1.0, (1.0, XY([0.0, 0.0])), 0.0)
+    assert out.state is GuidanceState.IDLE and (out.speed, out.crab, out.yaw_rate) == (0, 0, 0)
+    assert out.waypoints_total == 0
+
+
+def test_guidance_scenario_waypoints_are_the_first_mission() -> None:
+    g = guidance(script=scenario(waypoints=[[1.0, 0.0], [1.0, 1.0]]))
+    out = g.update(0.0, (0.0, XY([0.0, 0.0])), 0.0)
+    assert out.state is GuidanceState.TRACKING and out.waypoints_total == 2
+
+
+# --- LPS filter and node helpers -------------------------------------------------------------
+
+
+def test_guidance_lps_filter_is_first_order_per_new_fix() -> None:
+    f = PositionFilter(tau_s=0.3, max_gap_s=MAX_GAP)
+    np.testing.assert_array_equal(f.update(0.0, XY([0.0, 0.0])), [0.0, 0.0])
+    alpha = 1 - math.exp(-0.1 / 0.3)
+    np.testing.assert_allclose(f.update(0.1, XY([1.0, 0.0])), [alpha, 0.0])
+    np.testing.assert_allclose(f.update(0.1, XY([1.0, 0.0])), [alpha, 0.0])  # same fix again
+    np.testing.assert_allclose(f.update(0.2, XY([1.0, 0.0])), [1 - (1 - alpha) ** 2, 0.0])
+    # After a dropout longer than the LPS max age, start again at the fix.
+    np.testing.assert_array_equal(f.update(0.2 + MAX_GAP + 0.1, XY([3.0, 2.0])), [3.0, 2.0])
+
+
+def test_guidance_invalid_fix_counts_as_none() -> None:
+    fix = LpsFix(stamp=1.0, position=XY([1.0, 2.0, 0.1]), valid=True)
+    stamp, xy = fix_xy(fix)
+    assert stamp == 1.0 and xy.tolist() == [1.0, 2.0]
+    assert fix_xy(dataclasses.replace(fix, valid=False)) is None
+    assert fix_xy(None) is None
+
+
+def test_guidance_scenario_argument_loads_a_file_and_rejects_unknown_names(tmp_path) -> None:
+    path = tmp_path / "wp.yaml"
+    path.write_text("name: wp\nduration_s: 5\nwaypoints: [[1, 0], [2, 0]]\n")
+    assert scenario_arg(str(path)).waypoints == [[1.0, 0.0], [2.0, 0.0]]
+    with pytest.raises(argparse.ArgumentTypeError, match="no scenario"):
+        scenario_arg("no-such-scenario")
