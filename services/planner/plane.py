@@ -1,0 +1,37 @@
+"""Planar rigid transforms: footholds, strides and the pose estimate are all 2-D.
+
+A planar pose (x, y, yaw) maps body-frame points to the world:
+
+      world y                          p_w = R(yaw) p_b + (x, y)
+        ^        body x
+        |       /                      R(a) = [[cos a, -sin a],
+        |      /  yaw (CCW)                    [sin a,  cos a]]
+        |     o (x, y)
+        +-------------> world x
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def rot2(angle: float) -> np.ndarray:
+    """2x2 rotation by `angle` (rad, counter-clockwise)."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s], [s, c]])
+
+
+def to_world(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(n, 2) body-frame points -> world, with the planar pose (x, y, yaw)."""
+    return points @ rot2(pose[2]).T + pose[:2]
+
+
+def to_body(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(n, 2) world points -> body frame (the inverse of `to_world`)."""
+    return (points - pose[:2]) @ rot2(pose[2])
+
+
+def move_rigidly(points: np.ndarray, old_pose: np.ndarray, new_pose: np.ndarray) -> np.ndarray:
+    """World points carried along when a body pose is moved from `old_pose` to `new_pose`:
+    their body-frame coordinates stay the same."""
+    return to_world(new_pose, to_body(old_pose, points))

@@ -1,0 +1,391 @@
+"""The foot trajectory planner core: gait state machine, strides, swings, footholds, heights.
+
+Pure (numpy, no I/O): `advance` once per control tick with the inputs of that tick, optionally
+`apply_heights` with the height service's reply, then `output` for the foot targets.
+
+Frames. Foot x, y are in the body frame. Heights (z) are kept in the planner's world frame,
+the frame of the legged odometry: `ground[i]` is the world z of leg i's support (foot-tip
+centre) and `body` the world z of the body origin; a foot's body-frame z is its world z minus
+the body z. The published pose estimate adds the LPS z offset (`estimator`).
+
+One step (s = step progress, 0 -> 1 at ds/dt = 2f):
+
+    s = 0   the other tripod just touched down: swing legs get their touchdown points
+            (`stride_points`), a swing path with unknown heights (`plan_swing`) and a
+            foothold request (eqs. 6-10, `predict_footholds`); the height reply, if any,
+            replaces the plan (before anything of it was published) or re-solves the rest
+    0..1    support feet slide (`support_motion`), swing feet follow their paths, the body
+            height moves toward its target (`heights.BodyHeight`)
+    s = 1   touchdown: the swing feet become support feet; their world positions are
+            recomputed from the pose estimate (drift correction); the next step begins
+
+A step boundary inside a tick splits the tick, so the motion is exact (ds <= 1 per tick:
+max_step_frequency_hz <= 5 Hz and control_rate_hz >= 10 Hz in the config schema).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+from services.planner.estimator import PoseEstimator, filter_gain
+from services.planner.footholds import frame_feet, predict_footholds
+from services.planner.gait import (
+    foot_speeds,
+    limited_twist,
+    ramp_twist,
+    reachable_twist,
+    step_frequency,
+    support_tripod,
+    swing_tripod,
+    yaw_acceleration,
+)
+from services.planner.heights import (
+    BodyHeight,
+    StepHeights,
+    body_height_target,
+    foot_height_from_terrain,
+    step_heights,
+)
+from services.planner.stride import stride_points, support_motion
+from services.planner.swing import SwingPath, plan_swing
+from shared.config import RobotConfig
+from shared.geometry import N_LEGS, neutral_feet
+from shared.messages import HeightReply, Imu, LpsFix, MotionCommand
+
+ZERO_COMMAND = 1e-6  # |speed| (m/s) and |yaw rate| (rad/s) below this are a zero command
+FINAL_STEPS = 2  # after the last swing of a stop: one step per tripod back to neutral
+LATE_REPLY_S = 0.5  # a height reply after half the swing is dropped (would force a dive)
+STAMP_EPS = 1e-6
+
+
+class PlannerState(enum.Enum):
+    """Gait state, published as FootTargets.state."""
+
+    INITIALISING = "initialising"  # no pose yet (waits for a valid LPS fix and an IMU yaw):
+    #                                feet down at neutral, commands ignored
+    STANDING = "standing"  # all six feet down and still; a non-zero command starts walking
+    WALKING = "walking"  # tripod gait following the (ramped) non-zero command
+    STOPPING = "stopping"  # zero or stale command: the speed ramps down while the gait goes
+    #                        on; at zero speed the current swing ends, then each tripod makes
+    #                        one more step to neutral, then STANDING
+
+
+@dataclass(frozen=True)
+class FootholdRequest:
+    """The footholds of a swing that starts now (Footholds message contents)."""
+
+    stamp: float
+    step_index: int
+    legs: np.ndarray  # (n,) swing leg ids
+    world_xy: np.ndarray  # (n, 2) predicted footholds (eqs. 6-10)
+    support_legs: np.ndarray  # (m,) support leg ids
+    support_world: np.ndarray  # (m, 3) estimate frame
+    support_body: np.ndarray  # (m, 3) body frame, now
+    body_pose: np.ndarray  # (4,) x y z yaw estimate, now
+    body_z: float  # planner-frame body z, now (to read the reply's world heights)
+
+
+@dataclass(frozen=True)
+class PlannerOutput:
+    """One tick's foot targets (FootTargets message contents)."""
+
+    feet: np.ndarray  # (6, 3) body frame
+    swing: np.ndarray  # (6,) bool
+    body_pose: np.ndarray  # (4,) x y z yaw; zeros while initialising
+    phase: float  # stride phase in [0, 1): 0 = tripod A lifts off, 0.5 = tripod B lifts off
+    step_frequency_hz: float  # stride frequency, 0 while standing
+    step_index: int  # the step in progress (or the last one), counted from 1
+    state: PlannerState
+
+
+def valid_heights(reply: HeightReply) -> dict[int, float]:
+    """Leg id -> terrain world z of the valid entries; a reply whose arrays differ in length
+    says nothing (all unknown)."""
+    rows = (reply.legs, reply.height, reply.valid)
+    if len({len(r) for r in rows}) != 1:
+        return {}
+    return {int(leg): float(h) for leg, h, ok in zip(*rows, strict=True) if ok}
+
+
+def _idx(legs: object) -> np.ndarray:
+    """Leg ids 1..6 -> array indices."""
+    return np.asarray(list(legs), dtype=int) - 1
+
+
+class FootPlanner:
+    """See the module docstring."""
+
+    def __init__(self, cfg: RobotConfig) -> None:
+        self.cfg = cfg
+        self.gait = cfg.gait
+        neutral = neutral_feet(cfg)
+        self.neutral_xy = neutral[:, :2]
+        self._yaw_accel = yaw_acceleration(cfg.gait, self.neutral_xy)
+        tau = cfg.guidance.lps_filter_tau_s
+        self._k_lps = filter_gain(1.0 / cfg.timing.lps_rate_hz, tau)
+        self._k_imu = filter_gain(cfg.control_period_s, tau)
+        self.estimator = PoseEstimator()
+        self.state = PlannerState.INITIALISING
+        self.feet_xy = self.neutral_xy.copy()
+        self.ground = neutral[:, 2].copy()  # planner world z of each leg's support
+        self.body = BodyHeight(0.0, 0.0)
+        self.twist = np.zeros(3)  # ramped (vx, vy, omega), body frame
+        self.frequency = 0.0
+        self.step_index = 0
+        self.s = 0.0
+        self.paths: dict[int, SwingPath] = {}  # swing leg id -> path; empty = all feet down
+        self.heights: dict[int, StepHeights] = {}
+        self.final_steps: int | None = None
+        self.request: FootholdRequest | None = None
+        self.unknown_heights = 0
+        self.late_replies = 0
+        self._heights_applied = False
+        self._published = False
+        self._last_fix = -np.inf
+
+    # --- per tick -----------------------------------------------------------------------
+
+    def advance(
+        self,
+        stamp: float,
+        dt: float,
+        command: MotionCommand | None,
+        lps: LpsFix | None,
+        imu: Imu | None,
+    ) -> FootholdRequest | None:
+        """Advance one tick; returns the foothold request when a swing starts. `command`
+        None (stale) is a zero command; `lps`/`imu` None means none fresh."""
+        if self.state is PlannerState.INITIALISING:
+            if lps is None or not lps.valid or imu is None:
+                return None
+            self._initialise(lps, imu)
+        target = (
+            reachable_twist(
+                limited_twist(command.speed, command.crab, command.yaw_rate, self.gait),
+                self.neutral_xy,
+                self.gait,
+            )
+            if command is not None
+            else np.zeros(3)
+        )
+        self.twist = ramp_twist(self.twist, target, dt, self.gait.accel_mps2, self._yaw_accel)
+        self._update_state(target)
+        fastest = float(np.max(foot_speeds(self.twist, self.neutral_xy)))
+        self.frequency = step_frequency(fastest, self.gait)[0]
+        request = None
+        if self.state is not PlannerState.STANDING:
+            if not self.paths:
+                request = self._begin_step(stamp)
+            request = self._advance_gait(stamp, dt) or request
+        self._correct(lps, imu)
+        return request
+
+    def apply_heights(self, reply: HeightReply) -> bool:
+        """Use the height reply of the current swing (sec. 3.1.3); False if it is not for
+        this swing, a repeat, or too late."""
+        req = self.request
+        if (
+            req is None
+            or self._heights_applied
+            or reply.step_index != req.step_index
+            or reply.stamp < req.stamp - STAMP_EPS
+        ):
+            return False
+        self._heights_applied = True
+        if self._published and self.s > LATE_REPLY_S:
+            self.late_replies += 1
+            return False
+        terrain = valid_heights(reply)
+        for leg in (int(x) for x in req.legs):
+            z = (
+                foot_height_from_terrain(
+                    terrain[leg], req.body_pose[2], req.body_z, self.cfg.leg.foot_radius_m
+                )
+                if leg in terrain
+                else None
+            )
+            h = step_heights(self.heights[leg].lift_z, z, self.gait)
+            self.heights[leg] = h
+            path = self.paths[leg]
+            self.paths[leg] = (
+                path.resolved(self.s, h.end_z, h.apex_z)
+                if self._published
+                else self._plan(leg, path.at(1.0)[:2], h)
+            )
+        target = self._body_target()
+        self.body = (
+            self.body.retargeted(self.s, target) if self._published else self.body.replanned(target)
+        )
+        return True
+
+    def output(self) -> PlannerOutput:
+        """The foot targets of this tick."""
+        self._published = True
+        walking = self.state in (PlannerState.WALKING, PlannerState.STOPPING)
+        pose = np.zeros(4) if self.state is PlannerState.INITIALISING else self._pose()
+        return PlannerOutput(
+            feet=self._feet_body(),
+            swing=self._swing_mask(),
+            body_pose=pose,
+            phase=self._phase(),
+            step_frequency_hz=self.frequency if walking else 0.0,
+            step_index=self.step_index,
+            state=self.state,
+        )
+
+    def details(self) -> dict[str, object]:
+        """For the node's status message."""
+        return {
+            "gait_state": self.state.value,
+            "step_index": self.step_index,
+            "step_frequency_hz": round(self.frequency, 3),
+            "unknown_heights": self.unknown_heights,
+            "late_height_replies": self.late_replies,
+        }
+
+    # --- state machine ------------------------------------------------------------------
+
+    def _initialise(self, lps: LpsFix, imu: Imu) -> None:
+        x, y, z = (float(c) for c in lps.position)
+        self.body = BodyHeight(z, z)
+        self.ground = z - self.gait.body_height_m + np.zeros(N_LEGS)
+        self.feet_xy = self.neutral_xy.copy()
+        self.estimator.initialise(np.array([x, y, imu.yaw]), self.feet_xy)
+        self._last_fix = lps.stamp
+        self.state = PlannerState.STANDING
+
+    def _update_state(self, target: np.ndarray) -> None:
+        if np.any(np.abs(target) > ZERO_COMMAND):
+            self.state = PlannerState.WALKING
+            self.final_steps = None
+        elif self.state is PlannerState.WALKING:
+            self.state = PlannerState.STOPPING
+        if (
+            self.state is PlannerState.STOPPING
+            and self.final_steps is None
+            and not np.any(self.twist)
+        ):
+            self.final_steps = FINAL_STEPS
+
+    def _advance_gait(self, stamp: float, dt: float) -> FootholdRequest | None:
+        rate = 2.0 * self.frequency
+        dt_end = (1.0 - self.s) / rate
+        if dt < dt_end:
+            self._support(dt)
+            self.s += rate * dt
+            return None
+        self._support(dt_end)
+        self.s = 1.0
+        self._end_step()
+        if self.state is PlannerState.STANDING:
+            return None
+        request = self._begin_step(stamp)
+        self._support(dt - dt_end)
+        self.s = rate * (dt - dt_end)
+        return request
+
+    def _begin_step(self, stamp: float) -> FootholdRequest:
+        self.step_index += 1
+        swing, support = swing_tripod(self.step_index), support_tripod(self.step_index)
+        si, pi = _idx(swing), _idx(support)
+        v, omega = self.twist[:2], self.twist[2]
+        t_step = 0.5 / self.frequency
+        touchdown = stride_points(self.neutral_xy[si], v, omega, t_step)[0]
+        for k, leg in enumerate(swing):
+            h = step_heights(self.ground[leg - 1], None, self.gait)
+            self.heights[leg] = h
+            self.paths[leg] = self._plan(leg, touchdown[k], h)
+        self.s = 0.0
+        self.body = self.body.retargeted(0.0, self._body_target())
+        feet = self._feet_body()
+        pose = self._pose()
+        end_support = support_motion(self.feet_xy[pi], v, omega, t_step)
+        origin, axis = frame_feet(support)
+        o, a = support.index(origin), support.index(axis)
+        world = self.estimator.world_xy
+        self.request = FootholdRequest(
+            stamp=stamp,
+            step_index=self.step_index,
+            legs=np.array(swing),
+            world_xy=predict_footholds(
+                end_support[o], end_support[a], world[origin - 1], world[axis - 1], touchdown
+            ),
+            support_legs=np.array(support),
+            support_world=np.column_stack([world[pi], self.ground[pi] + self.estimator.z_offset]),
+            support_body=feet[pi],
+            body_pose=pose,
+            body_z=self.body.at(0.0),
+        )
+        self._heights_applied = False
+        self._published = False
+        return self.request
+
+    def _end_step(self) -> None:
+        legs = _idx(self.paths)
+        pose = self._pose()  # from the old support, at the touchdown instant
+        for leg, path in self.paths.items():
+            end = path.at(1.0)
+            self.feet_xy[leg - 1] = end[:2]
+            self.ground[leg - 1] = end[2]
+        self.unknown_heights += sum(not h.known for h in self.heights.values())
+        self.paths, self.heights, self.request = {}, {}, None
+        self.body = self.body.settled()
+        self.estimator.place(legs, self._feet_body(), pose)
+        self.s = 0.0
+        if self.final_steps == 0:
+            self.state, self.final_steps = PlannerState.STANDING, None
+        elif self.final_steps is not None:
+            self.final_steps -= 1
+
+    # --- helpers ------------------------------------------------------------------------
+
+    def _plan(self, leg: int, touchdown_xy: np.ndarray, h: StepHeights) -> SwingPath:
+        return plan_swing(
+            self.feet_xy[leg - 1],
+            touchdown_xy,
+            lift_z=h.lift_z,
+            start_z=h.start_z,
+            apex_z=h.apex_z,
+            end_z=h.end_z,
+        )
+
+    def _support(self, dt: float) -> None:
+        pi = np.flatnonzero(~self._swing_mask())
+        self.feet_xy[pi] = support_motion(self.feet_xy[pi], self.twist[:2], self.twist[2], dt)
+
+    def _body_target(self) -> float:
+        z = self.ground.copy()
+        for leg, h in self.heights.items():
+            z[leg - 1] = h.end_z
+        return body_height_target(z, self.gait)
+
+    def _swing_mask(self) -> np.ndarray:
+        mask = np.zeros(N_LEGS, dtype=bool)
+        mask[_idx(self.paths)] = True
+        return mask
+
+    def _feet_body(self) -> np.ndarray:
+        feet = np.column_stack([self.feet_xy, self.ground])
+        for leg, path in self.paths.items():
+            feet[leg - 1] = path.at(self.s)
+        feet[:, 2] -= self.body.at(self.s)
+        return feet
+
+    def _pose(self) -> np.ndarray:
+        return self.estimator.pose(self._feet_body(), ~self._swing_mask(), self.ground)
+
+    def _phase(self) -> float:
+        step = self.step_index if self.paths else self.step_index + 1
+        return ((step + 1) % 2 + (self.s if self.paths else 0.0)) / 2.0
+
+    def _correct(self, lps: LpsFix | None, imu: Imu | None) -> None:
+        if self.state is PlannerState.INITIALISING:
+            return
+        if imu is not None:
+            self.estimator.correct_yaw(self._pose(), imu.yaw, self._k_imu)
+        if lps is not None and lps.valid and lps.stamp > self._last_fix:
+            self._last_fix = lps.stamp
+            self.estimator.correct_lps(self._pose(), lps.position, self._k_lps)
