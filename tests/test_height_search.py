@@ -1,0 +1,207 @@
+"""The height search (eqs. 11-14) on depth images rendered analytically from the camera
+model: flat floors, a 50 mm box, holes, out-of-view and out-of-range footholds, the choice of
+the newest snapshot, the first crossing from above, and the vectorised search against the
+plain-loop reference."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from services.height.frames import CameraMount
+from services.height.reference import terrain_heights_loop
+from services.height.ring import SnapshotRing, Snapshots
+from services.height.search import Heights, Sweep, terrain_heights
+from services.height.synthetic import (
+    Box,
+    Intrinsics,
+    box_on_floor,
+    camera_rays_world,
+    render_depth,
+)
+from shared.config import RobotConfig
+
+CFG = RobotConfig()
+MOUNT = CameraMount.from_config(CFG.camera)
+INTR = Intrinsics(424, 240, 213.5, 213.5, 211.0, 117.0)
+CANDIDATES = Sweep(-CFG.gait.body_height_m).heights()
+BOX = box_on_floor(0.40, 0.0, 0.16, 0.20, 0.05)  # top from x 0.32 to 0.48, y -0.1 to 0.1
+
+
+def snapshots(
+    poses: list[np.ndarray],
+    boxes: tuple[Box, ...] = (),
+    mount: CameraMount = MOUNT,
+    holes: list[np.ndarray] | None = None,
+) -> Snapshots:
+    """A ring of rendered snapshots, oldest first; holes[i] (bool image) zeroes pixels."""
+    ring = SnapshotRing()
+    for i, pose in enumerate(poses):
+        depth = render_depth(pose, mount, INTR, boxes, CFG.camera.min_range_m)
+        if holes is not None:
+            depth[holes[i]] = 0
+        ring.push(depth, 0.001, INTR.array, pose, float(i))
+    return ring.view()
+
+
+def query(world_xy: np.ndarray, snaps: Snapshots, mount: CameraMount = MOUNT) -> Heights:
+    return terrain_heights(np.asarray(world_xy, float), snaps, mount, CANDIDATES)
+
+
+def floor_points(pose: np.ndarray, mount: CameraMount, pixels: np.ndarray) -> np.ndarray:
+    """World (x, y) where the rays of pixels (N, 2) = (u, v) meet the floor z = 0."""
+    origin, dirs = camera_rays_world(pose, mount, INTR)
+    d = dirs[pixels[:, 1], pixels[:, 0]]
+    return (origin + d * (-origin[2] / d[:, 2:3]))[:, :2]
+
+
+GRID = np.array([(u, v) for u in (40, 120, 211, 300, 380) for v in range(20, 240, 30)])
+
+
+def pixels_seeing_floor(snaps: Snapshots) -> np.ndarray:
+    """Grid pixels whose floor depth is clear of the camera's range limits."""
+    d = snaps.depth[0][GRID[:, 1], GRID[:, 0]] * 1e-3
+    return GRID[(d > CFG.camera.min_range_m + 0.01) & (d < CFG.camera.max_range_m - 0.1)]
+
+
+@pytest.mark.parametrize("body_height", [0.08, 0.10, 0.14])
+@pytest.mark.parametrize("tilt_deg", [30.0, 45.0, 60.0])
+def test_flat_floor_reads_zero_within_2_mm(body_height: float, tilt_deg: float) -> None:
+    mount = dataclasses.replace(MOUNT, tilt_rad=np.radians(tilt_deg), left_imager_m=0.0175)
+    pose = np.array([1.3, -0.4, body_height, 0.7])
+    snaps = snapshots([pose], mount=mount)
+    pixels = pixels_seeing_floor(snaps)
+    assert len(pixels) >= 8
+    got = query(floor_points(pose, mount, pixels), snaps, mount)
+    assert got.valid.all()
+    np.testing.assert_allclose(got.height, 0.0, atol=0.002)
+
+
+def test_box_top_reads_50_mm_and_the_floor_beside_it_0() -> None:
+    snaps = snapshots([np.array([0.0, 0.0, 0.10, 0.0])], (BOX,))
+    top = [(x, y) for x in (0.35, 0.40, 0.45) for y in (-0.06, 0.0, 0.06)]
+    beside = [(0.40, -0.20), (0.40, 0.20), (0.26, 0.0), (0.30, 0.15)]
+    got = query(top + beside, snaps)
+    assert got.valid.all()
+    np.testing.assert_allclose(got.height[: len(top)], 0.05, atol=0.002)
+    np.testing.assert_allclose(got.height[len(top) :], 0.0, atol=0.002)
+
+
+def test_world_height_adds_the_snapshot_body_z() -> None:
+    """Eq. 14: the same view from a body standing 0.2 m higher on a 0.2 m higher floor."""
+    pose = np.array([0.0, 0.0, 0.10, 0.0])
+    snaps = snapshots([pose], (BOX,))
+    lifted = dataclasses.replace(snaps, pose=snaps.pose + np.array([0.0, 0.0, 0.2, 0.0]))
+    xy = [(0.40, 0.0), (0.26, 0.0)]
+    np.testing.assert_allclose(query(xy, lifted).height, query(xy, snaps).height + 0.2)
+
+
+def test_foothold_in_the_shadow_of_the_box_reads_the_grazing_ray() -> None:
+    """Behind the box as the camera sees it, the first crossing from above is where the ray
+    over the box's far top edge passes the foothold: an upper bound of the hidden floor."""
+    pose = np.array([0.0, 0.0, 0.10, 0.0])
+    got = query([(0.56, 0.0)], snapshots([pose], (BOX,)))
+    cam_x, cam_z = MOUNT.forward_m, pose[2] + MOUNT.height_m
+    edge_x, edge_z = 0.48, 0.05
+    grazing = cam_z + (edge_z - cam_z) * (0.56 - cam_x) / (edge_x - cam_x)
+    assert got.valid[0]
+    assert 0.0 < got.height[0] < 0.05
+    assert abs(got.height[0] - grazing) < 0.003
+
+
+def test_holes_at_the_foothold_make_it_unknown_holes_elsewhere_do_not() -> None:
+    pose = np.array([0.0, 0.0, 0.10, 0.0])
+    xy = floor_points(pose, MOUNT, np.array([(211, 130)]))
+    vv, uu = np.mgrid[0 : INTR.height, 0 : INTR.width]
+    near = (uu - 211) ** 2 + (vv - 130) ** 2 <= 4**2
+    far = (uu - 60) ** 2 + (vv - 60) ** 2 <= 20**2
+    assert not query(xy, snapshots([pose], holes=[near])).valid[0]
+    got = query(xy, snapshots([pose], holes=[far]))
+    assert got.valid[0] and abs(got.height[0]) < 0.002
+
+
+def test_out_of_view_and_out_of_range_are_unknown() -> None:
+    snaps = snapshots([np.array([0.0, 0.0, 0.10, 0.0])])
+    behind, aside, far_ahead, too_near = (-0.3, 0.0), (0.4, 1.5), (2.0, 0.0), (0.15, 0.0)
+    got = query([behind, aside, far_ahead, too_near, (0.4, 0.0)], snaps)
+    np.testing.assert_array_equal(got.valid, [False, False, False, False, True])
+    np.testing.assert_array_equal(got.height[:4], 0.0)
+    np.testing.assert_array_equal(got.seq[:4], -1)
+
+
+def test_terrain_outside_the_sweep_is_unknown() -> None:
+    """Body 0.3 m above the floor: the floor lies below every candidate (no crossing)."""
+    got = query([(0.6, 0.0)], snapshots([np.array([0.0, 0.0, 0.30, 0.0])]))
+    assert not got.valid[0] and got.height[0] == 0.0
+
+
+def test_empty_ring_or_no_footholds() -> None:
+    assert not query([(0.4, 0.0)], SnapshotRing().view()).valid.any()
+    assert len(query(np.zeros((0, 2)), snapshots([np.array([0.0, 0.0, 0.1, 0.0])])).valid) == 0
+
+
+def test_the_newest_snapshot_that_sees_the_foothold_wins() -> None:
+    pose = np.array([0.0, 0.0, 0.10, 0.0])
+    xy = [(0.40, 0.0)]
+    # the older view shows the floor, the newer the box: the newer one's 50 mm
+    ring = SnapshotRing()
+    for i, boxes in enumerate([(), (BOX,)]):
+        ring.push(render_depth(pose, MOUNT, INTR, boxes), 0.001, INTR.array, pose, float(i))
+    got = query(xy, ring.view())
+    assert got.seq[0] == 1 and abs(got.height[0] - 0.05) < 0.002 and got.stamp[0] == 1.0
+    # a hole in the newest view at the foothold: the older one answers
+    holey = ring.view().depth[-1]
+    holey[:] = 0
+    got = query(xy, ring.view())
+    assert got.seq[0] == 0 and abs(got.height[0]) < 0.002
+    # the body walked past: the foothold is behind the newest camera, an older one saw it
+    walk = [np.array([x, 0.0, 0.10, 0.0]) for x in (0.0, 0.1, 0.2, 0.3, 0.4)]
+    got = query([(0.42, 0.05)], snapshots(walk, (BOX,)))  # nearer than the range from x >= 0.2
+    assert got.seq[0] == 1 and abs(got.height[0] - 0.05) < 0.002
+
+
+@pytest.fixture(scope="module", params=["default mount", "tilted 30 deg, offset imager"])
+def walk(request: pytest.FixtureRequest) -> tuple[Snapshots, CameraMount]:
+    """Six snapshots along a curving walk among boxes, with speckle holes."""
+    mount = MOUNT
+    if request.param != "default mount":
+        mount = dataclasses.replace(MOUNT, tilt_rad=np.radians(30), left_imager_m=-0.02)
+    rng = np.random.default_rng(7)
+    poses = [np.array([0.1 * k, 0.02 * k, 0.10 + 0.005 * k, 0.08 * k]) for k in range(6)]
+    holes = [rng.random((INTR.height, INTR.width)) < 0.02 for _ in poses]
+    boxes = (
+        box_on_floor(0.6, 0.1, 0.2, 0.3, 0.05),
+        box_on_floor(0.9, 0.4, 0.3, 0.2, 0.08),
+        Box((0.8, -0.1, 0.06), (0.1, 0.1, 0.04)),  # floating: two surfaces on one line
+    )
+    return snapshots(poses, boxes, mount, holes), mount
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(-0.2, 1.4), st.floats(-0.6, 0.8)), min_size=1, max_size=6))
+def test_vectorised_search_equals_the_plain_loop(
+    walk: tuple[Snapshots, CameraMount], feet: list[tuple[float, float]]
+) -> None:
+    snaps, mount = walk
+    xy = np.array(feet)
+    fast = terrain_heights(xy, snaps, mount, CANDIDATES)
+    plain = terrain_heights_loop(xy, snaps, mount, CANDIDATES)
+    np.testing.assert_array_equal(fast.valid, plain.valid)
+    np.testing.assert_array_equal(fast.seq, plain.seq)
+    np.testing.assert_array_equal(fast.stamp, plain.stamp)
+    np.testing.assert_allclose(fast.height, plain.height, atol=1e-9)
+
+
+def test_the_walk_fixture_exercises_both_outcomes(walk: tuple[Snapshots, CameraMount]) -> None:
+    """The equality test above means something only if the scene yields known and unknown
+    footholds and more than one snapshot."""
+    snaps, mount = walk
+    xs, ys = np.meshgrid(np.linspace(-0.2, 1.4, 17), np.linspace(-0.6, 0.8, 15))
+    got = terrain_heights(np.column_stack([xs.ravel(), ys.ravel()]), snaps, mount, CANDIDATES)
+    assert 0.2 < got.valid.mean() < 0.9
+    assert len(set(got.seq[got.valid].tolist())) >= 4
+    assert got.height.max() > 0.07
