@@ -1,7 +1,8 @@
 """Height rules of paper sec. 3.1.3: the heights of one swing, and the body height.
 
 Heights here are in the planner's world z (the frame of the legged odometry, see `planner`),
-of the foot-tip centre, which sits one foot radius above the terrain it stands on.
+of the foot tip: the point that touches the terrain (shared.geometry's FK point; the sim's
+foot sphere sits just inside it), so a planted foot's z is the terrain height under it.
 
 Per swing, from the leg's last support height (lift_z) and the terrain at its foothold:
 
@@ -41,7 +42,7 @@ from shared.config import Gait
 
 @dataclass(frozen=True)
 class StepHeights:
-    """The z values of one swing (planner world frame, foot-tip centre)."""
+    """The z values of one swing (planner world frame, foot tip)."""
 
     lift_z: float  # where the foot stands at lift-off: its last support height
     start_z: float  # eq. 2's start height after the rules
@@ -50,13 +51,11 @@ class StepHeights:
     known: bool  # false: the terrain height at the foothold was unknown or rejected
 
 
-def foot_height_from_terrain(
-    terrain_z: float, pose_z: float, body_z: float, foot_radius: float
-) -> float:
-    """Planner-frame height of a foot tip standing on terrain at world height `terrain_z`:
-    into the body frame with the pose estimate (terrain + radius - pose z), then back out
-    with the planner's body height (the two frames differ by the LPS correction of z)."""
-    return terrain_z + foot_radius - pose_z + body_z
+def foot_height_from_terrain(terrain_z: float, pose_z: float, body_z: float) -> float:
+    """Planner-frame height of a foot tip standing on terrain at world (estimate frame)
+    height `terrain_z`: into the body frame with the pose estimate (terrain - pose z), then
+    out with the planner's body height (the frames differ by the LPS correction of z)."""
+    return terrain_z - pose_z + body_z
 
 
 def step_heights(lift_z: float, end_z: float | None, gait: Gait) -> StepHeights:

@@ -4,9 +4,9 @@ Pure (numpy, no I/O): `advance` once per control tick with the inputs of that ti
 `apply_heights` with the height service's reply, then `output` for the foot targets.
 
 Frames. Foot x, y are in the body frame. Heights (z) are kept in the planner's world frame,
-the frame of the legged odometry: `ground[i]` is the world z of leg i's support (foot-tip
-centre) and `body` the world z of the body origin; a foot's body-frame z is its world z minus
-the body z. The published pose estimate adds the LPS z offset (`estimator`).
+the frame of the legged odometry: `ground[i]` is the world z of leg i's support (its foot tip
+on the terrain) and `body` the world z of the body origin; a foot's body-frame z is its world
+z minus the body z. The published pose estimate adds the LPS z offset (`estimator`).
 
 One step (s = step progress, 0 -> 1 at ds/dt = 2f):
 
@@ -201,9 +201,7 @@ class FootPlanner:
         terrain = valid_heights(reply)
         for leg in (int(x) for x in req.legs):
             z = (
-                foot_height_from_terrain(
-                    terrain[leg], req.body_pose[2], req.body_z, self.cfg.leg.foot_radius_m
-                )
+                foot_height_from_terrain(terrain[leg], req.body_pose[2], req.body_z)
                 if leg in terrain
                 else None
             )

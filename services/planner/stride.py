@@ -1,9 +1,10 @@
 """Stride points (paper eqs. 2-4) and the support motion, in the body frame.
 
 Our frame is x forward, y left, z up; the crab angle psi is counter-clockwise from +x, so the
-body velocity is v = |v| (cos psi, sin psi). The paper writes the same points with clockwise
-angles (y = -R_d sin(alpha) - (S_s/2) sin(psi)); in our frame they read, with d = (cos psi,
-sin psi) and N the neutral foot (shared.geometry.neutral_feet, the paper's R_d point, eq. 3):
+body velocity is v = |v| (cos psi, sin psi). The paper takes alpha and psi clockwise, and its
+minus signs (y = -R_d sin(alpha) - (S_s/2) sin(psi)) turn them into exactly this y-left frame;
+with counter-clockwise angles, d = (cos psi, sin psi) and N the neutral foot
+(shared.geometry.neutral_feet, the paper's R_d point, eq. 3) they read:
 
     touchdown  T = N + (S_s/2) d      (paper's "start", eq. 2: where the support phase starts)
     lift-off   L = N - (S_s/2) d      (paper's "end",   eq. 4: where the support phase ends)
@@ -32,17 +33,16 @@ import numpy as np
 
 from services.planner.plane import rot2
 
-_SMALL_ANGLE = 1e-9  # below this turn per interval the straight-line limit is exact to 1e-18
-
 
 def body_displacement(v: np.ndarray, omega: float, dt: float) -> np.ndarray:
     """(2,) displacement of the body over `dt` at constant body-frame velocity `v` and yaw rate
     `omega`, expressed in the body frame at the start: integral_0^dt R(omega t) v dt."""
+    v = np.asarray(v, dtype=float)
+    if omega == 0.0:
+        return v * dt
     theta = omega * dt
-    if abs(theta) < _SMALL_ANGLE:
-        return np.asarray(v, dtype=float) * dt
-    s, c1 = np.sin(theta), 1.0 - np.cos(theta)
-    return np.array([[s, -c1], [c1, s]]) @ np.asarray(v, dtype=float) / omega
+    s, c1 = np.sin(theta), 2.0 * np.sin(0.5 * theta) ** 2  # 1 - cos without the cancellation
+    return np.array([[s, -c1], [c1, s]]) @ v / omega
 
 
 def support_motion(points: np.ndarray, v: np.ndarray, omega: float, dt: float) -> np.ndarray:

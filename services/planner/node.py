@@ -1,0 +1,88 @@
+"""Foot trajectory planner node: clock-triggered, in lockstep with control/motion.
+
+Per tick: sync control/motion (stale beyond timing.max_age_command_s = zero command, i.e. a
+smooth stop), take the latest fresh sensors/lps and sensors/imu, advance the core, publish
+control/feet (stamp and tick of the clock). At the start of every swing the core's foothold
+request goes out as control/footholds; in lockstep the node then waits for the height/reply
+of that request (only while the height service is alive) and plans the swing with it. Off
+lockstep, or when the reply comes late, the reply is applied when it arrives by re-solving
+the rest of the swing.
+
+Status: state = gait state; details = step index and frequency, `unknown_heights` (swings
+that landed without a known terrain height), `late_height_replies`.
+
+control/motion is actuating: a replayed command must not make the robot walk.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from services.planner.planner import FootholdRequest, FootPlanner
+from shared.messages import Clock, Footholds, FootTargets, HeightReply
+from shared.runtime import Node, service_main
+
+
+def footholds_message(req: FootholdRequest) -> Footholds:
+    return Footholds(
+        stamp=req.stamp,
+        step_index=req.step_index,
+        legs=req.legs.astype("<i8"),
+        world_xy=req.world_xy,
+        support_legs=req.support_legs.astype("<i8"),
+        support_world=req.support_world,
+        support_body=req.support_body,
+        body_pose=req.body_pose,
+    )
+
+
+def build(node: Node, args: argparse.Namespace) -> None:
+    timing = node.cfg.timing
+    motion = node.subscribe("control/motion", max_age_s=timing.max_age_command_s, actuating=True)
+    lps = node.subscribe("sensors/lps", max_age_s=timing.max_age_lps_s)
+    imu = node.subscribe("sensors/imu", max_age_s=timing.max_age_imu_s)
+    replies = node.subscribe("height/reply")
+    feet_out = node.publisher("control/feet")
+    footholds_out = node.publisher("control/footholds")
+    core = FootPlanner(node.cfg)
+
+    def on_reply(reply: HeightReply) -> None:
+        core.apply_heights(reply)  # a repeat of what the tick already applied is ignored
+
+    def on_tick(clock: Clock) -> None:
+        node.sync(clock, motion)
+        now = clock.stamp
+        request = core.advance(
+            now, clock.period_s, motion.fresh(now), lps.fresh(now), imu.fresh(now)
+        )
+        if request is not None:
+            footholds_out.put(footholds_message(request))
+            if clock.lockstep:
+                reply = replies.wait_stamp(now)
+                if reply is not None:
+                    core.apply_heights(reply)
+        out = core.output()
+        feet_out.put(
+            FootTargets(
+                stamp=now,
+                tick=clock.tick,
+                feet=out.feet,
+                swing=out.swing,
+                body_pose=out.body_pose,
+                phase=out.phase,
+                step_frequency_hz=out.step_frequency_hz,
+                step_index=out.step_index,
+                state=out.state.value,
+            )
+        )
+        node.state = out.state.value
+        node.details.update(core.details())
+
+    node.on(replies, on_reply)
+    node.on_clock(on_tick)
+
+
+def main() -> int:
+    return service_main(
+        "planner", "Foot trajectory planner (paper sec. 3.1, eqs. 1-10, sec. 3.1.3).", build
+    )
