@@ -11,7 +11,9 @@ The snapshot's pose is the planner's estimate interpolated at the depth frame's 
 (the frame is older than the touchdown). Not the raw LPS: it comes at ~10 Hz with ~5 mm noise
 and no yaw, and the footholds to look up are predicted in the planner's estimate, so tagging
 the snapshots with that same estimate keeps both in one frame (a slow estimate error moves
-footholds and terrain alike). The IMU and LPS are therefore not needed here.
+footholds and terrain alike). The IMU and LPS are therefore not needed here. Foot targets
+are handled on the main thread like every trigger: at the control rate none is lost; a burst
+faster than that is conflated (counted in `overruns`), which only thins the history.
 """
 
 from __future__ import annotations

@@ -15,6 +15,7 @@ import numpy as np
 from shared.geometry import wrap_angle
 
 RING_SIZE = 6  # paper: six snapshots see where the rear legs land three gait cycles later
+_STAMP_EPS = 1e-9  # bus stamps are tick * period: 1.1 - 1.0 must count as 0.1
 
 
 @dataclass(frozen=True)
@@ -134,7 +135,7 @@ class PoseHistory:
         i = bisect.bisect_left(stamps, t)
         if i == len(stamps) or (i == 0 and stamps[0] != t):
             j = min(i, len(stamps) - 1)
-            near = j >= 0 and abs(stamps[j] - t) <= tolerance_s
+            near = j >= 0 and abs(stamps[j] - t) <= tolerance_s + _STAMP_EPS
             return self._poses[j].copy() if near else None
         if stamps[i] == t:
             return self._poses[i].copy()
