@@ -1,20 +1,20 @@
-"""Frames of the height search: world -> snapshot body (eq. 11) -> camera (eq. 12) -> pixel,
+r"""Frames of the height search: world -> snapshot body (eq. 11) -> camera (eq. 12) -> pixel,
 and pixel + depth -> camera -> body height (eq. 13).
 
 Camera frame (RealSense): x right, y down (image v), z along the optical axis; depth is z_c.
 Pixel coordinates: u right, v down, integer values at pixel centres; u = fx x/z + cx.
 
-Side view of the mount (body frame x forward, z up). O is the depth origin, L = forward_m ahead
-of and H = height_m above the body origin; the optical axis points down by t = tilt_deg:
+Side view of the mount (body frame x forward, z up): the depth origin O is L = forward_m ahead
+of and H = height_m above the body origin; the optical axis is t = tilt_deg below horizontal.
 
-            z_B                         camera axes in body coordinates:
-             ^      O ---------- horizontal    x_c = ( 0,      -1,  0     )  (right = -y_B)
-             |     /|\\  t                       y_c = (-sin t,   0, -cos t )  (image down)
-             | H  / | \\                         z_c = ( cos t,   0, -sin t )  (optical axis)
-             |   /  |  v z_c
-             |  y_c    (forward and down)     R = [x_c y_c z_c] maps camera -> body, so
-        -----o------+------> x_B              p_c = R^T (P_B - O),  P_B = O + R p_c.
-       body origin  L
+        z_B ^
+            |        O _________ horizontal        camera axes in body coordinates:
+            |       /|\    t                        x_c = ( 0,     -1,  0     )  right = -y_B
+            |  y_c /  |  \                          y_c = (-sin t,  0, -cos t )  image down
+          H |     v   |   v z_c                     z_c = ( cos t,  0, -sin t )  optical axis
+            |         |
+     -------o---------+--------> x_B               R = [x_c y_c z_c] maps camera -> body:
+       body origin    L                            p_c = R^T (P_B - O),  P_B = O + R p_c
 
 The depth origin is the left imager, L_I = left_imager_m to the LEFT of the body centre line,
 O = (L, L_I, H). Expanded (h = Z_B, the body-frame height of the point):

@@ -41,7 +41,7 @@ class Latency:
     def add(self, seconds: float) -> None:
         self._ms.append(seconds * 1e3)
 
-    def summary(self) -> dict[str, float]:
+    def summary(self) -> dict[str, float | int]:
         if not self._ms:
             return {"median": 0.0, "p99": 0.0, "n": 0}
         ms = np.fromiter(self._ms, float)

@@ -1,4 +1,4 @@
-"""The height search (paper eqs. 11-14), vectorised: every foothold x every candidate height x
+r"""The height search (paper eqs. 11-14), vectorised: every foothold x every candidate height x
 every snapshot in one numpy pass.
 
 For a foothold at (X_B, Y_B) in a snapshot's body frame, the terrain height h is unknown, so
@@ -7,16 +7,15 @@ candidates h_k are swept along the vertical line above it. Each candidate is a b
 gives the measured depth at (u, v). The residual r = measured - predicted tells free space
 from hidden space:
 
-        camera o                         r >= 0: the ray through the candidate ends beyond it
-                 \\  .                             (the candidate is in free space)
-                  \\    .                 r <  0: the ray ends before it (a nearer surface
-          h ^  +   \\      .                        hides it)
-            |  +    \\        .
-            |  +-----x------+             x: the first crossing from above, where r turns
-            |  -     | box  |                from >= 0 (above) to < 0 (below): the visible
-            |  -     |      |                terrain surface on that line
-        ----+--+-----+------+---- floor
-            foothold
+      camera o .  .                   . : rays to candidates on the vertical line over a foothold
+                .    .   .   . +      + : r >= 0, free space: the ray ends beyond the candidate
+                    .     .    +      - : r <  0, hidden: a nearer surface ends the ray first
+                        .    . +      x : the first crossing from above, where r turns from
+                 +-------------x---+      >= 0 to < 0: the visible surface on that line
+                 |      box    -   |
+                 |             -   |
+        ---------+-------------+---+--------- floor
+                            foothold
 
 The FIRST crossing from above is the answer: the highest candidate pair (k, k + 1), both
 with valid depth, with r_k < 0 <= r_(k+1); linear interpolation of r between them gives the
