@@ -300,20 +300,39 @@ def test_gateway_over_pseudo_terminals(bus: Bus, gateway: Callable[..., subproce
         servo.close()
 
 
-def test_missing_devices_are_reported_and_the_clock_goes_on(
+def test_missing_devices_and_a_stuck_teensy_do_not_stop_the_clock(
     bus: Bus, gateway: Callable[..., subprocess.Popen], tmp_path: Path
 ) -> None:
     r = bus.robot
     clock = bus.collect(key("clock", r), m.Clock)
     fixes = bus.collect(key("sensors/lps", r), m.LpsFix)
     status = bus.collect(status_key("hw_gateway", r), m.ServiceStatus)
-    proc = gateway("--lps-port", str(tmp_path / "no-such-tty"))  # camera on, no pyrealsense2
-    assert wait_until(lambda: status and len(clock) > 10, 20.0)
-    s = last_status(status)
-    devices = s.details["devices"]
-    assert s.state == "degraded" and devices["servo"] == "absent"
-    assert devices["lps"].startswith("missing:") and "no-such-tty" in devices["lps"]
-    assert devices["camera"].startswith("missing:")
-    assert "pyrealsense2" in devices["camera"] or "No device connected" in devices["camera"]
-    assert fixes == []
-    assert stop(proc) == 0
+    servo = Pty()  # a Teensy that reads nothing: its buffer is full before the gateway starts
+    os.set_blocking(servo.slave, False)
+    with contextlib.suppress(BlockingIOError):
+        while True:
+            os.write(servo.slave, bytes(4096))
+    try:
+        # No such LPS port; the camera is on, but without pyrealsense2 (or a device).
+        proc = gateway("--servo-port", servo.path, "--lps-port", str(tmp_path / "no-such-tty"))
+        assert wait_until(lambda: status and len(clock) > 10, 20.0)
+        s = last_status(status)
+        devices = s.details["devices"]
+        assert s.state == "degraded" and devices["servo"] == "open"
+        assert devices["lps"].startswith("missing:") and "no-such-tty" in devices["lps"]
+        assert devices["camera"].startswith("missing:")
+        assert "pyrealsense2" in devices["camera"] or "No device connected" in devices["camera"]
+
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 1.0:
+            bus.command(np.zeros(18))
+            time.sleep(CFG.control_period_s)
+        window = [c for at, c in list(clock) if at >= t0]
+        assert len(window) >= 0.8 * CFG.timing.control_rate_hz  # writes never stall the tick
+        assert wait_until(
+            lambda: last_status(status).counters.get("servo_write_overruns", 0) > 10, 3.0
+        )
+        assert fixes == []
+        assert stop(proc) == 0
+    finally:
+        servo.close()

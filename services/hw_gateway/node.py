@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import enum
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -96,11 +97,11 @@ class Devices:
         return device
 
 
-def open_serial(port: str, baud: int, write_timeout_s: float | None = None) -> serial.Serial:
+def open_serial(port: str, baud: int) -> serial.Serial:
     # exclusive: a second gateway on the same port fails at open instead of interleaving.
-    return serial.Serial(
-        port, baud, timeout=READ_TIMEOUT_S, write_timeout=write_timeout_s, exclusive=True
-    )
+    ser = serial.Serial(port, baud, timeout=READ_TIMEOUT_S, exclusive=True)
+    os.set_blocking(ser.fileno(), False)  # writes never stall the tick (see ServoPort.write)
+    return ser
 
 
 class Gateway:
@@ -172,7 +173,7 @@ class ServoPort:
         self.link = ServoLink(node.cfg)
         self.frames = FrameReader(node.counters.add)
         self.teensy: TeensyStatus | None = None
-        self.ser = open_serial(port, baud, write_timeout_s=node.cfg.control_period_s)
+        self.ser = open_serial(port, baud)
         node.on_shutdown(self.ser.close)
         self.cmd = node.subscribe(
             "cmd/joints", max_age_s=node.cfg.timing.max_age_joints_s, actuating=True
@@ -216,15 +217,24 @@ class ServoPort:
         if not out:
             return
         try:
-            self.ser.write(out)
-        except serial.SerialTimeoutException:
-            node.counters.add("servo_write_timeouts")  # the Teensy resyncs at the next 0x00
+            self.write(out)
         except OSError as exc:
             self.gw.devices.set("servo", DeviceState.LOST, exc)
             return
         angles = self.link.map.angles(self.link.pulses)
         zeros = np.zeros(N_SERVOS)
         self.joints_out.put(JointState(stamp=now, position=angles, velocity=zeros, effort=zeros))
+
+    def write(self, data: bytes) -> None:
+        """Non-blocking: a Teensy that does not read must not stall the clock (pyserial's own
+        write spins on a full buffer). What does not fit is dropped and counted; a torn frame
+        fails its CRC and the Teensy resyncs at the next 0x00."""
+        try:
+            n = os.write(self.ser.fileno(), data)
+        except BlockingIOError:
+            n = 0
+        if n < len(data):
+            self.gw.node.counters.add("servo_write_overruns")
 
 
 class LpsPort:
