@@ -1,0 +1,230 @@
+"""The pybullet wrapper: one physics client holding the robot (from `model.urdf_text`) and the
+terrain (from `terrain.build_terrain`), stepped in control ticks of `physics_substeps` steps.
+
+Only the robot's own contacts are queried (one `getContactPoints` call a tick; self-collision
+is off, so they are all with the terrain), and the depth camera is rendered only on demand.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+
+from services.sim import sensors
+from services.sim.model import joint_names, link_name, urdf_text
+from services.sim.terrain import Box, Heightfield, Terrain, Wedge
+from services.sim.truth import LINK_PARTS, Contacts
+from shared.config import RobotConfig
+from shared.geometry import N_LEGS, joint_limits
+
+FLOOR_HALF_SIZE_M = 50.0  # the floor's visual slab, for the depth camera (collision: a plane)
+
+
+@dataclass(frozen=True)
+class BodyState:
+    position: np.ndarray  # (3,) m, world body origin
+    rpy: np.ndarray  # (3,) rad
+    velocity: np.ndarray  # (3,) m/s, world
+    omega: np.ndarray  # (3,) rad/s, world
+
+
+@dataclass(frozen=True)
+class JointStates:
+    position: np.ndarray  # (18,) rad
+    velocity: np.ndarray  # (18,) rad/s
+    effort: np.ndarray  # (18,) N m, applied motor torque
+
+
+def _quat_yaw(yaw: float) -> list[float]:
+    return [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)]
+
+
+class World:
+    """The simulated robot on its terrain."""
+
+    def __init__(self, cfg: RobotConfig, terrain: Terrain, gui: bool = False) -> None:
+        self.cfg = cfg
+        self.c = p.connect(p.GUI if gui else p.DIRECT)
+        self.dt = cfg.control_period_s / cfg.timing.physics_substeps
+        p.setTimeStep(self.dt, physicsClientId=self.c)
+        p.setGravity(0.0, 0.0, -cfg.sim.gravity_mps2, physicsClientId=self.c)
+        self.terrain_ids = self._build_terrain(terrain)
+        self.robot = self._load_robot()
+        index = {
+            p.getJointInfo(self.robot, i, physicsClientId=self.c)[1].decode(): i
+            for i in range(p.getNumJoints(self.robot, physicsClientId=self.c))
+        }
+        self.joints = [index[n] for n in joint_names()]
+        # A link's index is its parent joint's index; the foot links are the tip frames.
+        self.foot_links = [index[f"{link_name(leg, 'foot')}_joint"] for leg in range(1, N_LEGS + 1)]
+        self._link_leg = np.zeros(len(index) + 1, int)  # by link index + 1 (base = -1 -> 0)
+        self._link_part = np.zeros(len(index) + 1, int)
+        for leg in range(1, N_LEGS + 1):
+            for part in LINK_PARTS:
+                i = index[f"{link_name(leg, part)}_joint"] + 1
+                self._link_leg[i], self._link_part[i] = leg, LINK_PARTS.index(part)
+        for link in self.foot_links:
+            p.changeDynamics(
+                self.robot, link, lateralFriction=cfg.sim.foot_friction, physicsClientId=self.c
+            )
+        self.lower, self.upper = joint_limits(cfg)
+        self._proj = sensors.projection_matrix(cfg.camera)
+        self._near, self._far = sensors.clip_planes(cfg.camera)
+
+    # --- building -------------------------------------------------------------------------
+
+    def _static(self, col: int, vis: int, pos: tuple, orn: list[float] | None = None) -> int:
+        body = p.createMultiBody(
+            0,
+            col,
+            vis,
+            basePosition=pos,
+            baseOrientation=orn or [0, 0, 0, 1],
+            physicsClientId=self.c,
+        )
+        p.changeDynamics(
+            body, -1, lateralFriction=self.cfg.sim.ground_friction, physicsClientId=self.c
+        )
+        return body
+
+    def _solid_box(self, center: tuple, size: tuple, orn: list[float]) -> int:
+        half = [s / 2 for s in size]
+        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=self.c)
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, physicsClientId=self.c)
+        return self._static(col, vis, center, orn)
+
+    def _box(self, b: Box) -> int:
+        return self._solid_box(b.center, b.size, _quat_yaw(b.yaw))
+
+    def _wedge(self, w: Wedge) -> int:
+        center, size, angle = w.slab()
+        orn = p.getQuaternionFromEuler([0.0, -angle, w.yaw])  # pitched so that +x rises
+        return self._solid_box(center, size, list(orn))
+
+    def _field(self, f: Heightfield) -> int:
+        ny, nx = f.heights.shape
+        col = p.createCollisionShape(
+            p.GEOM_HEIGHTFIELD,
+            meshScale=[f.cell, f.cell, 1.0],
+            heightfieldData=f.heights.reshape(-1).tolist(),  # index i + j * nx
+            numHeightfieldRows=nx,
+            numHeightfieldColumns=ny,
+            physicsClientId=self.c,
+        )
+        return self._static(col, -1, f.center)  # drawn from its collision shape
+
+    def _build_terrain(self, terrain: Terrain) -> list[int]:
+        half = [FLOOR_HALF_SIZE_M, FLOOR_HALF_SIZE_M, 0.05]
+        slab = p.createVisualShape(
+            p.GEOM_BOX,
+            halfExtents=half,
+            visualFramePosition=[0, 0, -half[2]],
+            physicsClientId=self.c,
+        )  # its top face at z = 0
+        plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=self.c)
+        floor = self._static(plane, slab, (0.0, 0.0, 0.0))
+        return (
+            [floor]
+            + [self._box(b) for b in terrain.boxes]
+            + [self._wedge(w) for w in terrain.wedges]
+            + [self._field(f) for f in terrain.fields]
+        )
+
+    def _load_robot(self) -> int:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "robot.urdf"
+            path.write_text(urdf_text(self.cfg))
+            # Inertias from the file (else pybullet derives them from the collision shapes);
+            # no URDF_USE_SELF_COLLISION: self-collision stays off.
+            return p.loadURDF(str(path), flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=self.c)
+
+    # --- driving --------------------------------------------------------------------------
+
+    def reset(self, position: np.ndarray, yaw: float, joints: np.ndarray) -> None:
+        """Place the body and set the joints (at rest), with the servos holding them."""
+        p.resetBasePositionAndOrientation(
+            self.robot, list(map(float, position)), _quat_yaw(yaw), physicsClientId=self.c
+        )
+        p.resetBaseVelocity(self.robot, [0, 0, 0], [0, 0, 0], physicsClientId=self.c)
+        for j, q in zip(self.joints, joints, strict=True):
+            p.resetJointState(self.robot, j, float(q), 0.0, physicsClientId=self.c)
+        self.set_targets(joints)
+
+    def set_targets(self, joints: np.ndarray) -> None:
+        """Servo targets (18 rad, clipped to the limits): position control with the servo's
+        stall torque, no-load speed and the configured gain."""
+        s = self.cfg.servo
+        max_speed = math.radians(s.max_speed_dps)
+        targets = np.clip(joints, self.lower, self.upper)
+        for j, q in zip(self.joints, targets, strict=True):
+            p.setJointMotorControl2(
+                self.robot,
+                j,
+                p.POSITION_CONTROL,
+                targetPosition=float(q),
+                force=s.stall_torque_nm,
+                maxVelocity=max_speed,
+                positionGain=self.cfg.sim.servo_gain,
+                physicsClientId=self.c,
+            )
+
+    def step(self) -> None:
+        """One control tick of physics."""
+        for _ in range(self.cfg.timing.physics_substeps):
+            p.stepSimulation(physicsClientId=self.c)
+
+    def close(self) -> None:
+        p.disconnect(physicsClientId=self.c)
+
+    # --- reading --------------------------------------------------------------------------
+
+    def body(self) -> BodyState:
+        pos, orn = p.getBasePositionAndOrientation(self.robot, physicsClientId=self.c)
+        vel, omega = p.getBaseVelocity(self.robot, physicsClientId=self.c)
+        rpy = p.getEulerFromQuaternion(orn, physicsClientId=self.c)
+        return BodyState(np.array(pos), np.array(rpy), np.array(vel), np.array(omega))
+
+    def joint_states(self) -> JointStates:
+        states = p.getJointStates(self.robot, self.joints, physicsClientId=self.c)
+        return JointStates(*(np.array([s[k] for s in states]) for k in (0, 1, 3)))
+
+    def feet(self) -> tuple[np.ndarray, np.ndarray]:
+        """(6, 3) world foot tips (the FK point, the foot links' frames) and (6, 3) world foot
+        sphere centres (their centres of mass, r back along the tibia; see `model`)."""
+        states = p.getLinkStates(
+            self.robot, self.foot_links, computeForwardKinematics=True, physicsClientId=self.c
+        )
+        return np.array([s[4] for s in states]), np.array([s[0] for s in states])
+
+    def contacts(self) -> Contacts:
+        """The robot's contact points with the terrain this tick."""
+        pts = p.getContactPoints(bodyA=self.robot, physicsClientId=self.c)
+        links = np.array([c[3] for c in pts], int) + 1
+        return Contacts(
+            leg=self._link_leg[links],
+            part=self._link_part[links],
+            normal_z=np.array([c[7][2] for c in pts]),
+            force=np.array([c[9] for c in pts]),
+            position=np.array([c[5] for c in pts]).reshape(-1, 3),
+        )
+
+    def render_depth(self, eye: np.ndarray, r_optical: np.ndarray) -> np.ndarray:
+        """Metric perpendicular depth (m), rows top to bottom, of a camera at `eye` with optical
+        axes `r_optical` (see `sensors.camera_pose`)."""
+        cam = self.cfg.camera
+        _, _, _, buffer, _ = p.getCameraImage(
+            cam.width_px,
+            cam.height_px,
+            viewMatrix=sensors.view_matrix(eye, r_optical),
+            projectionMatrix=self._proj,
+            renderer=p.ER_TINY_RENDERER,
+            flags=p.ER_NO_SEGMENTATION_MASK,
+            physicsClientId=self.c,
+        )
+        buffer = np.asarray(buffer, dtype=float).reshape(cam.height_px, cam.width_px)
+        return sensors.depth_buffer_to_z(buffer, self._near, self._far)

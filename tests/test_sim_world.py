@@ -1,0 +1,137 @@
+"""The pybullet world: standing, servos, contacts and the rendered depth camera."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from services.sim import sensors
+from services.sim.node import start_height
+from services.sim.terrain import build_terrain, terrain_height
+from services.sim.truth import ContactTracker, classify_contacts
+from services.sim.world import World
+from shared.config import RobotConfig, apply_overrides, as_dict, from_dict
+from shared.geometry import body_ik, neutral_feet
+
+CFG = RobotConfig()
+STANCE, _ = body_ik(CFG, neutral_feet(CFG))
+
+
+def standing_world(cfg: RobotConfig = CFG, terrain_entries: list | None = None) -> World:
+    terrain = build_terrain(terrain_entries or [])
+    w = World(cfg, terrain)
+    stance, _ = body_ik(cfg, neutral_feet(cfg))
+    w.reset(np.array([0.2, -0.1, start_height(cfg, terrain, 0.2, -0.1, 0.5)]), 0.5, stance)
+    return w
+
+
+def test_standing_in_the_neutral_pose_holds_the_body_height() -> None:
+    w = standing_world()
+    tracker = ContactTracker()
+    try:
+        heights, tilts, events = [], [], []
+        for _ in range(round(2.0 * CFG.timing.control_rate_hz)):
+            w.set_targets(STANCE)
+            w.step()
+            b = w.body()
+            heights.append(b.position[2])
+            tilts.append(np.abs(b.rpy[:2]).max())
+            events.append(tracker.update(classify_contacts(w.contacts())))
+        assert np.abs(np.array(heights) - CFG.gait.body_height_m).max() < 0.005
+        assert max(tilts) < math.radians(0.5)
+        assert all(e == ([], []) for e in events)  # no step and no collision while standing
+        lc = classify_contacts(w.contacts())
+        assert lc.support.all() and not lc.body
+        weight = (CFG.body.mass_kg + 6 * CFG.body.leg_mass_kg) * CFG.sim.gravity_mps2
+        assert lc.force.sum() == pytest.approx(weight, rel=0.02)
+        tips, centres = w.feet()
+        assert np.abs(tips[:, 2]).max() < 0.002  # the tips are the contact points
+        assert np.all(centres[:, 2] > 0.9 * CFG.leg.foot_radius_m)
+    finally:
+        w.close()
+
+
+def test_start_pose_clears_the_highest_terrain_under_the_feet() -> None:
+    step = {"type": "box", "center_m": [0.35, -0.25, 0.02], "size_m": [0.2, 0.2, 0.04]}
+    terrain = build_terrain([step])
+    z = start_height(CFG, terrain, 0.2, -0.1, 0.5)
+    assert z == pytest.approx(0.04 + CFG.gait.body_height_m)
+    assert float(terrain_height(terrain, 0.2, -0.1)) == 0.0  # not under the body origin
+
+
+def test_servos_are_limited_to_their_speed() -> None:
+    w = standing_world()
+    try:
+        target = STANCE.copy()
+        target[0::3] += 1.0  # every coxa 57 deg away
+        w.set_targets(target)
+        top = 0.0
+        for _ in range(15):
+            w.step()
+            top = max(top, np.abs(w.joint_states().velocity[0::3]).max())
+        limit = math.radians(CFG.servo.max_speed_dps)
+        assert 0.9 * limit < top < 1.02 * limit
+    finally:
+        w.close()
+
+
+def test_rendered_floor_depth_is_the_analytic_plane_depth() -> None:
+    """Off-centre principal point, fx != fy, a rolled and pitched camera: every pixel's depth
+    is the perpendicular depth of the floor along that pixel's pinhole ray."""
+    overrides = {"camera.cx_px": 180.0, "camera.cy_px": 100.0, "camera.fx_px": 200.0}
+    cfg = from_dict(apply_overrides(as_dict(CFG), {**overrides, "camera.fy_px": 230.0}))
+    cam = cfg.camera
+    w = World(cfg, build_terrain([]))
+    try:
+        w.reset(np.array([10.0, 10.0, 0.3]), 0.0, STANCE)  # the robot out of view
+        eye, rot = sensors.camera_pose(cam, np.array([0.3, -0.2, 0.25]), np.array([0.3, -0.2, 0.4]))
+        z16 = sensors.depth_to_z16(w.render_depth(eye, rot), cam.min_range_m, cam.max_range_m)
+    finally:
+        w.close()
+    v, u = np.mgrid[0 : cam.height_px, 0 : cam.width_px]
+    ray = np.stack([(u - cam.cx_px) / cam.fx_px, (v - cam.cy_px) / cam.fy_px, np.ones(u.shape)], -1)
+    down = (ray @ rot.T)[..., 2]
+    depth = np.where(down < 0, -eye[2] / np.minimum(down, -1e-12), np.inf)  # ray z is 1
+    valid = (depth >= cam.min_range_m) & (depth <= cam.max_range_m)
+    assert valid.mean() > 0.5 and (~valid).sum() > 1000  # both kinds of pixels are there
+    edge = np.abs(depth - cam.max_range_m) < 0.01  # where rounding may fall either side
+    assert np.abs(z16[valid & ~edge] / 1000.0 - depth[valid & ~edge]).max() < 0.001
+    assert np.all(z16[~valid & ~edge] == 0)
+
+
+def test_rendered_terrain_is_where_the_true_height_says() -> None:
+    """Back-project a rendered frame of a heightfield and a ramp: the points lie on the true
+    terrain height except on faces seen edge-on (steps)."""
+    heights = np.random.default_rng(5).uniform(0.0, 0.1, (12, 15)).tolist()
+    entries = [
+        {"type": "heightfield", "origin_m": [0.0, -0.5], "cell_m": 0.1, "heights_m": heights},
+        {
+            "type": "ramp",
+            "start_x_m": 0.2,
+            "length_m": 0.5,
+            "width_m": 1.0,
+            "angle_deg": 20,
+            "top_m": 0.1,
+            "y_m": 1.0,
+        },
+    ]
+    terrain = build_terrain(entries)
+    cam = CFG.camera
+    w = World(CFG, terrain)
+    try:
+        w.reset(np.array([10.0, 10.0, 0.3]), 0.0, STANCE)
+        frames = [
+            sensors.camera_pose(cam, np.array(pos), np.zeros(3))
+            for pos in ([0.2, 0.0, 0.5], [0.0, 1.0, 0.4])
+        ]
+        depths = [w.render_depth(eye, rot) for eye, rot in frames]
+    finally:
+        w.close()
+    v, u = np.mgrid[0 : cam.height_px, 0 : cam.width_px]
+    ray = np.stack([(u - cam.cx_px) / cam.fx_px, (v - cam.cy_px) / cam.fy_px, np.ones(u.shape)], -1)
+    for (eye, rot), z in zip(frames, depths, strict=True):
+        pts = eye + z[..., None] * (ray @ rot.T)
+        err = np.abs(pts[..., 2] - terrain_height(terrain, pts[..., 0], pts[..., 1]))
+        assert np.median(err) < 1e-4 and np.mean(err < 0.001) > 0.95
