@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.height.frames import CameraMount, back_project
+from services.height.frames import CameraMount, back_project, camera_to_body
 from shared.geometry import rot_z
 
 _EPS = 1e-12
@@ -58,8 +58,8 @@ def camera_rays_world(
     ray_c = back_project(u, v, np.ones_like(u), intr.array)
     to_world = rot_z(pose[3])
     origin = to_world @ mount.origin + pose[:3]
-    dirs = ray_c @ (to_world @ mount.rotation).T
-    return origin, dirs
+    ends = camera_to_body(ray_c, mount) @ to_world.T + pose[:3]  # each ray's point at z_c = 1
+    return origin, ends - origin
 
 
 def render_depth(
