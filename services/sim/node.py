@@ -74,7 +74,9 @@ class Sim:
         self.started = False
         self.tick = 0
         self.missed = 0
-        self.physics_s = 0.0  # wall time summed over ticks: physics, publishing, rendering
+        self.finished = False
+        # Wall time spent stepping the physics, publishing (without rendering) and rendering.
+        self.physics_s = 0.0
         self.publish_s = 0.0
         self.render_s = 0.0
         self.frames = 0
@@ -100,7 +102,13 @@ class Sim:
         self.started = True
         self._wait_for_services()
         self.node.state = "running"
-        self._run_info("start", {"duration_s": self._duration(), "period_s": self.period})
+        details = {
+            "duration_s": self._duration(),
+            "period_s": self.period,
+            "realtime": self.realtime,
+            "seed": self.cfg.sim.seed,
+        }
+        self._run_info("start", details)
         self.wall0 = time.monotonic()
         self._publish_tick()
 
@@ -138,7 +146,7 @@ class Sim:
             )
         )
 
-    def _stats(self) -> dict[str, float]:
+    def _stats(self) -> dict[str, float | int]:
         wall = time.monotonic() - self.wall0
         sim_time = self.tick * self.period
         return {
@@ -152,7 +160,17 @@ class Sim:
             "render_ms": 1e3 * self.render_s / max(self.frames, 1),
         }
 
+    def finish(self, completed: bool) -> None:
+        """Announce the end of the run (once): at the duration, or when stopped early."""
+        if self.started and not self.finished:
+            self.finished = True
+            self.node.state = "done"
+            stats = {**self._stats(), "completed": completed}
+            self._run_info("end", stats)
+            self.node.log.info("run %s: %s", "done" if completed else "stopped", stats)
+
     def close(self) -> None:
+        self.finish(completed=False)
         self.world.close()
 
     # --- one tick -------------------------------------------------------------------------
@@ -178,9 +196,7 @@ class Sim:
             time.sleep(max(0.0, self.wall0 + self.tick * self.period - time.monotonic()))
         self._publish_tick()
         if self.end_tick is not None and self.tick >= self.end_tick:
-            self.node.state = "done"
-            self._run_info("end", self._stats())
-            self.node.log.info("run done: %s", self._stats())
+            self.finish(completed=True)
             self.node.stop()
 
     def _publish_tick(self) -> None:
