@@ -10,10 +10,16 @@ z minus the body z. The published pose estimate adds the LPS z offset (`estimato
 
 One step (s = step progress, 0 -> 1 at ds/dt = 2f):
 
-    s = 0   the other tripod just touched down: swing legs get their touchdown points
-            (`stride_points`), a swing path with unknown heights (`plan_swing`) and a
-            foothold request (eqs. 6-10, `predict_footholds`); the height reply, if any,
-            replaces the plan (before anything of it was published) or re-solves the rest
+    s = 0   the other tripod just touched down. `_forecast` runs the step ahead as
+            `advance` will (speed ramp toward the current command, step rate, support
+            motion): it gives the support feet and the twist at the coming touchdown. Swing
+            legs get their touchdown points for that twist (`stride_points`), a swing path
+            with unknown heights (`plan_swing`) and a foothold request (eqs. 6-10,
+            `predict_footholds`, from the forecast support feet); the height reply, if any,
+            replaces the plan (before anything of it was published) or re-solves the rest.
+            Decision: forecast rather than the paper's constant speed, so that the first
+            step from standing (and every step of a ramp) lands where it was predicted;
+            exact as long as the command holds
     0..1    support feet slide (`support_motion`), swing feet follow their paths, the body
             height moves toward its target (`heights.BodyHeight`)
     s = 1   touchdown: the swing feet become support feet; their world positions are
@@ -133,6 +139,8 @@ class FootPlanner:
         self.ground = neutral[:, 2].copy()  # planner world z of each leg's support
         self.body = BodyHeight(0.0, 0.0)
         self.twist = np.zeros(3)  # ramped (vx, vy, omega), body frame
+        self._target = np.zeros(3)  # the limited command it ramps toward
+        self._dt = cfg.control_period_s
         self.frequency = 0.0
         self.step_index = 0
         self.s = 0.0
@@ -162,6 +170,7 @@ class FootPlanner:
             if lps is None or not lps.valid or imu is None:
                 return None
             self._initialise(lps, imu)
+            lps = imu = None  # used up: they describe the pose before this tick's motion
         target = (
             reachable_twist(
                 limited_twist(command.speed, command.crab, command.yaw_rate, self.gait),
@@ -171,14 +180,14 @@ class FootPlanner:
             if command is not None
             else np.zeros(3)
         )
-        self.twist = ramp_twist(self.twist, target, dt, self.gait.accel_mps2, self._yaw_accel)
+        self._target, self._dt = target, dt
+        self.twist = self._ramped(self.twist)
         self._update_state(target)
-        fastest = float(np.max(foot_speeds(self.twist, self.neutral_xy)))
-        self.frequency = step_frequency(fastest, self.gait)[0]
+        self.frequency = self._frequency(self.twist)
         request = None
         if self.state is not PlannerState.STANDING:
             if not self.paths:
-                request = self._begin_step(stamp)
+                request = self._begin_step(stamp, dt)
             request = self._advance_gait(stamp, dt) or request
         self._correct(lps, imu)
         return request
@@ -270,28 +279,43 @@ class FootPlanner:
 
     def _advance_gait(self, stamp: float, dt: float) -> FootholdRequest | None:
         rate = 2.0 * self.frequency
-        dt_end = (1.0 - self.s) / rate
-        if dt < dt_end:
+        if self.s + rate * dt < 1.0:  # the same test as in _forecast
             self._support(dt)
             self.s += rate * dt
             return None
+        dt_end = (1.0 - self.s) / rate
         self._support(dt_end)
         self.s = 1.0
         self._end_step()
         if self.state is PlannerState.STANDING:
             return None
-        request = self._begin_step(stamp)
+        request = self._begin_step(stamp, dt - dt_end)
         self._support(dt - dt_end)
         self.s = rate * (dt - dt_end)
         return request
 
-    def _begin_step(self, stamp: float) -> FootholdRequest:
+    def _forecast(self, points: np.ndarray, first_dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Support feet `points` (body frame) and the twist at the end of the step that
+        starts now, with `first_dt` left of this tick, if the command stays as it is: the
+        ticks replayed exactly as `advance` will run them."""
+        twist, s, h = self.twist, 0.0, first_dt
+        while True:
+            rate = 2.0 * self._frequency(twist)
+            if s + rate * h >= 1.0:
+                return support_motion(points, twist[:2], twist[2], (1.0 - s) / rate), twist
+            points = support_motion(points, twist[:2], twist[2], h)
+            s += rate * h
+            twist, h = self._ramped(twist), self._dt
+
+    def _begin_step(self, stamp: float, first_dt: float) -> FootholdRequest:
         self.step_index += 1
         swing, support = swing_tripod(self.step_index), support_tripod(self.step_index)
         si, pi = _idx(swing), _idx(support)
-        v, omega = self.twist[:2], self.twist[2]
-        t_step = 0.5 / self.frequency
-        touchdown = stride_points(self.neutral_xy[si], v, omega, t_step)[0]
+        end_support, at_touchdown = self._forecast(self.feet_xy[pi], first_dt)
+        t_support = 0.5 / self._frequency(at_touchdown)  # the support that starts then
+        touchdown = stride_points(
+            self.neutral_xy[si], at_touchdown[:2], at_touchdown[2], t_support
+        )[0]
         for k, leg in enumerate(swing):
             h = step_heights(self.ground[leg - 1], None, self.gait)
             self.heights[leg] = h
@@ -300,7 +324,6 @@ class FootPlanner:
         self.body = self.body.retargeted(0.0, self._body_target())
         feet = self._feet_body()
         pose = self._pose()
-        end_support = support_motion(self.feet_xy[pi], v, omega, t_step)
         origin, axis = frame_feet(support)
         o, a = support.index(origin), support.index(axis)
         world = self.estimator.world_xy
@@ -349,6 +372,14 @@ class FootPlanner:
             apex_z=h.apex_z,
             end_z=h.end_z,
         )
+
+    def _ramped(self, twist: np.ndarray) -> np.ndarray:
+        """One tick of the speed ramp toward the current target."""
+        return ramp_twist(twist, self._target, self._dt, self.gait.accel_mps2, self._yaw_accel)
+
+    def _frequency(self, twist: np.ndarray) -> float:
+        fastest = float(np.max(foot_speeds(twist, self.neutral_xy)))
+        return step_frequency(fastest, self.gait)[0]
 
     def _support(self, dt: float) -> None:
         pi = np.flatnonzero(~self._swing_mask())

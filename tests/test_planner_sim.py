@@ -1,0 +1,358 @@
+"""End to end, without the bus: the planner core drives an ideal kinematic body (a planted
+foot never moves in the world), which feeds the LPS and IMU back. The body must walk at the
+commanded speed and direction, turn, stop smoothly, land on the predicted footholds, and step
+onto terrain with the height rules."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+
+from services.planner.planner import FootholdRequest, FootPlanner, PlannerOutput, PlannerState
+from shared.config import RobotConfig
+from shared.geometry import neutral_feet
+from shared.messages import HeightReply, Imu, LpsFix, MotionCommand
+
+CFG = RobotConfig()
+DT = CFG.control_period_s
+LPS_EVERY = round(CFG.timing.control_rate_hz / CFG.timing.lps_rate_hz)
+H = CFG.gait.body_height_m
+
+
+def lstsq_pose(body_xy: np.ndarray, world_xy: np.ndarray) -> np.ndarray:
+    """(x, y, yaw) of the similarity that maps body onto world points, by plain least squares
+    (independent of the planner's own fit)."""
+    a = np.zeros((2 * len(body_xy), 4))
+    a[0::2] = np.column_stack(
+        [body_xy[:, 0], -body_xy[:, 1], np.ones(len(body_xy)), np.zeros(len(body_xy))]
+    )
+    a[1::2] = np.column_stack(
+        [body_xy[:, 1], body_xy[:, 0], np.zeros(len(body_xy)), np.ones(len(body_xy))]
+    )
+    c, s, tx, ty = np.linalg.lstsq(a, world_xy.reshape(-1), rcond=None)[0]
+    return np.array([tx, ty, math.atan2(s, c)])
+
+
+def compose(pose: np.ndarray, rel: np.ndarray) -> np.ndarray:
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return pose + np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1], rel[2]])
+
+
+def relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """b in a's frame: compose(a, relative(a, b)) == b."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    d = b[:2] - a[:2]
+    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], b[2] - a[2]])
+
+
+class IdealBody:
+    """The body follows its planted feet exactly. At a tripod switch inside a tick no foot
+    stayed planted over the whole tick: the body carries on with its last motion over that
+    tick (exact at a constant twist), and the landing feet are put down where they are."""
+
+    def __init__(self, x: float, y: float, yaw: float) -> None:
+        self.pose = np.array([x, y, yaw])
+        self.z = H
+        self.world = self.to_world(neutral_feet(CFG))  # standing at neutral to begin with
+        self.down = np.ones(6, dtype=bool)
+        self.last_motion = np.zeros(4)  # body-frame dx, dy, dyaw and dz of the last tick
+
+    def to_world(self, feet: np.ndarray) -> np.ndarray:
+        c, s = math.cos(self.pose[2]), math.sin(self.pose[2])
+        xy = feet[:, :2] @ np.array([[c, -s], [s, c]]).T + self.pose[:2]
+        return np.column_stack([xy, feet[:, 2] + self.z])
+
+    def step(self, feet: np.ndarray, swing: np.ndarray) -> np.ndarray:
+        """Move with this tick's foot targets; returns the mask of feet that landed."""
+        down = ~swing
+        before = np.append(self.pose, self.z)
+        planted, landed = down & self.down, down & ~self.down
+        if planted.any():
+            self.pose = lstsq_pose(feet[planted, :2], self.world[planted, :2])
+            self.z = float(np.mean(self.world[planted, 2] - feet[planted, 2]))
+        else:  # the last tick's motion once more, in the body frame (a constant twist)
+            self.pose = compose(self.pose, self.last_motion[:3])
+            self.z += self.last_motion[3]
+        self.world[landed] = self.to_world(feet)[landed]
+        self.last_motion = np.append(relative(before[:3], self.pose), self.z - before[3])
+        self.down = down
+        return landed
+
+
+Terrain = Callable[[np.ndarray], np.ndarray]  # (n, 2) world xy -> (n,) height
+
+
+@dataclass
+class Trace:
+    t: list[float] = field(default_factory=list)
+    pose: list[np.ndarray] = field(default_factory=list)  # model x, y, yaw, z
+    out: list[PlannerOutput] = field(default_factory=list)
+    requests: list[FootholdRequest] = field(default_factory=list)
+    landings: list[tuple[int, np.ndarray, np.ndarray]] = field(default_factory=list)
+    swing_world: list[np.ndarray] = field(default_factory=list)  # world xyz of swing feet
+
+    def poses(self) -> np.ndarray:
+        return np.array(self.pose)
+
+    def states(self) -> list[PlannerState]:
+        return [o.state for o in self.out]
+
+
+def reply_for(req: FootholdRequest, terrain: Terrain | None) -> HeightReply:
+    n = len(req.legs)
+    heights = terrain(req.world_xy) if terrain else np.zeros(n)
+    return HeightReply(
+        stamp=req.stamp,
+        step_index=req.step_index,
+        legs=req.legs,
+        height=heights,
+        valid=np.full(n, terrain is not None),
+        snapshot=np.zeros(n, dtype=np.int64),
+        snapshot_age_s=np.zeros(n),
+    )
+
+
+def simulate(
+    command: Callable[[float], MotionCommand | None],
+    seconds: float,
+    terrain: Terrain | None = None,
+    reply_delay_ticks: int = 0,
+    start: tuple[float, float, float] = (0.3, -0.2, 0.0),
+    sensors: bool = True,
+) -> tuple[Trace, FootPlanner]:
+    """Run the core for `seconds`; `sensors` False: LPS and IMU only to initialise (pure
+    legged odometry after that)."""
+    core, body, trace = FootPlanner(CFG), IdealBody(*start), Trace()
+    pending: list[tuple[int, HeightReply]] = []
+    for k in range(round(seconds / DT)):
+        t = k * DT
+        fix = np.array([body.pose[0], body.pose[1], body.z])  # measured after the last tick
+        lps = LpsFix(stamp=t, position=fix, valid=True) if k % LPS_EVERY == 0 else None
+        if not sensors and k > 0:
+            lps = None
+        imu = (
+            None
+            if not sensors and k > 0
+            else Imu(
+                stamp=t, roll=0.0, pitch=0.0, yaw=body.pose[2], gyro=np.zeros(3), accel=np.zeros(3)
+            )
+        )
+        req = core.advance(t, DT, command(t), lps, imu)
+        if req is not None:
+            trace.requests.append(req)
+            pending.append((k + reply_delay_ticks, reply_for(req, terrain)))
+        for due, reply in [p for p in pending if p[0] <= k]:
+            core.apply_heights(reply)
+            pending.remove((due, reply))
+        out = core.output()
+        landed = body.step(out.feet, out.swing)
+        step = trace.out[-1].step_index if trace.out else 0  # the swing that just ended
+        for leg in np.flatnonzero(landed) + 1:
+            trace.landings.append((step, int(leg), body.world[leg - 1].copy()))
+        trace.swing_world.append(body.to_world(out.feet)[out.swing])
+        trace.t.append(t)
+        trace.pose.append(np.append(body.pose, body.z))
+        trace.out.append(out)
+    return trace, core
+
+
+def constant(speed: float, crab_deg: float, yaw_dps: float = 0.0, until: float = math.inf):
+    def command(t: float) -> MotionCommand:
+        on = t < until
+        return MotionCommand(
+            stamp=t,
+            speed=speed if on else 0.0,
+            crab=math.radians(crab_deg),
+            yaw_rate=math.radians(yaw_dps) if on else 0.0,
+        )
+
+    return command
+
+
+def window(trace: Trace, t0: float, t1: float) -> np.ndarray:
+    t = np.array(trace.t)
+    return trace.poses()[(t >= t0) & (t <= t1)]
+
+
+@pytest.mark.parametrize(
+    ("speed", "crab_deg"), [(0.1, 0.0), (0.15, 30.0), (0.1, 90.0), (0.2, -60.0)]
+)
+def test_body_walks_at_the_commanded_speed_and_direction(speed: float, crab_deg: float) -> None:
+    trace, _ = simulate(constant(speed, crab_deg), 6.0)
+    p = window(trace, 2.0, 6.0)
+    velocity = (p[-1, :2] - p[0, :2]) / ((len(p) - 1) * DT)
+    want = speed * np.array([math.cos(math.radians(crab_deg)), math.sin(math.radians(crab_deg))])
+    assert velocity == pytest.approx(want, abs=speed * 0.005)
+    assert np.abs(p[:, 2]).max() < 1e-6  # no yaw drift
+    assert p[:, 3] == pytest.approx(np.full(len(p), H), abs=1e-9)  # the body keeps its height
+    # the published pose estimate follows the body (LPS measured one tick late)
+    est = np.array([o.body_pose for o in trace.out])
+    truth = trace.poses()
+    assert np.linalg.norm(est[:, :2] - truth[:, :2], axis=1).max() < 2 * speed * DT
+    assert np.abs(est[:, 2] - truth[:, 3]).max() < 1e-6
+
+
+def test_turning_in_place() -> None:
+    yaw_dps = 20.0
+    trace, _ = simulate(constant(0.0, 0.0, yaw_dps), 5.0)
+    p = window(trace, 2.0, 5.0)
+    rate = np.degrees(np.unwrap(p[:, 2])[-1] - p[0, 2]) / ((len(p) - 1) * DT)
+    assert rate == pytest.approx(yaw_dps, rel=0.005)
+    assert np.linalg.norm(trace.poses()[:, :2] - trace.poses()[0, :2], axis=1).max() < 1e-6
+
+
+def test_walking_an_arc_keeps_speed_and_turn_rate_in_the_body_frame() -> None:
+    speed, crab_deg, yaw_dps = 0.1, 20.0, 10.0
+    trace, _ = simulate(constant(speed, crab_deg, yaw_dps), 6.0)
+    p = window(trace, 2.0, 6.0)
+    d = np.diff(p[:, :2], axis=0) / DT
+    yaw = p[:-1, 2] + 0.5 * np.diff(np.unwrap(p[:, 2]))
+    body_v = np.column_stack(
+        [
+            np.cos(yaw) * d[:, 0] + np.sin(yaw) * d[:, 1],
+            -np.sin(yaw) * d[:, 0] + np.cos(yaw) * d[:, 1],
+        ]
+    )
+    crab = math.radians(crab_deg)
+    assert body_v.mean(axis=0) == pytest.approx(
+        speed * np.array([math.cos(crab), math.sin(crab)]), abs=5e-4
+    )
+    rate = np.degrees(np.unwrap(p[:, 2])[-1] - p[0, 2]) / ((len(p) - 1) * DT)
+    assert rate == pytest.approx(yaw_dps, rel=0.005)
+
+
+def test_stops_smoothly_and_stands_at_neutral() -> None:
+    stop_at = 4.0
+    trace, _ = simulate(constant(0.1, 30.0, until=stop_at), 9.0)
+    v = np.diff(trace.poses()[:, :2], axis=0) / DT
+    dv = np.linalg.norm(np.diff(v, axis=0), axis=1)
+    assert dv.max() <= CFG.gait.accel_mps2 * DT * 1.05  # smooth start and stop: the ramp
+    states = trace.states()
+    first_stop = states.index(PlannerState.STOPPING)
+    assert trace.t[first_stop] == pytest.approx(stop_at)
+    assert PlannerState.STANDING in states[first_stop:]
+    stand = first_stop + states[first_stop:].index(PlannerState.STANDING)
+    assert all(s is PlannerState.STANDING for s in states[stand:])
+    # after the speed is zero: the swing in progress, then one step per tripod
+    speed = np.linalg.norm(np.vstack([np.zeros(2), v]), axis=1)
+    at_rest = next(
+        i for i in range(first_stop, len(v)) if speed[i] < 1e-12 and speed[i + 1] < 1e-12
+    )
+    steps = [o.step_index for o in trace.out]
+    assert steps[stand] - steps[at_rest] == 2
+    final = trace.out[-1]
+    assert not final.swing.any()
+    assert final.feet == pytest.approx(neutral_feet(CFG), abs=1e-9)
+    assert final.step_frequency_hz == 0.0
+    still = window(trace, trace.t[stand], 9.0)
+    assert np.ptp(still, axis=0) == pytest.approx(np.zeros(4), abs=1e-12)
+    # foot targets never jump
+    feet = np.array([o.feet for o in trace.out])
+    assert np.linalg.norm(np.diff(feet, axis=0), axis=2).max() < 0.01
+
+
+def test_stale_command_is_a_smooth_stop() -> None:
+    walk = constant(0.1, 0.0)
+    trace, _ = simulate(lambda t: walk(t) if t < 3.0 else None, 8.0)
+    assert trace.states()[-1] is PlannerState.STANDING
+    v = np.diff(trace.poses()[:, :2], axis=0) / DT
+    assert np.linalg.norm(np.diff(v, axis=0), axis=1).max() <= CFG.gait.accel_mps2 * DT * 1.05
+
+
+@pytest.mark.parametrize(
+    ("speed", "crab_deg", "yaw_dps"), [(0.1, 0.0, 0.0), (0.15, 60.0, 0.0), (0.1, 0.0, 15.0)]
+)
+def test_feet_land_on_the_predicted_footholds(
+    speed: float, crab_deg: float, yaw_dps: float
+) -> None:
+    """Fig. 9-10: predicted footholds (eqs. 6-10) vs where the feet land: exact at a constant
+    command, the steps of the start-up ramp included (the planner forecasts the ramp). On
+    odometry alone, so that the estimate's frame is the truth's (the LPS comes a tick late:
+    the estimate then trails by about v dt, see the walking test)."""
+    trace, _ = simulate(constant(speed, crab_deg, yaw_dps), 6.0, sensors=False)
+    predicted = {
+        (r.step_index, int(leg)): xy
+        for r in trace.requests
+        for leg, xy in zip(r.legs, r.world_xy, strict=True)
+    }
+    errors = [
+        np.linalg.norm(world[:2] - predicted[(step, leg)]) for step, leg, world in trace.landings
+    ]
+    assert len(errors) > 10
+    assert max(errors) < 1e-6
+
+
+def platform(x0: float, top: float) -> Terrain:
+    """A step of height `top` across the path, from world x = x0 on."""
+    return lambda xy: np.where(xy[:, 0] >= x0, top, 0.0)
+
+
+@pytest.mark.parametrize(
+    ("delay", "sensors", "tol"),
+    [(0, False, 5e-5), (3, False, 5e-5), (0, True, 1e-3)],
+    ids=["lockstep", "late reply", "lockstep with LPS"],
+)
+def test_steps_onto_a_platform(delay: int, sensors: bool, tol: float) -> None:
+    """Fig. 11-12. On odometry alone the feet land on the terrain up to the ideal model's
+    extrapolation over a switch tick; with the LPS loop the z estimate trails the rising
+    body by a tick (the fix measures the last tick's pose), a fraction of a mm here."""
+    top = 0.04
+    terrain = platform(0.8, top)
+    trace, core = simulate(
+        constant(0.1, 0.0, until=7.0), 11.0, terrain, reply_delay_ticks=delay, sensors=sensors
+    )
+    assert core.unknown_heights == 0
+    if not sensors:  # the planner's own belief, exact: each support height is the terrain
+        under = terrain(core.estimator.world_xy)  # at that foot's world position
+        assert core.ground == pytest.approx(under, abs=1e-12)
+    for _, _, world in trace.landings:  # every foot lands on the terrain, none in the air
+        assert world[2] == pytest.approx(terrain(world[None, :2])[0], abs=tol)
+    assert any(abs(world[2] - top) < tol for _, _, world in trace.landings)
+    z = trace.poses()[:, 3]
+    assert np.abs(np.diff(z)).max() < 0.002  # the body rises smoothly, never a jump
+    final = trace.out[-1]
+    feet_world = IdealBody(*trace.pose[-1][:3]).to_world(final.feet)[:, :2]
+    mean_terrain = terrain(feet_world).mean()
+    assert 0 < mean_terrain < top  # standing partly on the platform
+    assert z[-1] - mean_terrain == pytest.approx(H, abs=tol)  # the clearance is kept
+    if delay == 0:  # lockstep: the height is known at lift-off, the foot rises first
+        for swing in trace.swing_world:
+            assert np.all(swing[:, 2] >= terrain(swing[:, :2]) - tol)  # never into the step
+
+
+def test_unknown_heights_keep_the_last_support_height() -> None:
+    trace, core = simulate(constant(0.1, 0.0, until=3.0), 7.0, terrain=None)
+    swings = 3 * trace.out[-1].step_index
+    assert core.unknown_heights == swings
+    for _, _, world in trace.landings:
+        assert world[2] == pytest.approx(0.0, abs=1e-9)  # the floor they stood on
+
+
+def test_too_high_a_step_is_rejected() -> None:
+    terrain = platform(0.5, CFG.gait.max_step_up_m + 0.02)
+    trace, core = simulate(constant(0.1, 0.0, until=4.0), 8.0, terrain)
+    assert core.unknown_heights > 0
+    assert all(world[2] == pytest.approx(0.0, abs=1e-9) for _, _, world in trace.landings)
+
+
+def test_waits_for_a_pose_before_walking() -> None:
+    core = FootPlanner(CFG)
+    walk = MotionCommand(stamp=0.0, speed=0.1, crab=0.0, yaw_rate=0.0)
+    imu = Imu(stamp=0.0, roll=0.0, pitch=0.0, yaw=0.5, gyro=np.zeros(3), accel=np.zeros(3))
+    bad = LpsFix(stamp=0.0, position=np.zeros(3), valid=False)
+    for lps in (None, bad):
+        assert core.advance(0.0, DT, walk, lps, imu) is None
+        out = core.output()
+        assert out.state is PlannerState.INITIALISING
+        assert not out.swing.any() and np.all(out.body_pose == 0)
+        assert out.feet == pytest.approx(neutral_feet(CFG))
+    fix = LpsFix(stamp=0.02, position=np.array([1.0, 2.0, 0.12]), valid=True)
+    assert core.advance(0.02, DT, walk, fix, None) is None  # no IMU yaw yet
+    req = core.advance(0.04, DT, walk, fix, imu)
+    assert req is not None and list(req.legs) == [1, 3, 5]  # walking: tripod A swings first
+    assert req.body_pose == pytest.approx([1.0, 2.0, 0.12, 0.5], abs=1e-9)
+    assert core.output().state is PlannerState.WALKING
