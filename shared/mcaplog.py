@@ -22,15 +22,17 @@ last complete chunk and says so in `complete`.
 from __future__ import annotations
 
 import struct
-from collections.abc import Collection, Iterator
+from collections.abc import Collection, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
 import zstandard
 from mcap.exceptions import McapError
-from mcap.records import Channel, Message, Metadata, Schema
+from mcap.reader import make_reader
+from mcap.records import Channel, Message, Metadata, Schema, Statistics
 from mcap.stream_reader import StreamReader
+from mcap.summary import Summary
 
 from shared import keys
 from shared.messages import DecodeError
@@ -102,6 +104,27 @@ class LogFile:
             except _TRUNCATION_ERRORS:
                 return  # the incomplete tail of a crashed recording
             yield record
+
+    def _summary(self) -> Summary | None:
+        with open(self.path, "rb") as f:
+            try:
+                return make_reader(f).get_summary()
+            except _TRUNCATION_ERRORS:
+                return None  # a crashed recording has none
+
+    def statistics(self) -> Statistics | None:
+        """The summary statistics of a finished file; None for a crashed recording."""
+        summary = self._summary()
+        return None if summary is None else summary.statistics
+
+    def channels(self) -> dict[str, str]:
+        """Topic -> bus encoding of every channel (from the summary, else a pass over the file)."""
+        summary = self._summary()
+        if summary is not None:
+            found: Iterable[Channel] = summary.channels.values()
+        else:
+            found = (r for r in self._records(emit_chunks=False) if isinstance(r, Channel))
+        return {c.topic: c.metadata.get(CHANNEL_ZENOH_ENCODING, "") for c in found}
 
     def messages(self, topics: Collection[str] | None = None) -> Iterator[Record]:
         """Every message (of `topics`, full keys, if given) in file order."""

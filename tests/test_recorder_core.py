@@ -98,6 +98,9 @@ def test_file_round_trip(tmp_path: Path) -> None:
     decoded = [msg for _, msg in log.decoded({"sensors/imu"})]
     assert isinstance(decoded[3], Imu) and decoded[3].stamp == pytest.approx(0.06)
     assert log.metadata() == {"run_config": {"robot": "r"}}
+    assert log.channels() == {"hexapod/r/sensors/imu": MSGPACK_IMU, "hexapod/r/raw": "zenoh/bytes"}
+    stats = log.statistics()
+    assert stats is not None and stats.message_count == 51
 
 
 def test_truncated_file_reads_a_prefix(tmp_path: Path) -> None:
@@ -121,6 +124,8 @@ def test_truncated_file_reads_a_prefix(tmp_path: Path) -> None:
         assert got == full[: len(got)] and not log.complete
         counts.append(len(got))
     assert counts == sorted(counts) and counts[-1] == 300 and 0 < counts[len(counts) // 2] < 300
+    assert log.statistics() is None  # no summary: channels come from a pass over the chunks
+    assert log.channels() == {"hexapod/r/clock": "application/msgpack;Clock"}
 
 
 def test_log_set_rotates_by_size(tmp_path: Path) -> None:
