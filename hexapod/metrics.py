@@ -17,11 +17,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.reader import make_reader
 
 from shared import keys
 from shared import messages as m
 from shared.config import RobotConfig
+from shared.mcaplog import MSGPACK, LogFile, decode_record
 
 SETTLE_S = 1.0
 FALL_TILT_DEG = 45.0
@@ -42,28 +42,19 @@ class Log:
 
 
 def read_log(path: str | Path) -> Log:
+    """Decode every bus message of a recording (a crashed one up to its last chunk)."""
     log = Log()
-    with open(path, "rb") as f:
-        for _schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
-            if channel.message_encoding != "msgpack":
-                continue
-            parts = channel.topic.split("/")
-            if len(parts) < 3 or parts[0] != keys.PREFIX:
-                continue
-            log.robot = parts[1]
-            suffix = "/".join(parts[2:])
-            spec = keys.spec_for(channel.topic, parts[1])
-            if spec is None:
-                continue
-            try:
-                msg = m.decode(spec.message, message.data)
-            except m.DecodeError:
-                log.undecodable += 1
-                continue
-            if isinstance(msg, m.ServiceStatus):
-                log.status[msg.service] = msg
-            else:
-                log.by_key[suffix].append(msg)
+    for rec in LogFile(path).messages():
+        if rec.message_encoding != MSGPACK or not rec.topic.startswith(keys.PREFIX + "/"):
+            continue
+        msg = decode_record(rec)
+        if msg is None:
+            log.undecodable += 1
+        elif isinstance(msg, m.ServiceStatus):
+            log.status[msg.service] = msg
+        else:
+            log.robot = rec.topic.split("/", 2)[1]
+            log.by_key[rec.suffix].append(msg)
     return log
 
 

@@ -12,7 +12,7 @@ import threading
 
 import zenoh
 
-from shared.runtime import hub_endpoint, zenoh_config
+from shared.runtime import hub_endpoint, orphaned, zenoh_config
 
 
 def run_router(config_file: str | None = None) -> int:
@@ -25,7 +25,8 @@ def run_router(config_file: str | None = None) -> int:
         print(f"router: cannot listen on {hub_endpoint()}: {exc}", file=sys.stderr)
         return 1
     print(f"router: listening on {hub_endpoint()}", flush=True)
-    stop.wait()
+    while not stop.wait(1.0) and not orphaned():
+        pass
     session.close()
     return 0
 

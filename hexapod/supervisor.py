@@ -57,7 +57,11 @@ class Supervisor:
         report: Callable[[str], None] | None = None,
         log_dir: Path | None = None,
     ) -> None:
-        self.env = dict(os.environ if env is None else env, PYTHONUNBUFFERED="1")
+        self.env = dict(
+            os.environ if env is None else env,
+            PYTHONUNBUFFERED="1",
+            HEXAPOD_SUPERVISOR_PID=str(os.getpid()),
+        )
         self.report = report or (
             lambda text: print(f"hexapod: {text}", file=sys.stderr, flush=True)
         )

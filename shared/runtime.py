@@ -50,6 +50,13 @@ def hub_endpoint() -> str:
     return f"tcp/127.0.0.1:{port}"
 
 
+def orphaned() -> bool:
+    """True when this process was started by a supervisor (`HEXAPOD_SUPERVISOR_PID`) that is
+    gone: supervised processes end with their supervisor instead of lingering."""
+    pid = os.environ.get("HEXAPOD_SUPERVISOR_PID")
+    return pid is not None and os.getppid() != int(pid)
+
+
 def zenoh_config(mode: str = "peer", config_file: str | None = None) -> zenoh.Config:
     """Zenoh config: a file if given (or `$ZENOH_CONFIG`), else loopback defaults."""
     path = config_file or os.environ.get("ZENOH_CONFIG")
@@ -304,6 +311,10 @@ class Node:
 
     def _status_loop(self) -> None:
         while not self._stop.wait(STATUS_PERIOD_S):
+            if orphaned():
+                self.log.warning("supervisor gone: stopping")
+                self.stop()
+                return
             try:
                 self._status_pub.put(self.status().encode())
             except zenoh.ZError:

@@ -1,0 +1,84 @@
+"""Acceptance runs: `hexapod run SCENARIO` as a user types it, every service its own process on
+real Zenoh with pybullet physics; the checks are the issues' "done when" figures, on the
+summary that is computed from the MCAP recording."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from conftest import ROOT
+
+pytestmark = pytest.mark.integration
+
+
+def run_scenario(tmp_path: Path, scenario: str, *extra: str) -> dict[str, Any]:
+    summary = tmp_path / "summary.json"
+    record = tmp_path / "run.mcap"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "hexapod",
+            "run",
+            scenario,
+            "--quiet",
+            "--summary",
+            str(summary),
+            "--record",
+            str(record),
+            *extra,
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    out = json.loads(summary.read_text())
+    out["_record"] = record
+    return out
+
+
+def near_deg(a: float, b: float) -> float:
+    return abs((a - b + 180.0) % 360.0 - 180.0)
+
+
+def check_walk(s: dict[str, Any], crab_deg: float) -> None:
+    assert not s["fell"]
+    assert s["missed_ticks"] == 0
+    assert near_deg(s["travel_direction_deg"], crab_deg) < 5.0, s["travel_direction_deg"]
+    assert s["max_abs_roll_deg"] < 3.0 and s["max_abs_pitch_deg"] < 3.0
+    assert s["control_rate_hz"] >= 50.0
+    assert all(v == 0 for v in s["decode_errors"].values())
+
+
+# (scenario, crab angle commanded, expected distance in m or None)
+WALKS = [
+    ("flat-straight", 0.0, 2.0),
+    ("flat-crab-30", 30.0, None),
+    ("flat-crab-90", 90.0, None),
+]
+
+
+@pytest.mark.parametrize(("scenario", "crab", "distance"), WALKS, ids=[w[0] for w in WALKS])
+def test_flat_walks(tmp_path: Path, scenario: str, crab: float, distance: float | None) -> None:
+    s = run_scenario(tmp_path, scenario)
+    check_walk(s, crab)
+    if distance is not None:
+        assert abs(s["distance_m"] - distance) < 0.25 * distance, s["distance_m"]
+        assert s["body_height_error_mm"] < 10.0, s["body_height_error_mm"]
+    assert s["processes"].keys() >= {
+        "sim",
+        "planner",
+        "legs",
+        "guidance",
+        "tilt",
+        "height",
+        "recorder",
+    }

@@ -1,0 +1,106 @@
+"""`hexapod up` as a user runs it: SIGKILL one service after another; each is reported and
+restarted within a second, the robot stands meanwhile and walks on after; Ctrl-C stops all."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+
+from shared import keys
+from shared import messages as m
+from shared.runtime import zenoh_config
+from conftest import ROOT, free_port
+
+pytestmark = pytest.mark.integration
+
+KILLED = ("planner", "legs", "guidance", "tilt", "height", "recorder")
+
+
+class Watch:
+    """The test's own view of the bus: service pids from status, the true body position."""
+
+    def __init__(self, robot: str) -> None:
+        self.pids: dict[str, int] = {}
+        self.states: dict[str, str] = {}
+        self.position: np.ndarray | None = None
+        self.session = zenoh.open(zenoh_config("peer"))
+        self.session.declare_subscriber(f"hexapod/{robot}/status/*", self._status)
+        self.session.declare_subscriber(keys.key("truth/state", robot), self._truth)
+
+    def _status(self, sample: zenoh.Sample) -> None:
+        st = m.decode(m.ServiceStatus, sample.payload.to_bytes())
+        self.pids[st.service] = st.pid
+        self.states[st.service] = st.state
+
+    def _truth(self, sample: zenoh.Sample) -> None:
+        self.position = m.decode(m.TruthState, sample.payload.to_bytes()).position
+
+    def wait(self, cond, timeout_s: float) -> bool:  # type: ignore[no-untyped-def]
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if cond():
+                return True
+            time.sleep(0.02)
+        return False
+
+
+def test_killed_services_restart_within_a_second(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    robot = f"up{os.getpid()}"
+    env = dict(os.environ, HEXAPOD_ZENOH_PORT=str(free_port()), HEXAPOD_ROBOT=robot)
+    for k in ("HEXAPOD_ZENOH_PORT", "HEXAPOD_ROBOT"):
+        monkeypatch.setenv(k, env[k])
+    up = subprocess.Popen(
+        [sys.executable, "-m", "hexapod", "up", "--record", str(tmp_path / "up.mcap")],
+        cwd=ROOT,
+        env=env,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    lines: list[tuple[float, str]] = []
+    reader = threading.Thread(
+        target=lambda: [lines.append((time.monotonic(), ln)) for ln in up.stderr], daemon=True
+    )
+    reader.start()
+    watch = Watch(robot)
+    try:
+        assert watch.wait(lambda: len(watch.pids) >= 7 and watch.position is not None, 60), (
+            f"services up: {sorted(watch.pids)}"
+        )
+        for name in KILLED:
+            start = watch.position.copy()
+            assert watch.wait(
+                lambda s=start: np.linalg.norm(watch.position[:2] - s[:2]) > 0.02, 10
+            ), f"the robot does not walk before killing {name}"
+            old_pid = watch.pids[name]
+            t_kill = time.monotonic()
+            os.kill(old_pid, signal.SIGKILL)
+            pattern = re.compile(rf"restarted {name} \(pid (\d+)")
+            assert watch.wait(lambda p=pattern: any(p.search(ln) for _, ln in lines), 5)
+            t_restart = next(t for t, ln in lines if pattern.search(ln))
+            assert t_restart - t_kill < 1.0, f"{name} restarted after {t_restart - t_kill:.2f} s"
+            assert any(f"{name} died" in ln for _, ln in lines)
+            assert watch.wait(lambda n=name, o=old_pid: watch.pids.get(n) not in (None, o), 15), (
+                f"{name} did not come back on the bus"
+            )
+            if name == "planner":
+                assert watch.states.get("legs") in ("holding", "tracking")
+            lines.clear()
+        moved_from = watch.position.copy()
+        assert watch.wait(lambda: np.linalg.norm(watch.position[:2] - moved_from[:2]) > 0.05, 15)
+    finally:
+        watch.session.close()
+        up.send_signal(signal.SIGINT)
+        assert up.wait(30) == 0
+    assert (tmp_path / "up.mcap").stat().st_size > 0
