@@ -42,15 +42,16 @@ def test_faults_are_active_from_start_for_their_duration() -> None:
 @given(angles, angles, st.floats(-math.pi, math.pi))
 def test_accelerometer_at_rest_reads_g_up_in_the_body_frame(r: float, p: float, y: float) -> None:
     rpy = np.array([r, p, y])
-    f = sensors.specific_force(np.zeros(3), np.zeros(3), 0.02, rpy, 9.81)
+    f = sensors.specific_force(np.zeros(3), np.zeros(3), 0.02, rot_rpy(*rpy), 9.81)
     assert np.allclose(rot_rpy(*rpy) @ f, [0.0, 0.0, 9.81])
 
 
 def test_accelerometer_adds_the_acceleration() -> None:
-    f = sensors.specific_force(np.zeros(3), np.array([0.02, 0.0, 0.0]), 0.02, np.zeros(3), 9.81)
+    f = sensors.specific_force(np.zeros(3), np.array([0.02, 0.0, 0.0]), 0.02, np.eye(3), 9.81)
     assert np.allclose(f, [1.0, 0.0, 9.81])
     # Yawed 90 deg: world +x is body -y.
-    f = sensors.specific_force(np.zeros(3), np.array([0.02, 0, 0]), 0.02, [0, 0, np.pi / 2], 0.0)
+    yawed = rot_rpy(0.0, 0.0, np.pi / 2)
+    f = sensors.specific_force(np.zeros(3), np.array([0.02, 0, 0]), 0.02, yawed, 0.0)
     assert np.allclose(f, [0.0, -1.0, 0.0])
 
 
@@ -59,7 +60,9 @@ def test_imu_noise_is_seeded_and_has_its_sigma() -> None:
         rng = sensors.sensor_rngs(seed, 3)[0]
         return np.array(
             [
-                sensors.imu_reading(rng, np.zeros(3), np.zeros(3), np.zeros(3), 0.01, 0.02).rpy
+                sensors.imu_reading(
+                    rng, np.zeros(3), np.eye(3), np.zeros(3), np.zeros(3), 0.01, 0.02
+                ).rpy
                 for _ in range(4000)
             ]
         )
@@ -71,11 +74,11 @@ def test_imu_noise_is_seeded_and_has_its_sigma() -> None:
 
 def test_imu_gyro_is_in_the_body_frame_and_yaw_wraps() -> None:
     rng = np.random.default_rng(0)
-    r = sensors.imu_reading(
-        rng, np.array([0.0, 0.0, np.pi / 2]), np.array([1.0, 0, 0]), np.zeros(3), 0.0, 0.0
-    )
+    rpy = np.array([0.0, 0.0, np.pi / 2])
+    r = sensors.imu_reading(rng, rpy, rot_rpy(*rpy), np.array([1.0, 0, 0]), np.zeros(3), 0.0, 0.0)
     assert np.allclose(r.gyro, [0.0, -1.0, 0.0])
-    r = sensors.imu_reading(rng, np.array([0.0, 0.0, 3.14159]), np.zeros(3), np.zeros(3), 0.01, 0)
+    rpy = np.array([0.0, 0.0, 3.14159])
+    r = sensors.imu_reading(rng, rpy, rot_rpy(*rpy), np.zeros(3), np.zeros(3), 0.01, 0)
     assert -np.pi < r.rpy[2] <= np.pi
 
 
@@ -100,7 +103,7 @@ CAM = Camera(cx_px=180.0, cy_px=100.0, fx_px=200.0, fy_px=230.0)
 
 
 def test_camera_on_a_level_body_looks_ahead_pitched_down() -> None:
-    eye, r = sensors.camera_pose(CAM, np.array([1.0, 2.0, 0.1]), np.zeros(3))
+    eye, r = sensors.camera_pose(CAM, np.array([1.0, 2.0, 0.1]), np.eye(3))
     assert np.allclose(eye, [1.0 + CAM.forward_m, 2.0 + CAM.left_imager_m, 0.1 + CAM.height_m])
     t = math.radians(CAM.tilt_deg)
     assert np.allclose(r[:, 2], [math.cos(t), 0.0, -math.sin(t)])  # forward and down
@@ -111,8 +114,8 @@ def test_camera_on_a_level_body_looks_ahead_pitched_down() -> None:
 @given(angles, angles, st.floats(-math.pi, math.pi))
 def test_camera_moves_and_tilts_with_the_body(r: float, p: float, y: float) -> None:
     pos = np.array([0.3, -0.2, 0.15])
-    eye, rot = sensors.camera_pose(CAM, pos, np.array([r, p, y]))
-    eye0, rot0 = sensors.camera_pose(CAM, np.zeros(3), np.zeros(3))
+    eye, rot = sensors.camera_pose(CAM, pos, rot_rpy(r, p, y))
+    eye0, rot0 = sensors.camera_pose(CAM, np.zeros(3), np.eye(3))
     body = rot_rpy(r, p, y)
     assert np.allclose(eye, pos + body @ eye0) and np.allclose(rot, body @ rot0)
 
@@ -131,7 +134,7 @@ def _pixel(view: list[float], proj: list[float], point: np.ndarray) -> tuple[flo
 def test_projection_matches_the_pinhole_intrinsics(
     a: float, b: float, z: float, r: float, p: float, y: float
 ) -> None:
-    eye, rot = sensors.camera_pose(CAM, np.array([0.5, 0.1, 0.2]), np.array([r, p, y]))
+    eye, rot = sensors.camera_pose(CAM, np.array([0.5, 0.1, 0.2]), rot_rpy(r, p, y))
     point_cam = np.array([a * z, b * z, z])  # optical frame: x right, y down, z forward
     col, row, d = _pixel(
         sensors.view_matrix(eye, rot), sensors.projection_matrix(CAM), eye + rot @ point_cam
@@ -164,3 +167,5 @@ def test_stereo_noise_grows_with_z_squared_and_is_seeded() -> None:
     assert np.std(noisy[:100] - 1.0) == pytest.approx(rms, rel=0.03)
     assert np.std(noisy[100:] - 2.0) == pytest.approx(4 * rms, rel=0.03)
     assert sensors.stereo_noise(np.random.default_rng(3), z, 200.0, 0.05, 0.0) is z
+    z32 = z.astype(np.float32)  # the renderer's type is kept
+    assert sensors.stereo_noise(np.random.default_rng(3), z32, 200.0, 0.05, 0.08).dtype == z32.dtype

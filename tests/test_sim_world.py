@@ -13,7 +13,7 @@ from services.sim.terrain import build_terrain, terrain_height
 from services.sim.truth import ContactTracker, classify_contacts
 from services.sim.world import World
 from shared.config import RobotConfig, apply_overrides, as_dict, from_dict
-from shared.geometry import body_ik, neutral_feet
+from shared.geometry import body_ik, neutral_feet, rot_rpy
 
 CFG = RobotConfig()
 STANCE, _ = body_ik(CFG, neutral_feet(CFG))
@@ -86,7 +86,8 @@ def test_rendered_floor_depth_is_the_analytic_plane_depth() -> None:
     w = World(cfg, build_terrain([]))
     try:
         w.reset(np.array([10.0, 10.0, 0.3]), 0.0, STANCE)  # the robot out of view
-        eye, rot = sensors.camera_pose(cam, np.array([0.3, -0.2, 0.25]), np.array([0.3, -0.2, 0.4]))
+        body = rot_rpy(0.3, -0.2, 0.4)
+        eye, rot = sensors.camera_pose(cam, np.array([0.3, -0.2, 0.25]), body)
         z16 = sensors.depth_to_z16(w.render_depth(eye, rot), cam.min_range_m, cam.max_range_m)
     finally:
         w.close()
@@ -123,7 +124,7 @@ def test_rendered_terrain_is_where_the_true_height_says() -> None:
     try:
         w.reset(np.array([10.0, 10.0, 0.3]), 0.0, STANCE)
         frames = [
-            sensors.camera_pose(cam, np.array(pos), np.zeros(3))
+            sensors.camera_pose(cam, np.array(pos), np.eye(3))
             for pos in ([0.2, 0.0, 0.5], [0.0, 1.0, 0.4])
         ]
         depths = [w.render_depth(eye, rot) for eye, rot in frames]

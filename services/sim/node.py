@@ -205,7 +205,7 @@ class Sim:
         faults = sensors.active_faults(self.scenario.events, stamp)
         body = self.world.body()
         accel = sensors.specific_force(
-            self.v_prev, body.velocity, self.period, body.rpy, cfg.sim.gravity_mps2
+            self.v_prev, body.velocity, self.period, body.rotation, cfg.sim.gravity_mps2
         )
         self.v_prev = body.velocity
         if "imu_dropout" not in faults:
@@ -233,6 +233,7 @@ class Sim:
         r = sensors.imu_reading(
             self.imu_rng,
             body.rpy,
+            body.rotation,
             body.omega,
             accel,
             math.radians(s.imu_noise_deg),
@@ -252,7 +253,7 @@ class Sim:
     def _publish_depth(self, stamp: float, body: BodyState) -> None:
         cam = self.cfg.camera
         t0 = time.perf_counter()
-        z = self.world.render_depth(*sensors.camera_pose(cam, body.position, body.rpy))
+        z = self.world.render_depth(*sensors.camera_pose(cam, body.position, body.rotation))
         self.render_s += time.perf_counter() - t0
         self.frames += 1
         z = sensors.stereo_noise(self.depth_rng, z, cam.fx_px, cam.baseline_m, cam.noise_subpixel)

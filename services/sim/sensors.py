@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from shared.config import Camera
-from shared.geometry import rot_rpy, wrap_angle
+from shared.geometry import wrap_angle
 
 _RATE_EPS = 1e-9
 
@@ -48,26 +48,28 @@ class ImuReading:
 
 
 def specific_force(
-    v_prev: np.ndarray, v_now: np.ndarray, dt: float, rpy: np.ndarray, gravity: float
+    v_prev: np.ndarray, v_now: np.ndarray, dt: float, rotation: np.ndarray, gravity: float
 ) -> np.ndarray:
-    """Body-frame specific force R^T (a - g) from two world velocities `dt` apart: what an
-    accelerometer reads (+g up at rest)."""
+    """Body-frame specific force R^T (a - g) from two world velocities `dt` apart (R: body to
+    world): what an accelerometer reads (+g up at rest)."""
     a = (np.asarray(v_now) - np.asarray(v_prev)) / dt
-    return rot_rpy(*rpy).T @ (a + np.array([0.0, 0.0, gravity]))
+    return rotation.T @ (a + np.array([0.0, 0.0, gravity]))
 
 
 def imu_reading(
     rng: np.random.Generator,
     rpy: np.ndarray,
+    rotation: np.ndarray,
     omega_world: np.ndarray,
     accel_body: np.ndarray,
     angle_noise_rad: float,
     gyro_noise_rps: float,
 ) -> ImuReading:
-    """Attitude and body-frame rate with gaussian noise; yaw wrapped to (-pi, pi]."""
+    """Attitude and body-frame rate (R^T omega, R: body to world, the rotation of `rpy`) with
+    gaussian noise; yaw wrapped to (-pi, pi]."""
     noisy = np.asarray(rpy, dtype=float) + rng.normal(0.0, angle_noise_rad, 3)
     noisy[2] = wrap_angle(noisy[2])
-    gyro = rot_rpy(*rpy).T @ np.asarray(omega_world) + rng.normal(0.0, gyro_noise_rps, 3)
+    gyro = rotation.T @ np.asarray(omega_world) + rng.normal(0.0, gyro_noise_rps, 3)
     return ImuReading(noisy, gyro, np.asarray(accel_body, dtype=float))
 
 
@@ -86,13 +88,14 @@ def clip_planes(cam: Camera) -> tuple[float, float]:
 
 
 def camera_pose(
-    cam: Camera, body_position: np.ndarray, body_rpy: np.ndarray
+    cam: Camera, body_position: np.ndarray, body_rotation: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """World pose of the depth camera: (eye, R) with R's columns the optical axes x right,
     y down, z forward. Mounted `forward_m` ahead, `left_imager_m` left and `height_m` above the
-    body origin, looking along body +x pitched down by `tilt_deg` (paper eq. 12)."""
+    body origin, looking along body +x pitched down by `tilt_deg` (paper eq. 12).
+    `body_rotation`: body to world."""
     t = math.radians(cam.tilt_deg)
-    r_body = rot_rpy(*body_rpy)
+    r_body = np.asarray(body_rotation)
     optical = np.array(
         [[0.0, -math.sin(t), math.cos(t)], [-1.0, 0.0, 0.0], [0.0, -math.cos(t), -math.sin(t)]]
     )  # columns: x right = -y_body, y down, z forward, in the body frame
@@ -130,8 +133,9 @@ def projection_matrix(cam: Camera) -> list[float]:
 
 
 def depth_buffer_to_z(buffer: np.ndarray, near: float, far: float) -> np.ndarray:
-    """OpenGL depth buffer [0, 1] -> metric perpendicular depth z (m) (REFERENCE.md)."""
-    return far * near / (far - (far - near) * np.asarray(buffer, dtype=float))
+    """OpenGL depth buffer [0, 1] -> metric perpendicular depth z (m) (REFERENCE.md), in the
+    buffer's float type (float32 from the renderer: a tenth of the time of float64)."""
+    return far * near / (far - (far - near) * np.asarray(buffer))
 
 
 def stereo_noise(
@@ -140,7 +144,8 @@ def stereo_noise(
     """Depth plus RealSense-like noise of RMS z^2 subpixel / (f B) (disparity noise)."""
     if subpixel <= 0:
         return z
-    return z + rng.standard_normal(z.shape) * (z * z * subpixel / (focal_px * baseline_m))
+    noise = rng.standard_normal(z.shape, dtype=z.dtype)
+    return z + noise * (z * z * (subpixel / (focal_px * baseline_m)))
 
 
 def depth_to_z16(z: np.ndarray, min_range_m: float, max_range_m: float) -> np.ndarray:

@@ -29,6 +29,7 @@ FLOOR_HALF_SIZE_M = 50.0  # the floor's visual slab, for the depth camera (colli
 class BodyState:
     position: np.ndarray  # (3,) m, world body origin
     rpy: np.ndarray  # (3,) rad
+    rotation: np.ndarray  # (3, 3) body to world
     velocity: np.ndarray  # (3,) m/s, world
     omega: np.ndarray  # (3,) rad/s, world
 
@@ -187,7 +188,8 @@ class World:
         pos, orn = p.getBasePositionAndOrientation(self.robot, physicsClientId=self.c)
         vel, omega = p.getBaseVelocity(self.robot, physicsClientId=self.c)
         rpy = p.getEulerFromQuaternion(orn, physicsClientId=self.c)
-        return BodyState(np.array(pos), np.array(rpy), np.array(vel), np.array(omega))
+        rot = np.array(p.getMatrixFromQuaternion(orn, physicsClientId=self.c)).reshape(3, 3)
+        return BodyState(np.array(pos), np.array(rpy), rot, np.array(vel), np.array(omega))
 
     def joint_states(self) -> JointStates:
         states = p.getJointStates(self.robot, self.joints, physicsClientId=self.c)
@@ -226,5 +228,5 @@ class World:
             flags=p.ER_NO_SEGMENTATION_MASK,
             physicsClientId=self.c,
         )
-        buffer = np.asarray(buffer, dtype=float).reshape(cam.height_px, cam.width_px)
+        buffer = np.asarray(buffer, dtype=np.float32).reshape(cam.height_px, cam.width_px)
         return sensors.depth_buffer_to_z(buffer, self._near, self._far)
