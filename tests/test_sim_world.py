@@ -136,3 +136,21 @@ def test_rendered_terrain_is_where_the_true_height_says() -> None:
         pts = eye + z[..., None] * (ray @ rot.T)
         err = np.abs(pts[..., 2] - terrain_height(terrain, pts[..., 0], pts[..., 1]))
         assert np.median(err) < 1e-4 and np.mean(err < 0.001) > 0.95
+
+
+def test_physics_is_deterministic() -> None:
+    def run() -> np.ndarray:
+        w = standing_world()
+        try:
+            out = []
+            for k in range(50):
+                w.set_targets(STANCE + 0.3 * math.sin(0.3 * k) * np.tile([1.0, 0.5, -0.5], 6))
+                w.step()
+                b = w.body()
+                out.append(np.concatenate([b.position, b.rpy, w.joint_states().position]))
+            return np.array(out)
+        finally:
+            w.close()
+
+    a, b = run(), run()
+    assert np.array_equal(a, b) and np.abs(a[-1, :2] - a[0, :2]).max() > 1e-4  # it moved

@@ -16,7 +16,7 @@ import numpy as np
 import pybullet as p
 
 from services.sim import sensors
-from services.sim.model import joint_names, link_name, urdf_text
+from services.sim.model import joint_name, joint_names, urdf_text
 from services.sim.terrain import Box, Heightfield, Terrain, Wedge
 from services.sim.truth import LINK_PARTS, Contacts
 from shared.config import RobotConfig
@@ -51,8 +51,7 @@ class World:
     def __init__(self, cfg: RobotConfig, terrain: Terrain, gui: bool = False) -> None:
         self.cfg = cfg
         self.c = p.connect(p.GUI if gui else p.DIRECT)
-        self.dt = cfg.control_period_s / cfg.timing.physics_substeps
-        p.setTimeStep(self.dt, physicsClientId=self.c)
+        p.setTimeStep(cfg.control_period_s / cfg.timing.physics_substeps, physicsClientId=self.c)
         p.setGravity(0.0, 0.0, -cfg.sim.gravity_mps2, physicsClientId=self.c)
         self.terrain_ids = self._build_terrain(terrain)
         self.robot = self._load_robot()
@@ -62,13 +61,13 @@ class World:
         }
         self.joints = [index[n] for n in joint_names()]
         # A link's index is its parent joint's index; the foot links are the tip frames.
-        self.foot_links = [index[f"{link_name(leg, 'foot')}_joint"] for leg in range(1, N_LEGS + 1)]
+        self.foot_links = [index[joint_name(leg, "foot")] for leg in range(1, N_LEGS + 1)]
         self._link_leg = np.zeros(len(index) + 1, int)  # by link index + 1 (base = -1 -> 0)
         self._link_part = np.zeros(len(index) + 1, int)
         for leg in range(1, N_LEGS + 1):
-            for part in LINK_PARTS:
-                i = index[f"{link_name(leg, part)}_joint"] + 1
-                self._link_leg[i], self._link_part[i] = leg, LINK_PARTS.index(part)
+            for k, part in enumerate(LINK_PARTS):
+                i = index[joint_name(leg, part)] + 1
+                self._link_leg[i], self._link_part[i] = leg, k
         for link in self.foot_links:
             p.changeDynamics(
                 self.robot, link, lateralFriction=cfg.sim.foot_friction, physicsClientId=self.c
