@@ -1,0 +1,322 @@
+"""`hexapod report FILE.mcap [--out DIR]`: figures and summary metrics from a recording alone.
+
+PNG figures (each titled, with axes and units), drawn when the log has their data:
+
+- `footholds.png`: predicted footholds (control/footholds) against the true touchdowns
+  (truth/touchdown), joined pairwise (paper Fig. 10);
+- `foot_height_x_leg6.png`: leg 6 foot height against x (truth/state; Fig. 12);
+- `foot_height_t_legs123.png`: foot heights of legs 1-3 against time (truth/state; Fig. 14);
+- `path.png`: the body path (truth/state, else the planner's estimate in control/feet) against
+  the waypoints and ground track (mission, else the scenario), with the cross-track error
+  (guidance/progress) below;
+- `attitude.png`: body roll and pitch from the IMU (sensors/imu);
+- `gait.png`: support and swing of each leg against time (control/feet swing flags).
+
+Ground-truth figures need `truth/` keys, so a real robot's log gets the others. `summary.json`
+holds `hexapod.metrics.summarize` of the log.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from hexapod.plot import BLACK, GREY, PALETTE, Figure, save_stacked
+from shared.config import ConfigError, RobotConfig, from_dict, load_config
+from shared.geometry import TRIPOD_A, TRIPOD_B
+from shared.mcaplog import META_RUN_CONFIG, META_SCENARIO, LogFile
+
+KEYS = (
+    "clock",
+    "control/feet",
+    "control/footholds",
+    "guidance/progress",
+    "mission",
+    "sensors/imu",
+    "truth/state",
+    "truth/touchdown",
+)
+LEG_HEIGHT_X = 6  # paper Fig. 12
+LEGS_HEIGHT_T = (1, 2, 3)  # paper Fig. 14
+
+
+@dataclass
+class RunLog:
+    """The decoded messages the report uses, by key suffix, and the log's metadata."""
+
+    by_key: dict[str, list[Any]]
+    metadata: dict[str, dict[str, str]]
+    complete: bool
+
+    def get(self, suffix: str) -> list[Any]:
+        return self.by_key.get(suffix, [])
+
+    @property
+    def t0(self) -> float:
+        """Time zero of the figures: the first clock (hardware stamps are wall time)."""
+        clocks = self.get("clock")
+        return (
+            clocks[0].stamp
+            if clocks
+            else min((v[0].stamp for v in self.by_key.values()), default=0.0)
+        )
+
+    def times(self, suffix: str) -> np.ndarray:
+        return np.array([msg.stamp - self.t0 for msg in self.get(suffix)])
+
+
+def load(path: Path) -> RunLog:
+    log = LogFile(path)
+    by_key: dict[str, list[Any]] = defaultdict(list)
+    for rec, msg in log.decoded(KEYS):
+        by_key[rec.suffix].append(msg)
+    return RunLog(dict(by_key), log.metadata(), log.complete)
+
+
+def match_touchdowns(log: RunLog) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """(leg, predicted xy, true touchdown xy): each prediction with the last touchdown of that
+    leg before its next prediction, the landing it stands on (a foot that scuffs at lift-off
+    or bounces touches down more than once per swing)."""
+    touchdowns = log.get("truth/touchdown")
+    predictions = [
+        (fh.stamp, int(leg), xy)
+        for fh in log.get("control/footholds")
+        for leg, xy in zip(fh.legs, fh.world_xy, strict=True)
+    ]
+    pairs = []
+    for i, (stamp, leg, xy) in enumerate(predictions):
+        until = next((s for s, lg, _ in predictions[i + 1 :] if lg == leg), np.inf)
+        landed = [t for t in touchdowns if t.leg == leg and stamp < t.stamp < until]
+        if landed:
+            pairs.append((leg, xy, landed[-1].position[:2]))
+    return pairs
+
+
+def fig_footholds(log: RunLog) -> Figure | None:
+    footholds = log.get("control/footholds")
+    if not footholds:
+        return None
+    touchdowns = log.get("truth/touchdown")
+    pairs = match_touchdowns(log)
+    if pairs:
+        err_mm = [1000 * float(np.hypot(*(p - a))) for _, p, a in pairs]
+        title = f"Predicted (+) vs actual (o) footholds, mean error {np.mean(err_mm):.0f} mm"
+    else:
+        title = "Predicted footholds (+)" + ("" if touchdowns else ", no ground truth in the log")
+    fig = Figure(title, "world x (m)", "world y (m)", height=620, equal_aspect=True)
+    if pairs:
+        fig.segments(np.array([p for _, p, _ in pairs]), np.array([a for _, _, a in pairs]), GREY)
+    for leg in range(1, 7):
+        color = PALETTE[leg - 1]
+        pred = np.array(
+            [
+                xy
+                for fh in footholds
+                for lg, xy in zip(fh.legs, fh.world_xy, strict=True)
+                if lg == leg
+            ]
+        )
+        actual = np.array([t.position[:2] for t in touchdowns if t.leg == leg])
+        if actual.size:
+            fig.scatter(actual[:, 0], actual[:, 1], color, f"leg {leg}")
+        if pred.size:
+            fig.scatter(
+                pred[:, 0], pred[:, 1], color, None if actual.size else f"leg {leg}", cross=True
+            )
+    return fig
+
+
+def fig_foot_height_x(log: RunLog) -> Figure | None:
+    states = log.get("truth/state")
+    if not states:
+        return None
+    feet = np.array([s.feet[LEG_HEIGHT_X - 1] for s in states])
+    fig = Figure(
+        f"Leg {LEG_HEIGHT_X} foot height against x (ground truth)",
+        "world x (m)",
+        "foot tip centre z (mm)",
+    )
+    fig.line(feet[:, 0], 1000 * feet[:, 2], PALETTE[LEG_HEIGHT_X - 1], f"leg {LEG_HEIGHT_X}")
+    return fig
+
+
+def fig_foot_height_t(log: RunLog) -> Figure | None:
+    states = log.get("truth/state")
+    if not states:
+        return None
+    t = log.times("truth/state")
+    z = np.array([s.feet[:, 2] for s in states])
+    legs = ", ".join(map(str, LEGS_HEIGHT_T))
+    fig = Figure(
+        f"Foot heights of legs {legs} against time (ground truth)",
+        "time (s)",
+        "foot tip centre z (mm)",
+    )
+    for leg in LEGS_HEIGHT_T:
+        fig.line(t, 1000 * z[:, leg - 1], PALETTE[leg - 1], f"leg {leg}")
+    return fig
+
+
+def waypoints(log: RunLog) -> np.ndarray | None:
+    """The last mission's waypoints, else the scenario's."""
+    missions = log.get("mission")
+    if missions:
+        return np.asarray(missions[-1].waypoints)
+    scenario = log.metadata.get(META_SCENARIO)
+    if scenario:
+        wps = (yaml.safe_load(scenario["yaml"]) or {}).get("waypoints")
+        if wps:
+            return np.asarray(wps, dtype=float)
+    return None
+
+
+def fig_path(log: RunLog) -> list[Figure]:
+    states = log.get("truth/state")
+    if states:
+        xy, source = np.array([s.position[:2] for s in states]), "ground truth"
+    elif log.get("control/feet"):
+        xy, source = (
+            np.array([f.body_pose[:2] for f in log.get("control/feet")]),
+            "planner estimate",
+        )
+    else:
+        return []
+    wps = waypoints(log)
+    title = f"Body path ({source})" + (
+        " against the waypoints" if wps is not None else ", no waypoints"
+    )
+    path = Figure(title, "world x (m)", "world y (m)", height=620, equal_aspect=True)
+    if wps is not None:
+        track = np.vstack([xy[:1], wps])
+        path.line(track[:, 0], track[:, 1], GREY, "ground track", thickness=1)
+        path.scatter(wps[:, 0], wps[:, 1], BLACK, "waypoints", size=6)
+    path.line(xy[:, 0], xy[:, 1], PALETTE[0], "body path")
+    path.scatter(xy[:1, 0], xy[:1, 1], PALETTE[2], "start", size=5)
+    figures = [path]
+    progress = log.get("guidance/progress")
+    if progress and progress[-1].waypoints_total > 0:
+        xte = Figure(
+            "Cross-track error (guidance)", "time (s)", "cross-track error (mm)", height=360
+        )
+        xte.line(
+            log.times("guidance/progress"),
+            [1000 * p.cross_track_m for p in progress],
+            PALETTE[3],
+            "cross-track",
+        )
+        figures.append(xte)
+    return figures
+
+
+def fig_attitude(log: RunLog) -> Figure | None:
+    imu = log.get("sensors/imu")
+    if not imu:
+        return None
+    t = log.times("sensors/imu")
+    fig = Figure("Body roll and pitch (IMU)", "time (s)", "angle (deg)", height=420)
+    fig.line(t, np.degrees([m.roll for m in imu]), PALETTE[0], "roll")
+    fig.line(t, np.degrees([m.pitch for m in imu]), PALETTE[1], "pitch")
+    return fig
+
+
+def support_intervals(t: np.ndarray, swing: np.ndarray) -> list[tuple[float, float]]:
+    """[start, end) times of each support phase of one leg (swing flag False)."""
+    support = ~swing
+    edges = np.flatnonzero(np.diff(support.astype(int))) + 1
+    out = []
+    for part in np.split(np.arange(len(t)), edges):
+        if part.size and support[part[0]]:
+            end = t[part[-1] + 1] if part[-1] + 1 < len(t) else t[part[-1]]
+            out.append((float(t[part[0]]), float(end)))
+    return out
+
+
+def fig_gait(log: RunLog) -> Figure | None:
+    feet = log.get("control/feet")
+    if not feet:
+        return None
+    t = log.times("control/feet")
+    swing = np.array([f.swing for f in feet])
+    ticks = [(7 - leg, f"leg {leg}") for leg in range(1, 7)]  # leg 1 on top
+    title = "Gait diagram: support phases (bars), swing (gaps)"
+    fig = Figure(title, "time (s)", "", height=380, yticks=ticks, legend_above=True)
+    for leg in range(1, 7):
+        row = 7 - leg
+        tripod_a = leg in TRIPOD_A
+        color = PALETTE[0] if tripod_a else BLACK
+        for i, (a, b) in enumerate(support_intervals(t, swing[:, leg - 1])):
+            first = i == 0 and leg in (TRIPOD_A[0], TRIPOD_B[0])
+            label = f"tripod {'A' if tripod_a else 'B'}" if first else None
+            fig.rect(a, b, row - 0.3, row + 0.3, color, label)
+    return fig
+
+
+def run_config(log: RunLog) -> RobotConfig:
+    """The robot config the run was recorded with (the default if the log has none)."""
+    text = log.metadata.get(META_RUN_CONFIG, {}).get("config_yaml")
+    try:
+        return from_dict(yaml.safe_load(text)) if text else load_config()
+    except ConfigError:
+        return load_config()
+
+
+def summary(path: Path, cfg: RobotConfig) -> dict[str, Any] | None:
+    try:
+        from hexapod import metrics
+    except ModuleNotFoundError:
+        return None
+    return metrics.summarize(path, cfg)
+
+
+def write_report(path: Path, out: Path) -> list[Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    log = load(path)
+    written = []
+    for name, fig in (
+        ("footholds", fig_footholds(log)),
+        ("foot_height_x_leg6", fig_foot_height_x(log)),
+        ("foot_height_t_legs123", fig_foot_height_t(log)),
+        ("attitude", fig_attitude(log)),
+        ("gait", fig_gait(log)),
+    ):
+        if fig is not None:
+            written.append(fig.save(out / f"{name}.png"))
+    path_figs = fig_path(log)
+    if path_figs:
+        written.append(save_stacked(out / "path.png", *path_figs))
+    result = summary(path, run_config(log))
+    if result is not None:
+        (out / "summary.json").write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
+        written.append(out / "summary.json")
+    return written
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    path = Path(args.file)
+    if not path.exists():
+        print(f"hexapod report: no file {path}", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else path.with_name(f"{path.stem}-report")
+    for p in write_report(path, out):
+        print(p)
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "report",
+        help="figures and summary metrics of a recording",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("file", help="the MCAP recording")
+    p.add_argument("--out", metavar="DIR", help="output directory (default: FILE-report/)")
+    p.set_defaults(func=cmd_report)
