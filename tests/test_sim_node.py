@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import zenoh
 
+from services.sim.camera import LATENCY_TICKS
 from shared import messages as m
 from shared.config import load_config
 from shared.geometry import body_ik, neutral_feet
@@ -100,7 +101,13 @@ def test_sim_runs_lockstep_with_a_hold_pose_controller(sim: StartSim) -> None:
     assert end.ticks == n and end.missed_ticks == 0 and end.details["completed"]
     assert len(got["sensors/imu"]) == len(got["truth/state"]) == n + 1
     assert len(got["sensors/lps"]) == round(2.0 * CFG.timing.lps_rate_hz) + 1
-    assert len(got["sensors/depth"]) == round(2.0 * CFG.camera.rate_hz) + 1
+    # Frames reach the bus LATENCY_TICKS after capture, stamped with their capture time.
+    captured = [
+        k
+        for k in range(n + 1 - LATENCY_TICKS)
+        if k % round(CFG.timing.control_rate_hz / CFG.camera.rate_hz) == 0
+    ]
+    assert [round(d.stamp / CFG.control_period_s) for d in got["sensors/depth"]] == captured
     assert got["sensors/depth"][0].depth.shape == (CFG.camera.height_px, CFG.camera.width_px)
     heights = [s.position[2] for s in got["truth/state"]]
     assert np.abs(np.array(heights) - CFG.gait.body_height_m).max() < 0.005  # it stood

@@ -18,6 +18,7 @@ from collections.abc import Callable
 import numpy as np
 
 from services.sim import sensors
+from services.sim.camera import Capture, DepthCamera
 from services.sim.terrain import Terrain, build_terrain, terrain_height
 from services.sim.truth import ContactTracker, classify_contacts
 from services.sim.world import BodyState, World
@@ -52,7 +53,8 @@ class Sim:
         self.wait_for = [s for s in (args.wait_for or "").split(",") if s]
         self.terrain = build_terrain(scenario.terrain)
         self.world = World(cfg, self.terrain, gui=args.gui)
-        self.imu_rng, self.lps_rng, self.depth_rng = sensors.sensor_rngs(cfg.sim.seed, 3)
+        self.imu_rng, self.lps_rng = sensors.sensor_rngs(cfg.sim.seed, 2)
+        self.camera = DepthCamera(cfg, self.terrain, seed=cfg.sim.seed + 1)
         self.tracker = ContactTracker()
         self.cmd = node.subscribe(
             "cmd/joints", max_age_s=cfg.timing.max_age_joints_s, actuating=True
@@ -157,7 +159,7 @@ class Sim:
             "wall_time_s": wall,
             "physics_ms": 1e3 * self.physics_s / max(self.tick, 1),
             "publish_ms": 1e3 * self.publish_s / (self.tick + 1),
-            "render_ms": 1e3 * self.render_s / max(self.frames, 1),
+            "render_wait_ms": 1e3 * self.render_s / max(self.frames, 1),
         }
 
     def finish(self, completed: bool) -> None:
@@ -171,6 +173,7 @@ class Sim:
 
     def close(self) -> None:
         self.finish(completed=False)
+        self.camera.close()
         self.world.close()
 
     # --- one tick -------------------------------------------------------------------------
@@ -218,7 +221,10 @@ class Sim:
             pos = sensors.lps_position(self.lps_rng, body.position, cfg.sim.lps_noise_m)
             self.out["sensors/lps"].put(m.LpsFix(stamp=stamp, position=pos, valid=True))
         if self._due(k, cfg.camera.rate_hz, "depth_dropout", faults):
-            self._publish_depth(stamp, body)
+            pos, orn = self.world.base_pose()
+            self.camera.request(Capture(k, pos, orn, self.world.joint_states().position))
+        if self.camera.due(k):
+            self._publish_depth()
         self._publish_truth(stamp, body)
         self.out["clock"].put(m.Clock(stamp=stamp, tick=k, period_s=self.period, lockstep=True))
         self.publish_s += (time.perf_counter() - t0) - (self.render_s - render_before)
@@ -250,17 +256,17 @@ class Sim:
             )
         )
 
-    def _publish_depth(self, stamp: float, body: BodyState) -> None:
+    def _publish_depth(self) -> None:
+        """The frame captured LATENCY_TICKS ago, stamped with its capture time."""
         cam = self.cfg.camera
         t0 = time.perf_counter()
-        z = self.world.render_depth(*sensors.camera_pose(cam, body.position, body.rotation))
-        self.render_s += time.perf_counter() - t0
+        tick, image = self.camera.collect()
+        self.render_s += time.perf_counter() - t0  # time spent waiting for the worker
         self.frames += 1
-        z = sensors.stereo_noise(self.depth_rng, z, cam.fx_px, cam.baseline_m, cam.noise_subpixel)
         self.out["sensors/depth"].put(
             m.DepthImage(
-                stamp=stamp,
-                depth=sensors.depth_to_z16(z, cam.min_range_m, cam.max_range_m),
+                stamp=tick * self.period,
+                depth=image,
                 fx=cam.fx_px,
                 fy=cam.fy_px,
                 cx=cam.cx_px,

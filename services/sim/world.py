@@ -155,6 +155,22 @@ class World:
             p.resetJointState(self.robot, j, float(q), 0.0, physicsClientId=self.c)
         self.set_targets(joints)
 
+    def pose_robot(self, position: np.ndarray, orientation: np.ndarray, joints: np.ndarray) -> None:
+        """Put the robot in a pose without dynamics (the render worker's mirror of the sim)."""
+        p.resetBasePositionAndOrientation(
+            self.robot,
+            list(map(float, position)),
+            list(map(float, orientation)),
+            physicsClientId=self.c,
+        )
+        for j, q in zip(self.joints, joints, strict=True):
+            p.resetJointState(self.robot, j, float(q), 0.0, physicsClientId=self.c)
+
+    def base_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """World body origin (3,) and orientation quaternion x y z w (4,)."""
+        pos, orn = p.getBasePositionAndOrientation(self.robot, physicsClientId=self.c)
+        return np.array(pos), np.array(orn)
+
     def set_targets(self, joints: np.ndarray) -> None:
         """Servo targets (18 rad, clipped to the limits): position control with the servo's
         stall torque, no-load speed and the configured gain."""

@@ -1,0 +1,96 @@
+"""The depth camera, rendered in a worker process beside the physics.
+
+TinyRenderer costs ~22 ms a frame at 424x240, longer than a whole control tick at the target
+speed. So the sim captures the robot's pose at tick k, a worker process holding its own copy of
+the world (same terrain, same generated robot) renders it on the other core, and the sim
+publishes the frame, stamped with tick k's time, at tick k + `LATENCY_TICKS`, waiting for it
+there if it is late. The frame therefore shows the world exactly as it was at its stamp, and it
+reaches the bus at a fixed tick, so lockstep runs stay deterministic (the delay is also what a
+real camera has: ~60 ms here, RealSense ~30-70 ms).
+
+      sim (main)                         render worker (spawned)
+   tick k:   pose, joints  --request-->  reset its robot to them, render, noise, Z16
+   tick k+3: publish  <-----frame------
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+from collections import deque
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+
+import numpy as np
+
+from services.sim import sensors
+from services.sim.terrain import Terrain
+from shared.config import RobotConfig
+
+LATENCY_TICKS = 3
+
+
+@dataclass(frozen=True)
+class Capture:
+    """What the worker needs to render one frame: the robot at one instant."""
+
+    tick: int
+    position: np.ndarray  # (3,) m, world body origin
+    orientation: np.ndarray  # (4,) quaternion x y z w
+    joints: np.ndarray  # (18,) rad
+
+
+def _worker(cfg: RobotConfig, terrain: Terrain, seed: int, conn: Connection) -> None:
+    """Render loop of the worker process; ends when the sim closes its end of the pipe."""
+    from services.sim.world import World  # pybullet lives in this process only
+
+    world = World(cfg, terrain)
+    rng = np.random.default_rng(seed)
+    cam = cfg.camera
+    while True:
+        try:
+            cap: Capture | None = conn.recv()
+        except EOFError:
+            break
+        if cap is None:
+            break
+        world.pose_robot(cap.position, cap.orientation, cap.joints)
+        z = world.render_depth(*sensors.camera_pose(cam, cap.position, world.body().rotation))
+        z = sensors.stereo_noise(rng, z, cam.fx_px, cam.baseline_m, cam.noise_subpixel)
+        conn.send((cap.tick, sensors.depth_to_z16(z, cam.min_range_m, cam.max_range_m)))
+    world.close()
+
+
+class DepthCamera:
+    """Requests frames from the worker and hands them back at their delivery tick."""
+
+    def __init__(self, cfg: RobotConfig, terrain: Terrain, seed: int) -> None:
+        ctx = mp.get_context("spawn")  # never fork a process that holds a physics client
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(
+            target=_worker, args=(cfg, terrain, seed, child), daemon=True, name="sim-depth"
+        )
+        self._proc.start()
+        child.close()
+        self._pending: deque[int] = deque()
+
+    def request(self, capture: Capture) -> None:
+        self._conn.send(capture)
+        self._pending.append(capture.tick)
+
+    def due(self, tick: int) -> bool:
+        """A frame is to be published at this tick."""
+        return bool(self._pending) and self._pending[0] + LATENCY_TICKS <= tick
+
+    def collect(self) -> tuple[int, np.ndarray]:
+        """The oldest requested frame (capture tick, Z16 image); blocks until rendered."""
+        tick, image = self._conn.recv()
+        assert tick == self._pending.popleft(), "frames come back in request order"
+        return tick, image
+
+    def close(self) -> None:
+        with contextlib.suppress(BrokenPipeError, OSError):
+            self._conn.send(None)
+        self._proc.join(2.0)
+        if self._proc.is_alive():
+            self._proc.kill()
