@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from services.planner.estimator import PoseEstimator, filter_gain, fit_rigid_2d
 from services.planner.plane import to_world
+from shared.geometry import wrap_angle
 
 FEET = np.array(
     [[0.21, -0.15], [0.0, -0.23], [-0.21, -0.15], [-0.21, 0.15], [0.0, 0.23], [0.21, 0.15]]
@@ -27,7 +28,8 @@ FEET = np.array(
 def test_fit_recovers_a_rigid_pose(x: float, y: float, yaw: float, legs: list) -> None:
     pose = np.array([x, y, yaw])
     fitted = fit_rigid_2d(FEET[legs], to_world(pose, FEET[legs]))
-    assert fitted == pytest.approx(pose, abs=1e-9)
+    assert fitted[:2] == pytest.approx(pose[:2], abs=1e-9)
+    assert wrap_angle(fitted[2] - yaw) == pytest.approx(0.0, abs=1e-9)  # +-pi alike
 
 
 def test_fit_is_least_squares_under_noise() -> None:

@@ -75,10 +75,8 @@ def test_turning_left_moves_support_feet_clockwise() -> None:
     assert np.linalg.norm(moved, axis=1) == pytest.approx(np.linalg.norm(NEUTRAL, axis=1))
 
 
-def midpoint_support(
-    points: np.ndarray, v: np.ndarray, omega: float, t: float, n: int
-) -> np.ndarray:
-    """dp/dt = -(v + omega x p) by many small midpoint steps (an independent check)."""
+def rk4_support(points: np.ndarray, v: np.ndarray, omega: float, t: float, n: int) -> np.ndarray:
+    """dp/dt = -(v + omega x p) by many small RK4 steps (an independent check)."""
     h = t / n
 
     def rate(p: np.ndarray) -> np.ndarray:
@@ -86,7 +84,11 @@ def midpoint_support(
 
     p = points.copy()
     for _ in range(n):
-        p = p + h * rate(p + 0.5 * h * rate(p))
+        k1 = rate(p)
+        k2 = rate(p + 0.5 * h * k1)
+        k3 = rate(p + 0.5 * h * k2)
+        k4 = rate(p + h * k3)
+        p = p + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return p
 
 
@@ -102,7 +104,7 @@ def test_support_motion_solves_the_support_ode(
 ) -> None:
     v = np.array([vx, vy])
     exact = support_motion(NEUTRAL, v, omega, t)
-    assert exact == pytest.approx(midpoint_support(NEUTRAL, v, omega, t, 400), abs=1e-6)
+    assert exact == pytest.approx(rk4_support(NEUTRAL, v, omega, t, 200), abs=1e-9)
 
 
 @settings(max_examples=40, deadline=None)
@@ -130,13 +132,32 @@ def test_touchdown_passes_neutral_at_mid_support(
     assert support_motion(touchdown, v, omega, t) == pytest.approx(lift_off, abs=1e-12)
 
 
-@pytest.mark.parametrize("omega", [1e-300, 1e-12, 1e-9, 1e-6])
+@pytest.mark.parametrize("omega", [0.0, 2.2e-313, 1e-300, 1e-12, 1e-9])
 def test_body_displacement_tends_to_the_straight_line(omega: float) -> None:
-    """No cancellation at tiny turn rates: the arc's sagitta is v omega dt^2 / 2."""
+    """No cancellation or lost bits at tiny turn rates: the arc's sagitta is v omega dt^2/2."""
     v = np.array([0.1, 0.02])
     d = body_displacement(v, omega, 1.0)
     sagitta = 0.5 * omega * np.array([-v[1], v[0]])
     assert d == pytest.approx(v + sagitta, rel=1e-12, abs=1e-300)
+
+
+@pytest.mark.parametrize("omega", [-0.3, 1e-5, 0.99e-4, 1.01e-4, 1e-3, 2.0])
+def test_body_displacement_is_the_integral_of_the_turning_velocity(omega: float) -> None:
+    """integral_0^dt R(omega t) v dt by Simpson's rule (an independent check, both branches)."""
+    v, dt, n = np.array([0.1, 0.02]), 0.8, 2000
+    t = np.linspace(0.0, dt, n + 1)
+    rotated = np.column_stack(
+        [
+            np.cos(omega * t) * v[0] - np.sin(omega * t) * v[1],
+            np.sin(omega * t) * v[0] + np.cos(omega * t) * v[1],
+        ]
+    )
+    w = np.ones(n + 1)
+    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
+    assert body_displacement(v, omega, dt) == pytest.approx(w @ rotated * dt / (3 * n), abs=1e-13)
+
+
+def test_body_displacement_on_a_quarter_circle() -> None:
     # a quarter circle at radius |v| / omega
     q = body_displacement(np.array([0.1, 0.0]), math.pi / 2, 1.0)
     r = 0.1 / (math.pi / 2)

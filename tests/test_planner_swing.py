@@ -120,30 +120,39 @@ def test_step_up_rises_straight_then_travels_above_the_obstacle() -> None:
     assert rise.s1 == pytest.approx(rise_m / (rise_m + travel_m))
 
 
-@settings(max_examples=40, deadline=None)
-@given(
-    s_now=st.floats(0.02, 0.5),
-    new_end=st.floats(-0.15, -0.03),
-    s_h=st.floats(0.01, 0.06),
-)
+@settings(max_examples=60, deadline=None)
+@given(s_now=st.floats(0.0, 0.95), new_end=st.floats(-0.15, -0.03), s_h=st.floats(0.01, 0.06))
 def test_resolved_swing_is_continuous_and_meets_the_new_end(
     s_now: float, new_end: float, s_h: float
 ) -> None:
-    lo, td = np.array([0.05, 0.2]), np.array([0.15, 0.25])
-    flat = dict(lift_z=-0.1, start_z=-0.1, apex_z=-0.06, end_z=-0.1)
-    path = plan_swing(lo, td, **flat)
-    apex = max(-0.1, new_end) + s_h
+    lo, td, lift = np.array([0.05, 0.2]), np.array([0.15, 0.25]), -0.1
+    path = plan_swing(lo, td, lift_z=lift, start_z=lift, apex_z=lift + 0.04, end_z=lift)
+    apex = max(lift, new_end) + s_h
     new = path.resolved(s_now, new_end, apex)
-    for k in range(3):
+    for k in range(3):  # no jerk where the re-solve starts
         assert new.at(s_now, k) == pytest.approx(path.at(s_now, k), abs=1e-9)
-    assert new.at(1.0) == pytest.approx([*td, new_end], abs=1e-9)
-    for k in (1, 2):
+    assert new.at(1.0) == pytest.approx([*td, new_end], abs=1e-12)
+    for k in (1, 2):  # a touchdown as it should be
         assert new.at(1.0, k) == pytest.approx(np.zeros(3), abs=1e-8)
-    if s_now < path.apex_s:
-        assert new.at(path.apex_s)[2] == pytest.approx(apex, abs=1e-9)
-    for s in np.linspace(s_now, 1.0, 9):  # x, y untouched: the same conditions give the same
-        assert new.at(s)[:2] == pytest.approx(path.at(s)[:2], abs=1e-9)
+    rest = np.linspace(s_now, 1.0, 41)
+    old_z, new_z = (np.array([p.at(x)[2] for x in rest]) for p in (path, new))
+    for x in rest:  # x, y untouched
+        assert new.at(x)[:2] == pytest.approx(path.at(x)[:2], abs=1e-12)
     assert new.at(0.5 * s_now) == pytest.approx(path.at(0.5 * s_now))  # the past is kept
+    # between the old path and the new ends: never below the lower end, never wild above
+    assert new_z.min() >= min(lift, new_end) - 1e-12
+    raised = max(0.0, new_end - lift) + max(0.0, apex - lift - 0.04)
+    assert new_z.max() <= old_z.max() + raised + 1e-12
+    if new_end > lift and s_now < path.apex_s:  # a late step up lifts the foot higher
+        assert new_z.max() > old_z.max()
+
+
+def test_resolving_twice_adds_up() -> None:
+    path = plan_swing(np.zeros(2), np.array([0.1, 0.0]), lift_z=0, start_z=0, apex_z=0.04, end_z=0)
+    twice = path.resolved(0.1, 0.02, 0.06).resolved(0.2, 0.03, 0.07)
+    assert twice.at(1.0)[2] == pytest.approx(0.03)
+    for k in range(3):
+        assert twice.at(0.2, k) == pytest.approx(path.resolved(0.1, 0.02, 0.06).at(0.2, k))
 
 
 def test_path_progress_is_clamped() -> None:

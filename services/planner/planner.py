@@ -63,7 +63,8 @@ from shared.messages import HeightReply, Imu, LpsFix, MotionCommand
 
 ZERO_COMMAND = 1e-6  # |speed| (m/s) and |yaw rate| (rad/s) below this are a zero command
 FINAL_STEPS = 2  # after the last swing of a stop: one step per tripod back to neutral
-LATE_REPLY_S = 0.5  # a height reply after half the swing is dropped (would force a dive)
+LATE_REPLY_S = 0.25  # a height reply later in the swing is dropped: too little swing is left
+#                      to change its heights smoothly (the leg keeps its last support height)
 STAMP_EPS = 1e-6
 
 

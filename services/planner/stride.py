@@ -33,16 +33,18 @@ import numpy as np
 
 from services.planner.plane import rot2
 
+_SERIES_BELOW = 1e-4  # turn per interval (rad) below which the series is exact to 1e-18
+
 
 def body_displacement(v: np.ndarray, omega: float, dt: float) -> np.ndarray:
     """(2,) displacement of the body over `dt` at constant body-frame velocity `v` and yaw rate
     `omega`, expressed in the body frame at the start: integral_0^dt R(omega t) v dt."""
-    v = np.asarray(v, dtype=float)
-    if omega == 0.0:
-        return v * dt
     theta = omega * dt
-    s, c1 = np.sin(theta), 2.0 * np.sin(0.5 * theta) ** 2  # 1 - cos without the cancellation
-    return np.array([[s, -c1], [c1, s]]) @ v / omega
+    if abs(theta) < _SERIES_BELOW:  # Taylor series: no division by a tiny omega
+        along, across = dt * (1.0 - theta**2 / 6.0), 0.5 * dt * theta * (1.0 - theta**2 / 12.0)
+    else:  # sin(theta) / omega and (1 - cos(theta)) / omega, the latter without cancellation
+        along, across = np.sin(theta) / omega, 2.0 * np.sin(0.5 * theta) ** 2 / omega
+    return np.array([[along, -across], [across, along]]) @ np.asarray(v, dtype=float)
 
 
 def support_motion(points: np.ndarray, v: np.ndarray, omega: float, dt: float) -> np.ndarray:

@@ -36,6 +36,8 @@ import numpy as np
 from numpy.polynomial import polynomial as P
 
 Condition = tuple[float, int, np.ndarray]  # (u, derivative order, value per axis)
+G = np.array([0.0, 0.0, 0.0, 10.0, -15.0, 6.0, 0.0])  # g(u), the minimum-jerk quintic
+B = 64.0 * np.array([0.0, 0.0, 0.0, 1.0, -3.0, 3.0, -1.0])  # h(u) = 64 u^3 (1 - u)^3
 
 
 def boundary_polynomial(conditions: Sequence[Condition]) -> np.ndarray:
@@ -59,9 +61,8 @@ def swing_coefficients(start: np.ndarray, mid: np.ndarray, end: np.ndarray) -> n
 
 
 def smooth_step(u: float) -> float:
-    """The minimum-jerk quintic 0 -> 1 (what eq. 5 gives for start 0, mid 1/2, end 1)."""
-    u = min(max(u, 0.0), 1.0)
-    return u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
+    """g(u), the minimum-jerk quintic 0 -> 1 (what eq. 5 gives for start 0, mid 1/2, end 1)."""
+    return float(P.polyval(min(max(u, 0.0), 1.0), G))
 
 
 @dataclass(frozen=True)
@@ -81,33 +82,39 @@ class Segment:
 
 @dataclass(frozen=True)
 class SwingPath:
-    """A swing as polynomial pieces over s in [0, 1]; a later piece overrides an earlier one
-    from its own s0 on (that is how `resolved` replaces the rest of a swing)."""
+    """A swing as consecutive polynomial pieces over s in [0, 1], plus corrections that add
+    to it from their own s0 on (that is how `resolved` changes the rest of a swing)."""
 
     segments: tuple[Segment, ...]
     apex_s: float  # where the path passes its mid point (the apex)
+    corrections: tuple[Segment, ...] = ()
 
     def at(self, s: float, order: int = 0) -> np.ndarray:
         s = min(max(s, 0.0), 1.0)
         seg = next(g for g in reversed(self.segments) if g.s0 <= s)
-        return seg.at(s, order)
+        return seg.at(s, order) + sum(
+            (c.at(s, order) for c in self.corrections if c.s0 <= s), np.zeros(3)
+        )
 
     def resolved(self, s_now: float, end_z: float, apex_z: float) -> SwingPath:
-        """The rest of the swing from `s_now` re-solved for new end and apex heights: position,
-        velocity and acceleration continue at s_now (no jerk), the mid point is kept if it is
-        still ahead, the end keeps q' = q'' = 0. x and y come out unchanged (same conditions)."""
-        span = 1.0 - s_now
-        conds: list[Condition] = [(0.0, k, self.at(s_now, k) * span**k) for k in range(3)]
-        end = self.at(1.0).copy()
-        end[2] = end_z
-        conds += [(1.0, 0, end), (1.0, 1, np.zeros(3)), (1.0, 2, np.zeros(3))]
-        if s_now < self.apex_s:
-            mid = self.at(self.apex_s).copy()
-            mid[2] = apex_z
-            conds.append(((self.apex_s - s_now) / span, 0, mid))
-        tail = Segment(s_now, 1.0, boundary_polynomial(conds))
-        kept = tuple(g for g in self.segments if g.s0 < s_now)
-        return SwingPath((*kept, tail), self.apex_s)
+        """The rest of the swing from `s_now` re-solved for new end and apex heights, by
+        adding dz(u) = (end change) g(u) + (apex rise) h(u) over u = (s - s_now)/(1 - s_now):
+
+            z ^        new   .-.          g and h start with zero value, velocity and
+              |           .'    '.         acceleration: no jerk at s_now; g ends at 1
+              |  old  .-'--.      '.       and h at 0, both with zero slope: the new
+              |   ..-'      '-.     '.     end is met as a touchdown should be.
+              +---|--------------'----*--> s
+                s_now                 new end
+
+        x and y stay as they are; the apex is only ever raised (a drop needs no more
+        clearance); the result stays between the old path and the new ends, never wild."""
+        end_change = end_z - self.at(1.0)[2]
+        apex_rise = max(0.0, apex_z - self.at(self.apex_s)[2])
+        dz = np.zeros((7, 3))
+        dz[:, 2] = end_change * G + apex_rise * B
+        correction = Segment(s_now, 1.0, dz)
+        return SwingPath(self.segments, self.apex_s, (*self.corrections, correction))
 
 
 def plan_swing(

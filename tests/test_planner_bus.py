@@ -1,0 +1,201 @@
+"""The real planner process on a private bus, driven tick by tick in lockstep by test-side
+sim (clock, IMU, LPS), guidance (control/motion) and height (height/reply) nodes."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from shared import messages as m
+from shared.config import RobotConfig
+from shared.geometry import neutral_feet
+from shared.keys import status_key
+from shared.runtime import Node
+
+ROOT = Path(__file__).resolve().parent.parent
+CFG = RobotConfig()
+DT = CFG.control_period_s
+TERRAIN_Z = 0.02  # every requested foothold is this high: tripod A steps up on its first step
+pytestmark = pytest.mark.integration
+
+
+def wait_until(cond, timeout_s: float) -> bool:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+@pytest.fixture
+def planner(bus_env: dict[str, str], tmp_path: Path) -> Iterator[subprocess.Popen]:
+    log = (tmp_path / "planner.log").open("w")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "services.planner"],
+        env=bus_env,
+        cwd=ROOT,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
+    try:
+        yield proc
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        log.close()
+        if proc.returncode:
+            print(
+                f"--- planner exited {proc.returncode}:\n{(tmp_path / 'planner.log').read_text()}"
+            )
+
+
+@pytest.fixture
+def bus(bus_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[dict[str, Node]]:
+    for k in ("HEXAPOD_ZENOH_PORT", "HEXAPOD_ROBOT"):
+        monkeypatch.setenv(k, bus_env[k])
+    nodes = {name: Node(name, CFG) for name in ("sim", "guidance", "height")}
+    threads = [threading.Thread(target=n.run, daemon=True) for n in nodes.values()]
+    for t in threads:
+        t.start()
+    yield nodes
+    for n in nodes.values():
+        n.stop()
+    for t in threads:
+        t.join(10)
+
+
+class Bench:
+    """Publishes one tick the way sim and guidance do; answers footholds like height does."""
+
+    def __init__(self, nodes: dict[str, Node]) -> None:
+        sim, guidance, height = nodes["sim"], nodes["guidance"], nodes["height"]
+        self.clock = sim.publisher("clock")
+        self.imu = sim.publisher("sensors/imu")
+        self.lps = sim.publisher("sensors/lps")
+        self.motion = guidance.publisher("control/motion")
+        self.feet = sim.subscribe("control/feet")
+        self.requests: list[m.Footholds] = []
+        self._reply = height.publisher("height/reply")
+        height.on(height.subscribe("control/footholds"), self.answer)
+        self.status: list[m.ServiceStatus] = []
+        self._status_sub = sim.session.declare_subscriber(
+            status_key("planner", sim.robot),
+            lambda s: self.status.append(m.decode(m.ServiceStatus, s.payload.to_bytes())),
+        )
+
+    def answer(self, req: m.Footholds) -> None:
+        self.requests.append(req)
+        n = len(req.legs)
+        self._reply.put(
+            m.HeightReply(
+                stamp=req.stamp,
+                step_index=req.step_index,
+                legs=req.legs,
+                height=np.full(n, TERRAIN_Z),
+                valid=np.ones(n, bool),
+                snapshot=np.zeros(n, np.int64),
+                snapshot_age_s=np.zeros(n),
+            )
+        )
+
+    def tick(self, k: int, speed: float | None) -> m.FootTargets | None:
+        """One tick; `speed` None: no motion command at all."""
+        stamp = k * DT
+        self.imu.put(
+            m.Imu(stamp=stamp, roll=0.0, pitch=0.0, yaw=0.0, gyro=np.zeros(3), accel=np.zeros(3))
+        )
+        self.lps.put(m.LpsFix(stamp=stamp, position=np.array([0.0, 0.0, 0.1]), valid=True))
+        self.clock.put(m.Clock(stamp=stamp, tick=k, period_s=DT, lockstep=True))
+        if speed is not None:
+            time.sleep(0.002)  # guidance answers the clock a little later: the planner waits
+            self.motion.put(m.MotionCommand(stamp=stamp, speed=speed, crab=0.0, yaw_rate=0.0))
+        msg = self.feet.wait_stamp(stamp, CFG.timing.lockstep_timeout_s)
+        return msg if msg is not None and abs(msg.stamp - stamp) < 1e-9 else None
+
+
+def test_planner_walks_in_lockstep_and_uses_the_height_replies(planner, bus) -> None:
+    side = Bench(bus)
+    assert wait_until(lambda: "planner" in bus["sim"].alive, 20.0), "planner did not start"
+    warm = 0
+    while side.tick(warm, 0.0) is None:  # until every subscription is routed
+        warm += 1
+        assert warm < 100, "the planner never answered a tick"
+    assert side.feet.latest.state == "standing"
+    touchdown = None  # foot targets of the first tick after tripod A's first touchdown
+    first_step = []
+    for k in range(warm + 1, warm + 80):
+        out = side.tick(k, 0.1)
+        assert out is not None and out.tick == k, f"tick {k} not answered"
+        # the motion command of this very tick was used: walking from the first one on
+        assert out.state == "walking" and np.all(np.isfinite(out.feet))
+        if out.step_index == 1:
+            first_step.append(out.feet[[0, 2, 4]])
+        if out.step_index == 2 and touchdown is None:
+            touchdown = out
+    assert touchdown is not None, "tripod A never touched down"
+    # footholds at every swing start: tripod A first, each answered before the planner went on
+    assert [list(r.legs) for r in side.requests[:2]] == [[1, 3, 5], [2, 4, 6]]
+    assert [r.step_index for r in side.requests[:2]] == [1, 2]
+    # the reply was used before the first target of the swing went out (lockstep): stepping
+    # up, tripod A rises straight up first (a late reply could only re-solve a moving foot)
+    lift = np.array(first_step[:4])
+    assert np.all(np.diff(lift[:, :, 2], axis=0) > 0)
+    assert lift[:, :, :2] == pytest.approx(
+        np.broadcast_to(neutral_feet(CFG)[[0, 2, 4], :2], (4, 3, 2)), abs=1e-12
+    )
+    # tripod A landed on the 2 cm the height reply said, B is just lifting off the floor
+    feet = touchdown.feet
+    assert list(touchdown.swing) == [False, True] * 3
+    assert feet[[0, 2, 4], 2] - feet[[1, 3, 5], 2] == pytest.approx(np.full(3, TERRAIN_Z), abs=1e-4)
+    assert wait_until(lambda: side.status and side.status[-1].bus_time >= k * DT - 1e-9, 3.0)
+    status = side.status[-1]
+    assert status.state == "walking"
+    assert status.details["unknown_heights"] == 0
+    assert status.counters.get("sync_timeouts", 0) == 0
+    assert planner.poll() is None
+    planner.terminate()
+    assert planner.wait(10) == 0  # clean shutdown on SIGTERM
+
+
+def test_planner_has_a_help_text() -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "services.planner", "--help"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=30,
+        check=True,
+    )
+    assert "paper sec. 3.1" in out.stdout
+
+
+def test_no_command_means_standing_still(planner, bus) -> None:
+    """Only the clock and sensors, no guidance message at all: stale = zero command."""
+    side = Bench(bus)
+    assert wait_until(lambda: "planner" in bus["sim"].alive, 20.0), "planner did not start"
+    bus["guidance"].stop()  # its liveliness token goes: the planner must not wait for it
+    assert wait_until(lambda: "guidance" not in bus["sim"].alive, 5.0)
+    k = 0
+    while side.tick(k, None) is None:
+        k += 1
+        assert k < 100
+    t0 = time.monotonic()
+    for j in range(k + 1, k + 20):
+        out = side.tick(j, None)
+        assert out is not None and out.tick == j
+        assert out.state == "standing" and not out.swing.any()
+    assert time.monotonic() - t0 < 19 * CFG.timing.sync_timeout_s / 2  # no lockstep waits
+    assert math.isclose(out.body_pose[2], 0.1)
