@@ -1,7 +1,7 @@
 """The height search (eqs. 11-14) on depth images rendered analytically from the camera
 model: flat floors, a 50 mm box, holes, out-of-view and out-of-range footholds, the choice of
-the newest snapshot, the first crossing from above, and the vectorised search against the
-plain-loop reference."""
+the newest snapshot, the first crossing from above, and the vectorised search against both
+references: the same algorithm as plain Python loops, and the scalar early-exit loop."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from services.height.frames import CameraMount
-from services.height.reference import terrain_heights_loop
+from services.height.reference import terrain_heights_plain_loop, terrain_heights_scalar
 from services.height.ring import SnapshotRing, Snapshots
 from services.height.search import Heights, Sweep, terrain_heights
 from services.height.synthetic import (
@@ -181,23 +181,118 @@ def walk(request: pytest.FixtureRequest) -> tuple[Snapshots, CameraMount]:
     return snapshots(poses, boxes, mount, holes), mount
 
 
+REFERENCES = {"plain loop": terrain_heights_plain_loop, "scalar loop": terrain_heights_scalar}
+
+
+def assert_references_agree(
+    world_xy: np.ndarray, snaps: Snapshots, mount: CameraMount = MOUNT, refs: tuple = ()
+) -> Heights:
+    """Both references (or those named) give the vectorised result: the same validity and
+    snapshot choice, heights within 1e-9 m. Returns the vectorised result."""
+    xy = np.asarray(world_xy, float).reshape(-1, 2)
+    fast = terrain_heights(xy, snaps, mount, CANDIDATES)
+    for name in refs or REFERENCES:
+        ref = REFERENCES[name](xy, snaps, mount, CANDIDATES)
+        np.testing.assert_array_equal(ref.valid, fast.valid, err_msg=name)
+        np.testing.assert_array_equal(ref.seq, fast.seq, err_msg=name)
+        np.testing.assert_array_equal(ref.stamp, fast.stamp, err_msg=name)
+        np.testing.assert_allclose(ref.height, fast.height, rtol=0, atol=1e-9, err_msg=name)
+    return fast
+
+
+def scene_flat_floor() -> tuple[np.ndarray, Snapshots, CameraMount]:
+    mount = dataclasses.replace(MOUNT, tilt_rad=np.radians(30.0), left_imager_m=0.0175)
+    pose = np.array([1.3, -0.4, 0.10, 0.7])
+    snaps = snapshots([pose], mount=mount)
+    return floor_points(pose, mount, pixels_seeing_floor(snaps)[::3]), snaps, mount
+
+
+def scene_box() -> tuple[np.ndarray, Snapshots, CameraMount]:
+    xy = [(0.35, -0.06), (0.40, 0.0), (0.45, 0.06), (0.40, -0.20), (0.26, 0.0), (0.56, 0.0)]
+    return np.array(xy), snapshots([np.array([0.0, 0.0, 0.10, 0.0])], (BOX,)), MOUNT
+
+
+def scene_holes() -> tuple[np.ndarray, Snapshots, CameraMount]:
+    pose = np.array([0.0, 0.0, 0.10, 0.0])
+    xy = floor_points(pose, MOUNT, np.array([(211, 130), (60, 60), (300, 180)]))
+    vv, uu = np.mgrid[0 : INTR.height, 0 : INTR.width]
+    near = (uu - 211) ** 2 + (vv - 130) ** 2 <= 4**2
+    far = (uu - 60) ** 2 + (vv - 60) ** 2 <= 20**2
+    return xy, snapshots([pose, pose], holes=[far, near]), MOUNT
+
+
+def scene_out_of_view() -> tuple[np.ndarray, Snapshots, CameraMount]:
+    xy = [(-0.3, 0.0), (0.4, 1.5), (2.0, 0.0), (0.15, 0.0), (0.4, 0.0)]
+    poses = [np.array([0.0, 0.0, 0.30, 0.0]), np.array([0.0, 0.0, 0.10, 0.0])]
+    return np.array(xy), snapshots(poses), MOUNT  # the older, 0.3 m high: outside the sweep
+
+
+def scene_walk_past() -> tuple[np.ndarray, Snapshots, CameraMount]:
+    walk = [np.array([x, 0.0, 0.10, 0.0]) for x in (0.0, 0.1, 0.2, 0.3, 0.4)]
+    return np.array([(0.42, 0.05), (0.6, 0.0), (0.3, -0.1)]), snapshots(walk, (BOX,)), MOUNT
+
+
+@pytest.mark.parametrize(
+    "make",
+    [scene_flat_floor, scene_box, scene_holes, scene_out_of_view, scene_walk_past],
+    ids=lambda f: f.__name__.removeprefix("scene_"),
+)
+def test_both_references_equal_the_vectorised_search(make) -> None:
+    xy, snaps, mount = make()
+    got = assert_references_agree(xy, snaps, mount)
+    assert len(got.valid) >= 3
+    if make is scene_out_of_view:
+        np.testing.assert_array_equal(got.valid, [False, False, False, False, True])
+    if make is scene_holes:
+        np.testing.assert_array_equal(got.valid, [True, True, True])
+        np.testing.assert_array_equal(got.seq, [0, 1, 1])  # the newest has a hole at the first
+    if make is scene_walk_past:
+        assert got.seq[0] == 1
+
+
+def test_the_plain_loop_evaluates_every_candidate(monkeypatch: pytest.MonkeyPatch) -> None:
+    """No early exit: every snapshot x foothold x candidate is sampled, as in the vectorised
+    search (which samples them all in one call)."""
+    import services.height.reference as reference
+
+    xy, snaps, mount = scene_walk_past()
+    calls = []
+    sample = reference.sample_bilinear
+    monkeypatch.setattr(reference, "sample_bilinear", lambda *a: calls.append(a[3]) or sample(*a))
+    reference.terrain_heights_plain_loop(xy, snaps, mount, CANDIDATES)
+    assert len(calls) == len(snaps) * len(xy) * len(CANDIDATES)
+
+
+def test_both_references_on_a_grid_over_the_walk(walk: tuple[Snapshots, CameraMount]) -> None:
+    snaps, mount = walk
+    xs, ys = np.meshgrid(np.linspace(-0.2, 1.4, 7), np.linspace(-0.6, 0.8, 6))
+    got = assert_references_agree(np.column_stack([xs.ravel(), ys.ravel()]), snaps, mount)
+    assert 0.1 < got.valid.mean() < 0.9 and len(set(got.seq[got.valid].tolist())) >= 3
+
+
+FEET = st.lists(st.tuples(st.floats(-0.2, 1.4), st.floats(-0.6, 0.8)), min_size=1, max_size=6)
+
+
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.tuples(st.floats(-0.2, 1.4), st.floats(-0.6, 0.8)), min_size=1, max_size=6))
+@given(FEET)
+def test_vectorised_search_equals_the_scalar_loop(
+    walk: tuple[Snapshots, CameraMount], feet: list[tuple[float, float]]
+) -> None:
+    snaps, mount = walk
+    assert_references_agree(np.array(feet), snaps, mount, ("scalar loop",))
+
+
+@settings(max_examples=12, deadline=None)  # ~15 ms per foothold: kept small
+@given(st.lists(st.tuples(st.floats(-0.2, 1.4), st.floats(-0.6, 0.8)), min_size=1, max_size=2))
 def test_vectorised_search_equals_the_plain_loop(
     walk: tuple[Snapshots, CameraMount], feet: list[tuple[float, float]]
 ) -> None:
     snaps, mount = walk
-    xy = np.array(feet)
-    fast = terrain_heights(xy, snaps, mount, CANDIDATES)
-    plain = terrain_heights_loop(xy, snaps, mount, CANDIDATES)
-    np.testing.assert_array_equal(fast.valid, plain.valid)
-    np.testing.assert_array_equal(fast.seq, plain.seq)
-    np.testing.assert_array_equal(fast.stamp, plain.stamp)
-    np.testing.assert_allclose(fast.height, plain.height, atol=1e-9)
+    assert_references_agree(np.array(feet), snaps, mount, ("plain loop",))
 
 
 def test_the_walk_fixture_exercises_both_outcomes(walk: tuple[Snapshots, CameraMount]) -> None:
-    """The equality test above means something only if the scene yields known and unknown
+    """The equality tests above mean something only if the scene yields known and unknown
     footholds and more than one snapshot."""
     snaps, mount = walk
     xs, ys = np.meshgrid(np.linspace(-0.2, 1.4, 17), np.linspace(-0.6, 0.8, 15))

@@ -1,11 +1,24 @@
 """Benchmark of the height query: one request for three footholds (a tripod's next step)
 against six 848 x 480 snapshots (a floor and two boxes, rendered analytically from the camera
-model along a straight walk), the vectorised search beside the plain-loop reference.
+model along a straight walk), timed three ways in one run:
 
-    python -m services.height.bench [--json] [--repeat N]
+  median_ms              the vectorised search (search.terrain_heights), one numpy pass
+  plain_loop_median_ms   the same query as a plain Python loop over the candidate heights
+                         (reference.terrain_heights_plain_loop): every snapshot, foothold
+                         and candidate, with the same helpers on one element at a time
+  ratio                  plain_loop_median_ms / median_ms
+  scalar_loop_median_ms  the strongest pure-Python baseline (reference.terrain_heights_scalar):
+                         scalar math, newest snapshot first, top candidate down, stops at the
+                         first crossing, so it evaluates only part of the sweep
+  scalar_ratio           scalar_loop_median_ms / median_ms
 
-`--json` prints exactly {"median_ms": ..., "plain_loop_median_ms": ..., "ratio": ...}.
-Targets: median under 1 ms, ratio >= 50. Reported, never asserted.
+    python -m services.height.bench [--json] [--repeat N] [--loop-repeat M]
+
+Each figure is the median of N timed runs (M for the slow plain loop), after one untimed
+warm-up run; all three implementations must agree before anything is timed. `--json` prints
+{"median_ms": ..., "plain_loop_median_ms": ..., "ratio": ..., "scalar_loop_median_ms": ...,
+"scalar_ratio": ...}, the three figures of the issue first. Targets: median under 1 ms,
+ratio >= 50. Reported, never asserted.
 """
 
 from __future__ import annotations
@@ -18,12 +31,27 @@ from collections.abc import Callable
 import numpy as np
 
 from services.height.frames import CameraMount
-from services.height.reference import terrain_heights_loop
+from services.height.reference import terrain_heights_plain_loop, terrain_heights_scalar
 from services.height.ring import SnapshotRing, Snapshots
-from services.height.search import Sweep, terrain_heights
+from services.height.search import Heights, Sweep, terrain_heights
 from services.height.synthetic import D435_848, box_on_floor, render_depth
 from shared.config import RobotConfig
 from shared.geometry import TRIPOD_A, neutral_feet, rot_z
+
+JSON_KEYS = (
+    "median_ms",
+    "plain_loop_median_ms",
+    "ratio",
+    "scalar_loop_median_ms",
+    "scalar_ratio",
+)
+EXPLAIN = {
+    "median_ms": "vectorised search, one numpy pass over all candidates",
+    "plain_loop_median_ms": "the same query as a plain Python loop over every candidate",
+    "ratio": "plain_loop_median_ms / median_ms",
+    "scalar_loop_median_ms": "scalar pure-Python loop, stops at the first crossing",
+    "scalar_ratio": "scalar_loop_median_ms / median_ms",
+}
 
 
 def scene(cfg: RobotConfig) -> tuple[Snapshots, np.ndarray, CameraMount, np.ndarray]:
@@ -55,20 +83,33 @@ def median_ms(fn: Callable[[], object], repeat: int) -> float:
     return float(np.median(times)) * 1e3
 
 
-def run(repeat: int) -> dict[str, float]:
-    snaps, world_xy, mount, candidates = scene(RobotConfig())
-    fast = terrain_heights(world_xy, snaps, mount, candidates)
-    plain = terrain_heights_loop(world_xy, snaps, mount, candidates)
-    if not (np.array_equal(fast.valid, plain.valid) and np.allclose(fast.height, plain.height)):
-        raise SystemExit(f"bench: vectorised {fast} != plain loop {plain}")
-    vec = median_ms(lambda: terrain_heights(world_xy, snaps, mount, candidates), repeat)
-    loop = median_ms(
-        lambda: terrain_heights_loop(world_xy, snaps, mount, candidates), max(5, repeat // 10)
+def same(a: Heights, b: Heights) -> bool:
+    """Equal validity and snapshot choice, heights within 1e-9 m."""
+    return (
+        np.array_equal(a.valid, b.valid)
+        and np.array_equal(a.seq, b.seq)
+        and np.allclose(a.height, b.height, rtol=0.0, atol=1e-9)
     )
+
+
+def run(repeat: int, loop_repeat: int) -> dict[str, object]:
+    snaps, world_xy, mount, candidates = scene(RobotConfig())
+    args = (world_xy, snaps, mount, candidates)
+    fast = terrain_heights(*args)
+    for name, fn in (("plain", terrain_heights_plain_loop), ("scalar", terrain_heights_scalar)):
+        other = fn(*args)
+        if not same(fast, other):
+            raise SystemExit(f"bench: vectorised {fast} != {name} loop {other}")
+    vec = median_ms(lambda: terrain_heights(*args), repeat)
+    plain = median_ms(lambda: terrain_heights_plain_loop(*args), loop_repeat)
+    scalar = median_ms(lambda: terrain_heights_scalar(*args), repeat)
     return {
         "median_ms": round(vec, 4),
-        "plain_loop_median_ms": round(loop, 4),
-        "ratio": round(loop / vec, 1),
+        "plain_loop_median_ms": round(plain, 4),
+        "ratio": round(plain / vec, 1),
+        "scalar_loop_median_ms": round(scalar, 4),
+        "scalar_ratio": round(scalar / vec, 1),
+        "repeats": f"{repeat} (vectorised, scalar loop), {loop_repeat} (plain loop)",
         "heights_m": [round(h, 4) for h in fast.height.tolist()],
         "snapshots_used": fast.seq.tolist(),
         "candidates": len(candidates),
@@ -76,17 +117,34 @@ def run(repeat: int) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m services.height.bench", description=__doc__)
-    p.add_argument("--json", action="store_true", help="print only the three timing figures")
-    p.add_argument("--repeat", type=int, default=300, help="timed runs of the vectorised query")
+    p = argparse.ArgumentParser(
+        prog="python -m services.height.bench",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--json", action="store_true", help="print only the five timing figures as JSON")
+    p.add_argument(
+        "--repeat",
+        type=int,
+        default=200,
+        help="timed runs of the vectorised query and of the scalar loop (default 200)",
+    )
+    p.add_argument(
+        "--loop-repeat",
+        type=int,
+        default=20,
+        help="timed runs of the plain loop, ~50 ms each (default 20)",
+    )
     args = p.parse_args(argv)
-    result = run(args.repeat)
+    if args.repeat < 1 or args.loop_repeat < 1:
+        p.error("--repeat and --loop-repeat must be >= 1")
+    result = run(args.repeat, args.loop_repeat)
     if args.json:
-        keys = ("median_ms", "plain_loop_median_ms", "ratio")
-        print(json.dumps({k: result[k] for k in keys}))
+        print(json.dumps({k: result[k] for k in JSON_KEYS}))
     else:
         for k, v in result.items():
-            print(f"{k:>22}: {v}")
+            note = f"  ({EXPLAIN[k]})" if k in EXPLAIN else ""
+            print(f"{k:>22}: {v}{note}")
     return 0
 
 

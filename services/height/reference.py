@@ -1,10 +1,21 @@
-"""The height search as a plain Python loop: the reference that the vectorised search in
-`search` is tested against, and the baseline of the benchmark.
+"""The height search as plain Python loops: the references that the vectorised search in
+`search` is tested against, and the baselines of the benchmark. Both give the same result as
+`search.terrain_heights` (per foothold the newest snapshot with a crossing, the first crossing
+from above in the candidate sweep).
 
-It is written from the paper's printed equations with scalar math (eq. 11 with its Y_B sign
-corrected, eq. 12 with HL and theta_HL, eq. 13), not from the matrix form in `frames`, so
-the two implementations check each other. Per foothold: the snapshots newest first, the
-candidate heights from the top down, stop at the first crossing (same rules as `search`).
+`terrain_heights_plain_loop` is the vectorised algorithm itself with its snapshot, foothold
+and candidate axes turned into Python `for` loops: every candidate of every foothold in every
+snapshot is projected, sampled and compared with the same helpers (`frames`, `depth`) and
+numpy operations as `search.crossing_heights`, on one element at a time; the highest hidden
+candidate and its bracket are picked, and then the newest snapshot with a crossing, only
+after the whole sweep, as there. It is the same query written as a plain loop over the
+candidate heights: the benchmark's `plain_loop`.
+
+`terrain_heights_scalar` is the strongest pure-Python baseline: written from the paper's
+printed equations with scalar `math` (eq. 11 with its Y_B sign corrected, eq. 12 with HL and
+theta_HL, eq. 13), not from the matrix form in `frames`, so the two implementations check each
+other; per foothold it takes the snapshots newest first and the candidates from the top down
+and stops at the first crossing, so it evaluates only a fraction of the candidates.
 """
 
 from __future__ import annotations
@@ -13,15 +24,78 @@ import math
 
 import numpy as np
 
-from services.height.frames import CameraMount
+from services.height.depth import sample_bilinear
+from services.height.frames import (
+    CameraMount,
+    body_to_camera,
+    camera_to_body_height,
+    project,
+    world_to_snapshot_body,
+)
 from services.height.ring import Snapshots
-from services.height.search import Heights
+from services.height.search import Heights, _lerp
 
 
-def terrain_heights_loop(
+def terrain_heights_plain_loop(
     world_xy: np.ndarray, snaps: Snapshots, mount: CameraMount, candidates: np.ndarray
 ) -> Heights:
-    """Same result as search.terrain_heights, one candidate at a time."""
+    """search.terrain_heights with every axis a Python loop (no early exit)."""
+    n_snap, n_feet = len(snaps), len(world_xy)
+    out = Heights.unknown(n_feet)
+    if n_snap == 0 or n_feet == 0:
+        return out
+    z_body = [[0.0] * n_feet for _ in range(n_snap)]
+    found = [[False] * n_feet for _ in range(n_snap)]
+    for i in range(n_snap):
+        for f in range(n_feet):
+            z_body[i][f], found[i][f] = _crossing_plain(world_xy[f], snaps, i, mount, candidates)
+    for f in range(n_feet):
+        newest = -1
+        for i in range(n_snap):  # all of them, the newest with a crossing wins
+            if found[i][f]:
+                newest = i
+        if newest >= 0:
+            out.height[f] = z_body[newest][f] + snaps.pose[newest, 2]  # eq. 14
+            out.valid[f] = True
+            out.seq[f] = snaps.seq[newest]
+            out.stamp[f] = snaps.stamp[newest]
+    return out
+
+
+def _crossing_plain(
+    world_xy: np.ndarray, snaps: Snapshots, i: int, mount: CameraMount, candidates: np.ndarray
+) -> tuple[float, bool]:
+    """Body height of the first crossing from above over one foothold in snapshot i, and
+    whether there is one: search.crossing_heights for one (snapshot, foothold) pair."""
+    _, rows, cols = snaps.depth.shape
+    flat = snaps.depth.reshape(-1)
+    xy = world_to_snapshot_body(world_xy, snaps.pose[i])  # eq. 11, (2,)
+    k = len(candidates)
+    ok, residual, y_c, measured = [False] * k, [0.0] * k, [0.0] * k, [0.0] * k
+    j = -1  # the highest hidden candidate so far
+    for c in range(k):
+        cam = body_to_camera(np.array([xy[0], xy[1], candidates[c]]), mount)  # eq. 12, (3,)
+        with np.errstate(divide="ignore", invalid="ignore"):  # z_c <= 0 is masked below
+            u, v = project(cam, snaps.intrinsics[i])
+        counts, valid = sample_bilinear(flat, cols, rows, i, u, v)
+        ok[c] = bool(valid) and cam[2] > 0
+        measured[c] = counts * snaps.scale_m[i]
+        residual[c] = measured[c] - cam[2]
+        y_c[c] = cam[1]
+        if ok[c] and residual[c] < 0:
+            j = c
+    if not (0 <= j < k - 1 and ok[j + 1]):  # r_j < 0 <= r_j+1 with both valid, or none
+        return 0.0, False
+    t = residual[j] / (residual[j] - residual[j + 1])
+    y_x = _lerp(y_c[j], y_c[j + 1], t)
+    z_x = _lerp(measured[j], measured[j + 1], t)  # measured = predicted z_c at the crossing
+    return float(camera_to_body_height(y_x, z_x, mount)), True  # eq. 13
+
+
+def terrain_heights_scalar(
+    world_xy: np.ndarray, snaps: Snapshots, mount: CameraMount, candidates: np.ndarray
+) -> Heights:
+    """Same result as search.terrain_heights: scalar math, first crossing, early exit."""
     out = Heights.unknown(len(world_xy))
     for f, (x_w, y_w) in enumerate(world_xy.tolist()):
         for i in reversed(range(len(snaps))):

@@ -41,7 +41,6 @@ import numpy as np
 from services.height.depth import sample_bilinear
 from services.height.frames import (
     CameraMount,
-    body_to_camera,
     camera_to_body_height,
     project,
     world_to_snapshot_body,
@@ -106,18 +105,22 @@ def crossing_heights(
     crossing was found there (S, F)."""
     n_snap, rows, cols = snaps.depth.shape
     k = len(candidates)
+    origin = mount.origin
     xy = world_to_snapshot_body(world_xy[None], snaps.pose[:, None])  # eq. 11, (S, F, 2)
-    points = np.empty((*xy.shape[:2], k, 3))
-    points[..., :2] = xy[:, :, None]
-    points[..., 2] = candidates
-    cam = body_to_camera(points, mount)  # eq. 12, (S, F, K, 3)
+    # eq. 12 as body_to_camera, (P_B - O) @ R, with P_B - O filled in directly: the same
+    # subtraction per element, bit for bit, without the (S, F, K, 3) array of body points
+    offset = np.empty((*xy.shape[:2], k, 3))
+    offset[..., :2] = (xy - origin[:2])[:, :, None]
+    offset[..., 2] = candidates - origin[2]
+    cam = offset @ mount.rotation  # (S, F, K, 3)
+    z_c = cam[..., 2]
     with np.errstate(divide="ignore", invalid="ignore"):  # z_c <= 0 is masked below
         u, v = project(cam, snaps.intrinsics[:, None, None])
     image = np.arange(n_snap)[:, None, None]
     counts, ok = sample_bilinear(snaps.depth.reshape(-1), cols, rows, image, u, v)
-    ok &= cam[..., 2] > 0
+    ok &= z_c > 0
     measured = counts * snaps.scale_m[:, None, None]
-    residual = measured - cam[..., 2]
+    residual = measured - z_c
 
     hidden = ok & (residual < 0)
     j = k - 1 - np.argmax(hidden[..., ::-1], axis=-1)  # highest hidden candidate, (S, F)
