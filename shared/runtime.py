@@ -42,6 +42,7 @@ REPLAY_ATTACHMENT = b"replay"
 DEFAULT_HUB_PORT = 7447
 STATUS_PERIOD_S = 1.0
 _STAMP_EPS = 1e-6
+HISTORY = 8  # messages an input keeps for `Input.at`
 
 
 def hub_endpoint() -> str:
@@ -108,6 +109,7 @@ class Input(Generic[M]):
         self.max_age_s = max_age_s
         self.actuating = actuating
         self.latest: M | None = None
+        self._history: collections.deque[M] = collections.deque(maxlen=HISTORY)
         self.received = 0
         self._cond = threading.Condition()
         self._listeners: list[Callable[[M], None]] = []
@@ -130,6 +132,7 @@ class Input(Generic[M]):
             return
         with self._cond:
             self.latest = msg
+            self._history.append(msg)
             self.received += 1
             self._cond.notify_all()
         for fn in self._listeners:
@@ -142,7 +145,10 @@ class Input(Generic[M]):
     def fresh(self, now: float) -> M | None:
         """The latest message if it is within its maximum age at bus time `now`, else None
         (and a `stale_<key>` count)."""
-        msg = self.latest
+        return self.check_age(self.latest, now)
+
+    def check_age(self, msg: M | None, now: float) -> M | None:
+        """`msg` if it is within this input's maximum age at bus time `now`, else None."""
         if msg is not None and (self.max_age_s is None or now - msg.stamp <= self.max_age_s):
             return msg
         self.node.counters.add("stale_inputs")
@@ -168,6 +174,16 @@ class Input(Generic[M]):
                     break
                 self._cond.wait(min(left, 0.05))
             return self.latest
+
+    def at(self, stamp: float, timeout_s: float | None = None) -> M | None:
+        """The newest message stamped at or before `stamp`, once one stamped at or after it
+        has arrived (see `wait_stamp`): the same message whatever the arrival timing."""
+        self.wait_stamp(stamp, timeout_s)
+        with self._cond:
+            for msg in reversed(self._history):
+                if msg.stamp <= stamp + _STAMP_EPS:
+                    return msg
+        return None
 
 
 class Output(Generic[M]):
@@ -278,6 +294,13 @@ class Node:
         if clock.lockstep:
             for inp in inputs:
                 inp.wait_stamp(clock.stamp)
+
+    def previous(self, clock: Clock, inp: Input[M]) -> M | None:
+        """The input's message of the previous tick (lockstep), else its latest; None when
+        stale. A controller that reads a side input one tick late (a motion or tilt command)
+        keeps its producer off the critical path of the tick and stays deterministic."""
+        msg = inp.at(clock.stamp - clock.period_s) if clock.lockstep else inp.latest
+        return inp.check_age(msg, clock.stamp)
 
     def on_shutdown(self, fn: Callable[[], None]) -> None:
         self._shutdown_hooks.append(fn)

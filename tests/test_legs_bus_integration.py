@@ -148,9 +148,10 @@ class Bench:
         )
 
     def realised(self, k: int) -> bool:
-        """The joints of tick k realise this tick's feet under this tick's tilt."""
-        cmd, tilt = self.joints.latest, self.tilt.latest
-        if cmd.tick != k or abs(tilt.stamp - k * DT) > 1e-9:
+        """The joints of tick k realise this tick's feet under the previous tick's tilt (legs
+        reads the tilt one tick late, so the tilt service is off the tick's critical path)."""
+        cmd, tilt = self.joints.latest, self.tilt.at((k - 1) * DT, 0.0)
+        if cmd.tick != k or tilt is None or abs(tilt.stamp - (k - 1) * DT) > 1e-9:
             return False
         feet = body_fk(CFG, cmd.position) @ rot_rpy(tilt.roll, tilt.pitch, 0.0).T
         return bool(np.allclose(feet, self.feet(k), rtol=0.0, atol=1e-9))
@@ -179,8 +180,8 @@ def test_legs_tilt_guidance_answer_every_tick_in_lockstep(processes, bus) -> Non
         cmd, tilt = side.joints.latest, side.tilt.latest
         assert cmd.tick == k and np.all(np.isfinite(cmd.position))
         assert tilt.state == "active" and tilt.roll < 0 and tilt.pitch > 0  # against the IMU
-        # Legs waited for both inputs of tick k: the feet or the tilt of tick k - 1 would be
-        # off by ~0.1-1 mm.
+        # Legs waited for the feet of tick k and took the tilt of tick k - 1 exactly: any other
+        # pairing would be off by ~0.1-1 mm.
         assert side.realised(k), f"tick {k}: the joints do not realise this tick's inputs"
         motion, progress = side.motion.latest, side.progress.latest
         assert motion.speed == pytest.approx(CFG.guidance.cruise_speed_mps)

@@ -1,5 +1,6 @@
-"""Leg motion controller node: clock-triggered, syncs control/feet and control/tilt, publishes
-cmd/joints every tick (stamp and tick of the clock).
+"""Leg motion controller node: clock-triggered, syncs control/feet of this tick and takes
+control/tilt of the previous tick (so the tilt service is not on the tick's critical path),
+publishes cmd/joints every tick (stamp and tick of the clock).
 
 Counters (status/legs): `unreachable` (leg-ticks clamped onto the reachable annulus), `limited`
 (joint-ticks clipped to a limit), `rate_limited` (joint-ticks slowed to the servo speed),
@@ -45,9 +46,9 @@ def build(node: Node, args: argparse.Namespace) -> None:
     core = LegController(node.cfg)
 
     def on_tick(clock: Clock) -> None:
-        node.sync(clock, feet_in, tilt_in)
+        node.sync(clock, feet_in)
         feet = feet_in.fresh(clock.stamp)
-        tilt = tilt_in.fresh(clock.stamp)
+        tilt = node.previous(clock, tilt_in)  # one tick late: tilt stays off the tick's path
         result = core.update(
             clock.period_s,
             None if feet is None else feet.feet,
