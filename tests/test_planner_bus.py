@@ -119,8 +119,8 @@ class Bench:
         )
         self.lps.put(m.LpsFix(stamp=stamp, position=np.array([0.0, 0.0, 0.1]), valid=True))
         self.clock.put(m.Clock(stamp=stamp, tick=k, period_s=DT, lockstep=True))
-        if speed is not None:
-            time.sleep(0.002)  # guidance answers the clock a little later: the planner waits
+        if speed is not None:  # guidance answers the clock; the planner reads it next tick
+            time.sleep(0.002)
             self.motion.put(m.MotionCommand(stamp=stamp, speed=speed, crab=0.0, yaw_rate=0.0))
         msg = self.feet.wait_stamp(stamp, CFG.timing.lockstep_timeout_s)
         return msg if msg is not None and abs(msg.stamp - stamp) < 1e-9 else None
@@ -139,8 +139,10 @@ def test_planner_walks_in_lockstep_and_uses_the_height_replies(planner, bus) -> 
     for k in range(warm + 1, warm + 80):
         out = side.tick(k, 0.1)
         assert out is not None and out.tick == k, f"tick {k} not answered"
-        # the motion command of this very tick was used: walking from the first one on
-        assert out.state == "walking" and np.all(np.isfinite(out.feet))
+        # the motion command of exactly the previous tick is used (the stop of tick `warm`
+        # at the first of these ticks), whatever the arrival timing
+        assert out.state == ("standing" if k == warm + 1 else "walking")
+        assert np.all(np.isfinite(out.feet))
         if out.step_index == 1:
             first_step.append(out.feet[[0, 2, 4]])
         if out.step_index == 2 and touchdown is None:

@@ -14,6 +14,10 @@ toward the IMU yaw. x, y and yaw are corrected by moving the stored world positi
 planted feet rigidly with the pose (so the next fit returns the corrected pose); z by an
 offset that the planner's foot heights never see (an LPS jitter must not bounce the body).
 
+Latency: in the sim a fix (and an IMU sample) published before clock k measures the body
+after the targets of tick k-1, so the estimate trails the body by about one tick of motion
+(v dt: 2 mm at 0.1 m/s, below the LPS noise); no compensation is attempted.
+
       world                 odometry: pose = fit(body xy of support -> world xy of support)
         ^   o    o          LPS/IMU:  pose' = pose + k (measurement - pose)
         |     []            planted feet: world' = pose' . pose^-1 . world

@@ -20,12 +20,12 @@ the step size S_s in T_support, so f = u_max / (2 S_s). Decisions on the clamp:
   the speed ramp, the steps of a stop) still ends in finite time.
 
     step size ^
-          S_s |        ____________  (twist capped beyond here)
-              |      /
-              |    /  f = u / 2 S_s
-              |  / f = f_min
-              +----|-----------|------> fastest foot speed u
-               2 f_min S_s   2 f_max S_s
+          S_s |          .______________.   f = u / (2 S_s)
+              |        /                |   (the twist is capped beyond)
+              |      /  f = f_min,      |
+              |    /    the step shrinks|
+              +---------|---------------|------> fastest foot speed u
+                   2 f_min S_s     2 f_max S_s
 """
 
 from __future__ import annotations

@@ -14,12 +14,13 @@ Per swing, from the leg's last support height (lift_z) and the terrain at its fo
                                obstacle's side; step down: kept at lift_z until the step ends.
     apex_z (eq. 3, -H + S_h)   S_h above the higher end: S_h raised by the observed rise.
 
-        step up                         step down
-            .-apex-.                    .-apex-.
-           |        '-- end             |       '.
-      start+            ____            lift      '.
-           |  ____|    |                  ______    '.__ end
-      lift |_|    |____|                        |________
+      step up: start = end at once           step down: start kept to the end
+              .--apex--.                        .--apex--.
+             /          '.                     /          '.
+      start +             * end           lift *             '.
+            |      _______|___             ____|___            '.
+      lift  *_____|                                |_____________* end
+              rise first, then travel                  (then lift_z := end_z)
 
 Decision: only rises are bounded by max_step_up_m (the key's name); a drop is accepted, the
 legs service clamps what it cannot reach.

@@ -1,12 +1,13 @@
-"""Foot trajectory planner node: clock-triggered, in lockstep with control/motion.
+"""Foot trajectory planner node: clock-triggered, in lockstep with the sim.
 
-Per tick: sync control/motion (stale beyond timing.max_age_command_s = zero command, i.e. a
-smooth stop), take the latest fresh sensors/lps and sensors/imu, advance the core, publish
-control/feet (stamp and tick of the clock). At the start of every swing the core's foothold
-request goes out as control/footholds; in lockstep the node then waits for the height/reply
-of that request (only while the height service is alive) and plans the swing with it. Off
-lockstep, or when the reply comes late, the reply is applied when it arrives by re-solving
-the rest of the swing.
+Per tick k: take control/motion of tick k-1 (`Node.previous`: deterministic, and guidance
+stays off the tick's critical path sim -> planner -> legs; stale beyond
+timing.max_age_command_s = zero command, i.e. a smooth stop), the latest fresh sensors/lps
+and sensors/imu, advance the core, publish control/feet (stamp and tick of the clock).
+At the start of every swing the core's foothold request goes out as control/footholds; in
+lockstep the node then waits for the height/reply of that request (only while the height
+service is alive) and plans the swing with it. Off lockstep, or when the reply comes late,
+the reply is applied when it arrives by re-solving the rest of the swing.
 
 Status: state = gait state; details = step index and frequency, `unknown_heights` (swings
 that landed without a known terrain height), `late_height_replies`.
@@ -50,11 +51,9 @@ def build(node: Node, args: argparse.Namespace) -> None:
         core.apply_heights(reply)  # a repeat of what the tick already applied is ignored
 
     def on_tick(clock: Clock) -> None:
-        node.sync(clock, motion)
         now = clock.stamp
-        request = core.advance(
-            now, clock.period_s, motion.fresh(now), lps.fresh(now), imu.fresh(now)
-        )
+        command = node.previous(clock, motion)  # one tick late: see the module docstring
+        request = core.advance(now, clock.period_s, command, lps.fresh(now), imu.fresh(now))
         if request is not None:
             footholds_out.put(footholds_message(request))
             if clock.lockstep:

@@ -412,8 +412,6 @@ class FootPlanner:
         return ((step + 1) % 2 + (self.s if self.paths else 0.0)) / 2.0
 
     def _correct(self, lps: LpsFix | None, imu: Imu | None) -> None:
-        if self.state is PlannerState.INITIALISING:
-            return
         if imu is not None:
             self.estimator.correct_yaw(self._pose(), imu.yaw, self._k_imu)
         if lps is not None and lps.valid and lps.stamp > self._last_fix:
