@@ -158,3 +158,25 @@ def test_pybullet_terrain_surface_is_the_true_height() -> None:
             assert sz == pytest.approx(float(terrain_height(terrain, sx, sy)), abs=5e-5)
     finally:
         world.close()
+
+
+# (ramp, probe points (x, y), expected heights): rising towards -x and -y, then flat tops.
+REVERSED_RAMPS = [
+    (
+        {"start_x_m": 2.2, "length_m": 1.0, "angle_deg": 10, "top_m": 0.1, "axis": "-x"},
+        [(2.3, 0.0), (2.1, 0.0), (1.9, 0.0), (1.5, 0.0), (1.21, 0.0), (1.1, 0.0)],
+        [0.0, 0.1 * math.tan(math.radians(10)), 0.3 * math.tan(math.radians(10)), 0.1, 0.1, 0.0],
+    ),
+    (
+        {"start_y_m": 0.5, "length_m": 1.0, "angle_deg": 10, "top_m": 0.1, "axis": "-y"},
+        [(0.0, 0.6), (0.0, 0.4), (0.0, -0.2), (0.0, -0.6)],
+        [0.0, 0.1 * math.tan(math.radians(10)), 0.1, 0.0],
+    ),
+]
+
+
+@pytest.mark.parametrize(("ramp", "points", "heights"), REVERSED_RAMPS)
+def test_reversed_ramps_rise_towards_minus(ramp: dict, points: list, heights: list) -> None:
+    t = build_terrain([{"type": "ramp", "width_m": 1.0, **ramp}])
+    xy = np.array(points)
+    np.testing.assert_allclose(terrain_height(t, xy[:, 0], xy[:, 1]), heights, atol=1e-9)

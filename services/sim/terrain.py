@@ -6,8 +6,8 @@ function here is what the physics stands on. A flat floor at z = 0 is always the
 
 Decisions (the scenario format leaves them open):
 - box: `yaw_deg` is optional (0); its top face is the height over its footprint.
-- ramp: occupies [start, start + length_m] along `axis` (x or y; the start key is
-  `start_x_m` / `start_y_m`, the lateral centre `y_m` / `x_m`, default 0) and `width_m` across.
+- ramp: occupies [start, start + length_m] along `axis` (x or y, rising towards +; -x or -y
+  rising from `start` towards -; the start key is `start_x_m` / `start_y_m`, the lateral centre `y_m` / `x_m`, default 0) and `width_m` across.
   Its height rises at `angle_deg` from 0 at the start until it reaches `top_m`, then stays
   flat to the end (a pitched box and a box, both proper solids). If top_m is not reached
   within length_m, the slope ends at length_m tan(angle) and its far face leans back down to
@@ -108,28 +108,34 @@ def _box(t: dict[str, Any]) -> list[Box]:
     return [Box(tuple(map(float, c)), tuple(map(float, s)), math.radians(t.get("yaw_deg", 0.0)))]
 
 
+RAMP_AXES = {"x": 0.0, "y": math.pi / 2, "-x": math.pi, "-y": -math.pi / 2}
+
+
 def _ramp(t: dict[str, Any]) -> tuple[list[Wedge], list[Box]]:
     axis = t.get("axis", "x")
-    if axis not in ("x", "y"):
-        raise TerrainError(f"ramp axis must be x or y, got {axis!r}")
-    cross = "y" if axis == "x" else "x"
-    start, lateral = float(t[f"start_{axis}_m"]), float(t.get(f"{cross}_m", 0.0))
+    if axis not in RAMP_AXES:
+        raise TerrainError(f"ramp axis must be one of {list(RAMP_AXES)}, got {axis!r}")
+    name = axis.lstrip("-")
+    cross = "y" if name == "x" else "x"
+    start, lateral = float(t[f"start_{name}_m"]), float(t.get(f"{cross}_m", 0.0))
     length, width = float(t["length_m"]), float(t["width_m"])
     slope = math.tan(math.radians(float(t["angle_deg"])))
     top = float(t["top_m"])
     if slope <= 0 or length <= 0 or width <= 0 or top <= 0:
         raise TerrainError(f"ramp needs positive angle, length, width and top: {t}")
     run = min(length, top / slope)  # the sloped part's length
-    yaw = 0.0 if axis == "x" else math.pi / 2
+    yaw = RAMP_AXES[axis]
+    sign = -1.0 if axis.startswith("-") else 1.0
 
     def xy(along: float) -> tuple[float, float]:
-        return (start + along, lateral) if axis == "x" else (lateral, start + along)
+        a = start + sign * along
+        return (a, lateral) if name == "x" else (lateral, a)
 
     wedges = [Wedge(xy(0.0), yaw, run, width, run * slope)]
     flat = length - run
     if flat <= 0:
         return wedges, []
-    size = (flat, width, top) if axis == "x" else (width, flat, top)
+    size = (flat, width, top) if name == "x" else (width, flat, top)
     return wedges, [Box((*xy(run + flat / 2), top / 2), size)]
 
 
