@@ -183,13 +183,19 @@ def _guidance(log: Log) -> dict[str, Any]:
         "waypoints_total": last.waypoints_total,
         "completion_time_s": round(done.stamp, 3) if done else None,
     }
-    missions: list[m.Mission] = log.get("mission")
+    tracks: list[m.Mission] = log.get("guidance/mission")
     states: list[m.TruthState] = log.get("truth/state")
-    if states and missions:
-        # Truth against the ground track, from the start position through the waypoints.
-        pts = np.array([s.position[:2] for s in states if not done or s.stamp <= done.stamp])
-        track = np.vstack([pts[:1], missions[-1].waypoints])
-        out["cross_track_error_m"] = _stats(_cross_track(pts[1:], track))
+    if states and tracks:
+        # Truth against the last mission's ground track, from its start to done.
+        start = tracks[-1].stamp
+        pts = np.array(
+            [
+                s.position[:2]
+                for s in states
+                if s.stamp >= start and (not done or s.stamp <= done.stamp)
+            ]
+        )
+        out["cross_track_error_m"] = _stats(_cross_track(pts, tracks[-1].waypoints))
     else:
         walking = [p.cross_track_m for p in progress if not p.done]
         out["cross_track_error_m"] = _stats(walking)

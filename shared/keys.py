@@ -34,7 +34,11 @@ KEYS: dict[str, KeySpec] = {
     for s in (
         KeySpec("clock", m.Clock, _SENSOR_SOURCES, _CONTROLLERS, "control rate (50 Hz)"),
         KeySpec(
-            "sensors/imu", m.Imu, _SENSOR_SOURCES, ("guidance", "tilt", "height"), "control rate"
+            "sensors/imu",
+            m.Imu,
+            _SENSOR_SOURCES,
+            ("guidance", "tilt", "height", "viz"),
+            "control rate",
         ),
         KeySpec(
             "sensors/lps", m.LpsFix, _SENSOR_SOURCES, ("guidance", "planner", "height"), "8-16 Hz"
@@ -46,10 +50,19 @@ KEYS: dict[str, KeySpec] = {
         KeySpec("cmd/joints", m.JointCommand, ("legs",), _SENSOR_SOURCES, "control rate"),
         KeySpec("control/motion", m.MotionCommand, ("guidance",), ("planner",), "control rate"),
         KeySpec("control/tilt", m.TiltCommand, ("tilt",), ("legs",), "control rate"),
-        KeySpec("control/feet", m.FootTargets, ("planner",), ("legs", "height"), "control rate"),
+        KeySpec(
+            "control/feet", m.FootTargets, ("planner",), ("legs", "height", "viz"), "control rate"
+        ),
         KeySpec("control/footholds", m.Footholds, ("planner",), ("height", "viz"), "once per step"),
         KeySpec("height/reply", m.HeightReply, ("height",), ("planner",), "once per step"),
-        KeySpec("mission", m.Mission, ("operator",), ("guidance",), "on demand"),
+        KeySpec("mission", m.Mission, ("operator",), ("guidance", "viz"), "on demand"),
+        KeySpec(
+            "guidance/mission",
+            m.Mission,
+            ("guidance",),
+            ("viz",),
+            "when a mission starts: its track points, start first",
+        ),
         KeySpec("guidance/progress", m.GuidanceProgress, ("guidance",), ("viz",), "control rate"),
         KeySpec("status/*", m.ServiceStatus, ("every service",), ("hexapod up",), "1 Hz"),
         KeySpec("run", m.RunInfo, ("sim",), ("hexapod run",), "start and end of a run"),
@@ -60,6 +73,7 @@ KEYS: dict[str, KeySpec] = {
 }
 
 ALIVE = "alive"  # liveliness tokens: hexapod/<robot>/alive/<service>
+VIZ = "viz"  # Foxglove messages for the recorder: hexapod/<robot>/viz/<topic>, protobuf
 
 
 def key(suffix: str, robot: str) -> str:
@@ -73,6 +87,10 @@ def status_key(service: str, robot: str) -> str:
 
 def alive_key(service: str, robot: str) -> str:
     return f"{PREFIX}/{robot}/{ALIVE}/{service}"
+
+
+def viz_key(topic: str, robot: str) -> str:
+    return f"{PREFIX}/{robot}/{VIZ}/{topic}"
 
 
 def spec_for(full_key: str, robot: str) -> KeySpec | None:
@@ -101,6 +119,10 @@ def markdown_table() -> str:
     rows.append(
         f"| `{ALIVE}/<service>` | liveliness token | every service | hexapod up, runtime"
         " | while alive |"
+    )
+    rows.append(
+        f"| `{VIZ}/<topic>` | Foxglove protobuf (`foxglove.*` schema) | viz | recorder"
+        " | control rate |"
     )
     rows.append("")
     rows.append("The recorder subscribes to `hexapod/<robot>/**` and logs everything.")

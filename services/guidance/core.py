@@ -170,6 +170,11 @@ class Guidance:
         self._errors = TrackErrors(0.0, 0.0, 0.0, 0.0)
 
     @property
+    def track_points(self) -> np.ndarray | None:
+        """The active mission's track points (start, then waypoints), once it has started."""
+        return self._points
+
+    @property
     def done(self) -> bool:
         """The mission's last waypoint is reached."""
         return self._points is not None and self._track == len(self._dest)

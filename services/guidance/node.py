@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from services.guidance.core import Guidance, GuidanceOutput, GuidanceState
-from shared.messages import Clock, GuidanceProgress, LpsFix, MotionCommand
+from shared.messages import Clock, GuidanceProgress, LpsFix, Mission, MotionCommand
 from shared.runtime import Node, service_main
 from shared.scenario import Scenario, ScenarioError, load_scenario
 
@@ -61,6 +61,8 @@ def build(node: Node, args: argparse.Namespace) -> None:
     mission = node.subscribe("mission")
     motion_out = node.publisher("control/motion")
     progress_out = node.publisher("guidance/progress")
+    track_out = node.publisher("guidance/mission")
+    published: list[np.ndarray | None] = [None]
     core = Guidance(
         cfg.guidance,
         max_yaw_rate=math.radians(cfg.gait.max_yaw_rate_dps),
@@ -82,6 +84,9 @@ def build(node: Node, args: argparse.Namespace) -> None:
             MotionCommand(stamp=clock.stamp, speed=out.speed, crab=out.crab, yaw_rate=out.yaw_rate)
         )
         progress_out.put(progress(clock.stamp, out))
+        if core.track_points is not None and core.track_points is not published[0]:
+            published[0] = core.track_points  # the ground track of a mission, once at its start
+            track_out.put(Mission(stamp=clock.stamp, waypoints=core.track_points))
 
     node.on_clock(on_tick)
 
