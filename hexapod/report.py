@@ -7,8 +7,8 @@ PNG figures (each titled, with axes and units), drawn when the log has their dat
 - `foot_height_x_leg6.png`: leg 6 foot height against x (truth/state; Fig. 12);
 - `foot_height_t_legs123.png`: foot heights of legs 1-3 against time (truth/state; Fig. 14);
 - `path.png`: the body path (truth/state, else the planner's estimate in control/feet) against
-  the waypoints and ground track (mission, else the scenario), with the cross-track error
-  (guidance/progress) below;
+  the waypoints and ground track (guidance/mission, else the mission or the scenario), with
+  the cross-track error (guidance/progress) below;
 - `attitude.png`: body roll and pitch from the IMU (sensors/imu);
 - `gait.png`: support and swing of each leg against time (control/feet swing flags).
 
@@ -38,6 +38,7 @@ KEYS = (
     "clock",
     "control/feet",
     "control/footholds",
+    "guidance/mission",
     "guidance/progress",
     "mission",
     "sensors/imu",
@@ -165,17 +166,23 @@ def fig_foot_height_t(log: RunLog) -> Figure | None:
     return fig
 
 
-def waypoints(log: RunLog) -> np.ndarray | None:
-    """The last mission's waypoints, else the scenario's."""
+def ground_track(log: RunLog, start_xy: np.ndarray) -> np.ndarray | None:
+    """The track guidance followed, start first: its own (guidance/mission), else the last
+    mission's or the scenario's waypoints after `start_xy`."""
+    tracks = log.get("guidance/mission")
+    if tracks:
+        return np.asarray(tracks[-1].waypoints)
     missions = log.get("mission")
-    if missions:
-        return np.asarray(missions[-1].waypoints)
     scenario = log.metadata.get(META_SCENARIO)
-    if scenario:
+    if missions:
+        wps = missions[-1].waypoints
+    elif scenario:
         wps = (yaml.safe_load(scenario["yaml"]) or {}).get("waypoints")
-        if wps:
-            return np.asarray(wps, dtype=float)
-    return None
+    else:
+        wps = None
+    if wps is None or not len(wps):
+        return None
+    return np.vstack([start_xy[:2], np.asarray(wps, dtype=float)])
 
 
 def fig_path(log: RunLog) -> list[Figure]:
@@ -189,15 +196,14 @@ def fig_path(log: RunLog) -> list[Figure]:
         )
     else:
         return []
-    wps = waypoints(log)
+    track = ground_track(log, xy[0])
     title = f"Body path ({source})" + (
-        " against the waypoints" if wps is not None else ", no waypoints"
+        " against the waypoints" if track is not None else ", no waypoints"
     )
     path = Figure(title, "world x (m)", "world y (m)", height=620, equal_aspect=True)
-    if wps is not None:
-        track = np.vstack([xy[:1], wps])
+    if track is not None:
         path.line(track[:, 0], track[:, 1], GREY, "ground track", thickness=1)
-        path.scatter(wps[:, 0], wps[:, 1], BLACK, "waypoints", size=6)
+        path.scatter(track[1:, 0], track[1:, 1], BLACK, "waypoints", size=6)
     path.line(xy[:, 0], xy[:, 1], PALETTE[0], "body path")
     path.scatter(xy[:1, 0], xy[:1, 1], PALETTE[2], "start", size=5)
     figures = [path]

@@ -41,7 +41,11 @@ KEYS: dict[str, KeySpec] = {
             "control rate",
         ),
         KeySpec(
-            "sensors/lps", m.LpsFix, _SENSOR_SOURCES, ("guidance", "planner", "height"), "8-16 Hz"
+            "sensors/lps",
+            m.LpsFix,
+            _SENSOR_SOURCES,
+            ("guidance", "planner", "height", "viz"),
+            "8-16 Hz",
         ),
         KeySpec("sensors/joints", m.JointState, _SENSOR_SOURCES, ("viz",), "control rate"),
         KeySpec(
@@ -55,7 +59,7 @@ KEYS: dict[str, KeySpec] = {
         ),
         KeySpec("control/footholds", m.Footholds, ("planner",), ("height", "viz"), "once per step"),
         KeySpec("height/reply", m.HeightReply, ("height",), ("planner",), "once per step"),
-        KeySpec("mission", m.Mission, ("operator",), ("guidance", "viz"), "on demand"),
+        KeySpec("mission", m.Mission, ("operator",), ("guidance",), "on demand"),
         KeySpec(
             "guidance/mission",
             m.Mission,

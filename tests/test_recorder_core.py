@@ -4,9 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import foxglove.messages as fm
 import msgpack
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 from recorder_support import clock, depth, imu
 
 from services.recorder.core import (
@@ -140,3 +142,27 @@ def test_log_set_rotates_by_size(tmp_path: Path) -> None:
     per_file = [len(list(mcaplog.LogFile(p).messages())) for p in files]
     assert per_file == [1, 1, 1, 0]
     assert [mcaplog.LogFile(p).metadata()["recorder"]["file_index"] for p in files] == list("0123")
+
+
+def test_foxglove_channels_carry_their_schema(tmp_path: Path) -> None:
+    path = tmp_path / "viz.mcap"
+    f = McapFile(path, {})
+    tf = fm.FrameTransforms(transforms=[fm.FrameTransform(parent_frame_id="world")])
+    f.write(
+        Sample(
+            "hexapod/r/viz/transforms",
+            "application/protobuf;foxglove.FrameTransforms",
+            tf.encode(),
+            1,
+        )
+    )
+    f.write(Sample("hexapod/r/viz/other", "application/protobuf;my.Unknown", b"\x08\x01", 2))
+    f.close()
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    by_topic = {c.topic: c for c in summary.channels.values()}
+    schema = summary.schemas[by_topic["hexapod/r/viz/transforms"].schema_id]
+    assert (schema.name, schema.encoding) == ("foxglove.FrameTransforms", "protobuf")
+    assert schema.data == bytes(fm.FrameTransforms.get_schema().data)
+    assert by_topic["hexapod/r/viz/other"].schema_id == 0  # not a foxglove type: no schema
+    assert by_topic["hexapod/r/viz/other"].message_encoding == "protobuf"

@@ -11,7 +11,14 @@ import pytest
 from recorder_support import clock
 
 from hexapod.plot import PALETTE, Figure, nice_ticks, tick_label
-from hexapod.report import load, match_touchdowns, support_intervals, write_report
+from hexapod.report import (
+    RunLog,
+    ground_track,
+    load,
+    match_touchdowns,
+    support_intervals,
+    write_report,
+)
 from services.recorder.core import Sample
 from services.recorder.writer import McapFile
 from shared import messages as m
@@ -149,3 +156,16 @@ def test_legend_avoids_the_data(tmp_path: Path, corner: str) -> None:
     h, w = red.shape
     quadrant = red[: h // 2, w // 2 :] if corner == "top-right" else red[h // 2 :, : w // 2]
     assert quadrant.sum() > 0.9 * red.sum()  # nothing drawn over the crowd
+
+
+def test_ground_track_prefers_the_one_guidance_followed() -> None:
+    start = np.array([0.1, 0.2])
+    mission = m.Mission(stamp=0.0, waypoints=WAYPOINTS)
+    followed = m.Mission(stamp=1.0, waypoints=np.array([[0.0, 0.0], *WAYPOINTS]))
+    log = RunLog({"mission": [mission]}, {}, True)
+    np.testing.assert_allclose(ground_track(log, start), [start, *WAYPOINTS])
+    log.by_key["guidance/mission"] = [followed]
+    np.testing.assert_allclose(ground_track(log, start), followed.waypoints)
+    scenario = {"scenario": {"name": "s", "yaml": "waypoints: [[1, 2]]"}}
+    np.testing.assert_allclose(ground_track(RunLog({}, scenario, True), start), [start, [1, 2]])
+    assert ground_track(RunLog({}, {}, True), start) is None

@@ -36,17 +36,21 @@ class McapFile:
         ch = self._channels.get(key)
         if ch is None:
             encoding, schema = channel_encoding(zenoh_encoding)
-            schema_id = self._schema(schema) if schema else 0
+            schema_id = self._schema(schema)
             meta = {mcaplog.CHANNEL_ZENOH_ENCODING: zenoh_encoding}
             ch = self._channels[key] = self._w.register_channel(key, encoding, schema_id, meta)
             self._sequence[ch] = 0
         return ch
 
     def _schema(self, name: str) -> int:
+        """The id of a Foxglove protobuf schema (so its panels decode viz/* without help);
+        0, no schema, for any other name."""
         sid = self._schemas.get(name)
         if sid is None:
-            # Foxglove's own protobuf schemas, so its panels decode viz/* without help.
-            schema = getattr(foxglove.messages, name.removeprefix("foxglove.")).get_schema()
+            message = getattr(foxglove.messages, name.removeprefix("foxglove."), None)
+            if not name.startswith("foxglove.") or not hasattr(message, "get_schema"):
+                return 0
+            schema = message.get_schema()
             sid = self._w.register_schema(schema.name, schema.encoding, bytes(schema.data))
             self._schemas[name] = sid
         return sid

@@ -1,0 +1,5 @@
+import sys
+
+from services.viz.node import main
+
+sys.exit(main())
