@@ -144,7 +144,7 @@ def test_planner_walks_in_lockstep_and_uses_the_height_replies(planner, bus) -> 
         assert out.state == ("standing" if k == warm + 1 else "walking")
         assert np.all(np.isfinite(out.feet))
         if out.step_index == 1:
-            first_step.append(out.feet[[0, 2, 4]])
+            first_step.append(out.feet)
         if out.step_index == 2 and touchdown is None:
             touchdown = out
     assert touchdown is not None, "tripod A never touched down"
@@ -152,12 +152,13 @@ def test_planner_walks_in_lockstep_and_uses_the_height_replies(planner, bus) -> 
     assert [list(r.legs) for r in side.requests[:2]] == [[1, 3, 5], [2, 4, 6]]
     assert [r.step_index for r in side.requests[:2]] == [1, 2]
     # the reply was used before the first target of the swing went out (lockstep): stepping
-    # up, tripod A rises straight up first (a late reply could only re-solve a moving foot)
-    lift = np.array(first_step[:4])
-    assert np.all(np.diff(lift[:, :, 2], axis=0) > 0)
-    assert lift[:, :, :2] == pytest.approx(
-        np.broadcast_to(neutral_feet(CFG)[[0, 2, 4], :2], (4, 3, 2)), abs=1e-12
-    )
+    # up, tripod A rises straight up from the ground first (a late reply could only re-solve a
+    # moving foot): in the body frame its feet move with the ground, i.e. with the stance feet
+    feet = np.array(first_step[:4])
+    neutral = neutral_feet(CFG)[:, :2]
+    assert np.all(np.diff(feet[:, [0, 2, 4], 2], axis=0) > 0)
+    carried = feet[:, [1, 3, 5], :2] - neutral[[1, 3, 5]]
+    assert feet[:, [0, 2, 4], :2] - neutral[[0, 2, 4]] == pytest.approx(carried, abs=1e-12)
     # tripod A landed on the 2 cm the height reply said, B is just lifting off the floor
     feet = touchdown.feet
     assert list(touchdown.swing) == [False, True] * 3

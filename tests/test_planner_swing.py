@@ -92,7 +92,7 @@ def test_flat_and_downward_swings_never_dip_below_the_lower_end(
     )
     z = np.array([path.at(s)[2] for s in np.linspace(0, 1, 101)])
     assert z.min() >= lift - drop - 1e-12
-    assert path.at(0.5)[2] == pytest.approx(lift + s_h)
+    assert path.at(path.apex_s)[2] == pytest.approx(lift + s_h)
     if drop == 0.0:  # symmetric: the apex is the top; a step down peaks a little earlier
         assert z.max() == pytest.approx(lift + s_h, abs=1e-12)
 

@@ -22,6 +22,16 @@ One step (s = step progress, 0 -> 1 at ds/dt = 2f):
             exact as long as the command holds
     0..1    support feet slide (`support_motion`), swing feet follow their paths, the body
             height moves toward its target (`heights.BodyHeight`)
+
+Swing frame (decision). A swing path is planned in the ground frame of its step: the body
+frame at lift-off, carried along with the ground by the same support motion as the stance
+feet. The paper's zero velocity at the start and end of the swing then holds relative to the
+ground: the foot leaves and meets the ground at rest instead of dragging along it while it
+is barely lifted (in the body frame it would move at the body's speed over the ground at
+lift-off and touchdown; in pybullet that slip cost a third of the walked distance).
+
+    body frame at s:   foot = G(s) q(s)      q: eq. 5 in the ground frame of the step
+                                             G(s): ground frame -> body frame, G(0) = I
     s = 1   touchdown: the swing feet become support feet; their world positions are
             recomputed from the pose estimate (drift correction); the next step begins
 
@@ -55,6 +65,7 @@ from services.planner.heights import (
     foot_height_from_terrain,
     step_heights,
 )
+from services.planner.plane import to_body, to_world
 from services.planner.stride import stride_points, support_motion
 from services.planner.swing import SwingPath, plan_swing
 from shared.config import RobotConfig
@@ -62,6 +73,7 @@ from shared.geometry import N_LEGS, neutral_feet
 from shared.messages import HeightReply, Imu, LpsFix, MotionCommand
 
 ZERO_COMMAND = 1e-6  # |speed| (m/s) and |yaw rate| (rad/s) below this are a zero command
+GROUND_REF = np.array([[0.0, 0.0], [1.0, 0.0]])  # origin and x axis of a step's ground frame
 FINAL_STEPS = 2  # after the last swing of a stop: one step per tripod back to neutral
 LATE_REPLY_S = 0.25  # a height reply later in the swing is dropped: too little swing is left
 #                      to change its heights smoothly (the leg keeps its last support height)
@@ -117,6 +129,12 @@ def valid_heights(reply: HeightReply) -> dict[int, float]:
     return {int(leg): float(h) for leg, h, ok in zip(*rows, strict=True) if ok}
 
 
+def frame_pose(ref: np.ndarray) -> np.ndarray:
+    """Planar pose (x, y, yaw) of a frame given by its origin and x-axis point `ref` (2, 2)."""
+    d = ref[1] - ref[0]
+    return np.array([ref[0, 0], ref[0, 1], np.arctan2(d[1], d[0])])
+
+
 def _idx(legs: object) -> np.ndarray:
     """Leg ids 1..6 -> array indices."""
     return np.asarray(list(legs), dtype=int) - 1
@@ -146,6 +164,7 @@ class FootPlanner:
         self.step_index = 0
         self.s = 0.0
         self.paths: dict[int, SwingPath] = {}  # swing leg id -> path; empty = all feet down
+        self.ground_ref = GROUND_REF.copy()  # the step's ground frame, in body coordinates
         self.heights: dict[int, StepHeights] = {}
         self.final_steps: int | None = None
         self.request: FootholdRequest | None = None
@@ -312,15 +331,18 @@ class FootPlanner:
         self.step_index += 1
         swing, support = swing_tripod(self.step_index), support_tripod(self.step_index)
         si, pi = _idx(swing), _idx(support)
-        end_support, at_touchdown = self._forecast(self.feet_xy[pi], first_dt)
+        moved, at_touchdown = self._forecast(np.vstack([self.feet_xy[pi], GROUND_REF]), first_dt)
+        end_support, ground_at_touchdown = moved[: len(pi)], moved[len(pi) :]
         t_support = 0.5 / self._frequency(at_touchdown)  # the support that starts then
         touchdown = stride_points(
             self.neutral_xy[si], at_touchdown[:2], at_touchdown[2], t_support
         )[0]
+        touchdown_ground = to_body(frame_pose(ground_at_touchdown), touchdown)
+        self.ground_ref = GROUND_REF.copy()
         for k, leg in enumerate(swing):
             h = step_heights(self.ground[leg - 1], None, self.gait)
             self.heights[leg] = h
-            self.paths[leg] = self._plan(leg, touchdown[k], h)
+            self.paths[leg] = self._plan(leg, touchdown_ground[k], h)
         self.s = 0.0
         self.body = self.body.retargeted(0.0, self._body_target())
         feet = self._feet_body()
@@ -348,9 +370,10 @@ class FootPlanner:
     def _end_step(self) -> None:
         legs = _idx(self.paths)
         pose = self._pose()  # from the old support, at the touchdown instant
+        frame = frame_pose(self.ground_ref)
         for leg, path in self.paths.items():
             end = path.at(1.0)
-            self.feet_xy[leg - 1] = end[:2]
+            self.feet_xy[leg - 1] = to_world(frame, end[:2])
             self.ground[leg - 1] = end[2]
         self.unknown_heights += sum(not h.known for h in self.heights.values())
         self.paths, self.heights, self.request = {}, {}, None
@@ -385,6 +408,7 @@ class FootPlanner:
     def _support(self, dt: float) -> None:
         pi = np.flatnonzero(~self._swing_mask())
         self.feet_xy[pi] = support_motion(self.feet_xy[pi], self.twist[:2], self.twist[2], dt)
+        self.ground_ref = support_motion(self.ground_ref, self.twist[:2], self.twist[2], dt)
 
     def _body_target(self) -> float:
         z = self.ground.copy()
@@ -399,8 +423,10 @@ class FootPlanner:
 
     def _feet_body(self) -> np.ndarray:
         feet = np.column_stack([self.feet_xy, self.ground])
+        frame = frame_pose(self.ground_ref)
         for leg, path in self.paths.items():
-            feet[leg - 1] = path.at(self.s)
+            q = path.at(self.s)
+            feet[leg - 1] = (*to_world(frame, q[:2]), q[2])
         feet[:, 2] -= self.body.at(self.s)
         return feet
 

@@ -37,6 +37,7 @@ from numpy.polynomial import polynomial as P
 
 Condition = tuple[float, int, np.ndarray]  # (u, derivative order, value per axis)
 G = np.array([0.0, 0.0, 0.0, 10.0, -15.0, 6.0, 0.0])  # g(u), the minimum-jerk quintic
+FLAT_M = 1e-6  # height differences below this (rounding) are a flat step: no vertical part
 B = 64.0 * np.array([0.0, 0.0, 0.0, 1.0, -3.0, 3.0, -1.0])  # h(u) = 64 u^3 (1 - u)^3
 
 
@@ -127,30 +128,39 @@ def plan_swing(
     end_z: float,
 ) -> SwingPath:
     """The swing from the lift-off point to the touchdown point with the heights of sec. 3.1.3
-    (`heights.StepHeights`).
+    (`heights.StepHeights`), in the ground frame of the step (see `planner`).
 
     Mid point: the average of the ends in x and y (equal to the neutral point, eq. 3, in steady
     straight walking, and never a detour when a step starts elsewhere, e.g. from standing), and
     the apex height in z. Stepping up (start_z above the ground the foot stands on): the foot
-    first rises straight up to start_z, then travels; the swing time is shared in proportion to
-    the two distances, so the foot keeps about the same pace.
+    first rises straight up to start_z, then travels. Stepping down (end_z below start_z): the
+    mirror image, the paper's "start height kept until the step ends" applied to the foot: it
+    travels at the start height and only then goes straight down onto the lower foothold, so it
+    never cuts the edge it steps off. The swing time is shared in proportion to the distances,
+    so the foot keeps about the same pace.
 
-         z ^     .-*-.
-           |   .'     '.            rise: u in [0, f]     (x, y held)
-    start_z|  +         '-- T       travel: u in [f, 1]   (eq. 5 from the raised start)
-           |  | rise
-    lift_z |  L
-           +---------------------> x
+         z ^     .-*-.                         .-*-.
+           |   .'     '.                     .'     '.
+    start_z|  +         '-- T       start_z --'         +   (straight down)
+           |  | rise                                    |
+    lift_z |  L                           end_z       T +
+           +--------------------->  x   +------------------>  x
     """
     lo = np.append(lift_off_xy, lift_z)
     start = np.append(lift_off_xy, start_z)
     end = np.append(touchdown_xy, end_z)
     mid = np.append(0.5 * (lift_off_xy + touchdown_xy), apex_z)
-    rise = start_z - lift_z
-    if rise <= 0.0:
-        return SwingPath((Segment(0.0, 1.0, swing_coefficients(lo, mid, end)),), 0.5)
+    rise, drop = start_z - lift_z, start_z - end_z
     travel = float(np.linalg.norm(touchdown_xy - lift_off_xy)) + 2.0 * (apex_z - start_z)
-    f = rise / (rise + travel)
-    lift = Segment(0.0, f, swing_coefficients(lo, 0.5 * (lo + start), start))
-    move = Segment(f, 1.0, swing_coefficients(start, mid, end))
-    return SwingPath((lift, move), 0.5 * (1.0 + f))
+    if rise > FLAT_M:
+        f = rise / (rise + travel)
+        lift = Segment(0.0, f, swing_coefficients(lo, 0.5 * (lo + start), start))
+        move = Segment(f, 1.0, swing_coefficients(start, mid, end))
+        return SwingPath((lift, move), 0.5 * (1.0 + f))
+    if drop > FLAT_M:
+        above = np.append(touchdown_xy, start_z)
+        f = travel / (travel + drop)
+        move = Segment(0.0, f, swing_coefficients(lo, mid, above))
+        down = Segment(f, 1.0, swing_coefficients(above, 0.5 * (above + end), end))
+        return SwingPath((move, down), 0.5 * f)
+    return SwingPath((Segment(0.0, 1.0, swing_coefficients(lo, mid, end)),), 0.5)
