@@ -109,3 +109,16 @@ def test_a_link_contact_in_stance_is_a_collision_too() -> None:
     t = ContactTracker()
     events = run(t, [stance(extra=((2, "coxa", UP, 1.0),))] * 3)
     assert [[(c.leg, c.link) for c in e[1]] for e in events] == [[(2, "coxa")], [], []]
+
+
+def test_stance_chatter_without_clearance_is_not_a_step() -> None:
+    """Compliant servos let a standing foot lose contact for ticks while it stays within a
+    fraction of a millimetre of the ground: no lift-off, so no touchdown either."""
+    t = ContactTracker(lift_ticks=2)
+    low = np.full(6, 0.0005)
+    frames = [stance(), stance(4), stance(4), stance(4), stance()]
+    assert all(t.update(f, low) == ([], []) for f in frames)
+    high = low.copy()
+    high[3] = 0.01  # the same leg, really lifted: its next contact is a touchdown
+    events = [t.update(f, high) for f in frames]
+    assert [e[0] for e in events] == [[], [], [], [], [4]]

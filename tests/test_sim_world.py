@@ -11,7 +11,7 @@ from services.sim import sensors
 from services.sim.node import start_height
 from services.sim.terrain import build_terrain, terrain_height
 from services.sim.truth import ContactTracker, classify_contacts
-from services.sim.world import World
+from services.sim.world import CONTACT_SLOP_M, World
 from shared.config import RobotConfig, apply_overrides, as_dict, from_dict
 from shared.geometry import body_ik, neutral_feet, rot_rpy
 
@@ -38,7 +38,8 @@ def test_standing_in_the_neutral_pose_holds_the_body_height() -> None:
             b = w.body()
             heights.append(b.position[2])
             tilts.append(np.abs(b.rpy[:2]).max())
-            events.append(tracker.update(classify_contacts(w.contacts())))
+            tips, _ = w.feet()
+            events.append(tracker.update(classify_contacts(w.contacts()), tips[:, 2]))
         assert np.abs(np.array(heights) - CFG.gait.body_height_m).max() < 0.005
         assert max(tilts) < math.radians(0.5)
         assert all(e == ([], []) for e in events)  # no step and no collision while standing
@@ -48,7 +49,8 @@ def test_standing_in_the_neutral_pose_holds_the_body_height() -> None:
         assert lc.force.sum() == pytest.approx(weight, rel=0.02)
         tips, centres = w.feet()
         assert np.abs(tips[:, 2]).max() < 0.002  # the tips are the contact points
-        assert np.all(centres[:, 2] > 0.9 * CFG.leg.foot_radius_m)
+        # the feet rest on the floor, sunk at most the contact slop (plus 0.5 mm of load)
+        assert np.all(centres[:, 2] > CFG.leg.foot_radius_m - CONTACT_SLOP_M - 0.0005)
     finally:
         w.close()
 

@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
+from conftest import ROOT, free_port
 
 from shared import keys
 from shared import messages as m
 from shared.runtime import zenoh_config
-from conftest import ROOT, free_port
 
 pytestmark = pytest.mark.integration
 

@@ -276,7 +276,7 @@ class Sim:
         )
 
     def _publish_truth(self, stamp: float, body: BodyState) -> None:
-        _, feet = self.world.feet()  # truth reports the foot sphere centres
+        tips, feet = self.world.feet()  # truth reports the foot sphere centres
         lc = classify_contacts(self.world.contacts())
         self.out["truth/state"].put(
             m.TruthState(
@@ -290,7 +290,8 @@ class Sim:
                 body_ground_contact=lc.body,
             )
         )
-        touchdowns, collisions = self.tracker.update(lc)
+        clearance = tips[:, 2] - terrain_height(self.terrain, tips[:, 0], tips[:, 1])
+        touchdowns, collisions = self.tracker.update(lc, clearance)
         for leg in touchdowns:
             x, y = feet[leg - 1, :2]
             self.out["truth/touchdown"].put(

@@ -7,7 +7,8 @@ function here is what the physics stands on. A flat floor at z = 0 is always the
 Decisions (the scenario format leaves them open):
 - box: `yaw_deg` is optional (0); its top face is the height over its footprint.
 - ramp: occupies [start, start + length_m] along `axis` (x or y, rising towards +; -x or -y
-  rising from `start` towards -; the start key is `start_x_m` / `start_y_m`, the lateral centre `y_m` / `x_m`, default 0) and `width_m` across.
+  rising from `start` towards -; the start key is `start_x_m` / `start_y_m`, the lateral
+  centre `y_m` / `x_m`, default 0) and `width_m` across.
   Its height rises at `angle_deg` from 0 at the start until it reaches `top_m`, then stays
   flat to the end (a pitched box and a box, both proper solids). If top_m is not reached
   within length_m, the slope ends at length_m tan(angle) and its far face leans back down to

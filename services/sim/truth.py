@@ -5,7 +5,8 @@ normal force, position). `classify_contacts` reduces them to per-leg facts and
 `ContactTracker` turns the sequence of those into events:
 
 - a foot is *airborne* once it has had no terrain contact for `lift_ticks` consecutive ticks
-  (so a one-tick bounce in stance is not a step);
+  and its tip has risen `LIFT_CLEARANCE_M` above the terrain (so stance chatter of compliant
+  servos, the foot a fraction of a millimetre off the ground, is not a step);
 - a *touchdown* is the first supporting foot contact (normal within ~45 deg of vertical,
   n_z >= `SUPPORT_NORMAL_Z`) of an airborne foot;
 - a *collision* is a coxa, femur or tibia contact with the terrain (at any time), or a foot
@@ -21,6 +22,7 @@ import numpy as np
 
 from shared.geometry import N_LEGS
 
+LIFT_CLEARANCE_M = 0.003  # a foot this high above the terrain has really lifted off
 SUPPORT_NORMAL_Z = 0.7  # cos(~45 deg): steeper contact normals do not carry the foot
 LINK_PARTS = ("coxa", "femur", "tibia", "foot")
 
@@ -98,10 +100,15 @@ class ContactTracker:
         self.ticks_free = np.zeros(N_LEGS, int)
         self.collided = np.zeros(N_LEGS, bool)
 
-    def update(self, lc: LegContacts) -> tuple[list[int], list[Collision]]:
-        """One tick: (legs 1..6 that touched down, collisions)."""
+    def update(
+        self, lc: LegContacts, clearance: np.ndarray | None = None
+    ) -> tuple[list[int], list[Collision]]:
+        """One tick: (legs 1..6 that touched down, collisions). `clearance`: (6,) m, each foot
+        tip's height above the terrain under it (None: not checked)."""
         self.ticks_free = np.where(lc.foot, 0, self.ticks_free + 1)
         lifted = ~self.airborne & (self.ticks_free >= self.lift_ticks)
+        if clearance is not None:
+            lifted &= clearance > LIFT_CLEARANCE_M
         self.collided &= ~lifted  # a new step re-arms the collision report
         self.airborne |= lifted
         collisions = []

@@ -22,6 +22,7 @@ from services.sim.truth import LINK_PARTS, Contacts
 from shared.config import RobotConfig
 from shared.geometry import N_LEGS, joint_limits
 
+CONTACT_SLOP_M = 0.001
 FLOOR_HALF_SIZE_M = 50.0  # the floor's visual slab, for the depth camera (collision: a plane)
 
 
@@ -53,6 +54,9 @@ class World:
         self.c = p.connect(p.GUI if gui else p.DIRECT)
         p.setTimeStep(cfg.control_period_s / cfg.timing.physics_substeps, physicsClientId=self.c)
         p.setGravity(0.0, 0.0, -cfg.sim.gravity_mps2, physicsClientId=self.c)
+        # A millimetre of contact slop lets the feet of compliant servos settle into contact
+        # instead of chattering in and out of it every few ticks (the default is 1e-5 m).
+        p.setPhysicsEngineParameter(contactSlop=CONTACT_SLOP_M, physicsClientId=self.c)
         self.terrain_ids = self._build_terrain(terrain)
         self.robot = self._load_robot()
         index = {
