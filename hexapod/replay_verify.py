@@ -24,6 +24,7 @@ import contextlib
 import dataclasses
 import math
 import os
+import shutil
 import sys
 import tempfile
 import threading
@@ -362,9 +363,10 @@ def verify(
             results[suffix].extra += n
     except RuntimeError as exc:
         print(f"\nhexapod replay --verify: {exc}", file=sys.stderr)
-        return 2
+        return 2  # the services' logs stay in bus.dir
     finally:
         bus.close()
+    shutil.rmtree(bus.dir, ignore_errors=True)
     print(f"verify {', '.join(names)} against {log.path}: {len(ticks)} ticks")
     print(format_results(results, tolerance))
     failed = [s for s, r in results.items() if r.failed(tolerance)]

@@ -37,7 +37,7 @@ KEYS: dict[str, KeySpec] = {
             "sensors/imu",
             m.Imu,
             _SENSOR_SOURCES,
-            ("guidance", "tilt", "height", "viz"),
+            ("guidance", "tilt", "planner", "height", "viz"),
             "control rate",
         ),
         KeySpec(
