@@ -19,11 +19,13 @@ from conftest import ROOT, free_port
 
 from shared import keys
 from shared import messages as m
+from shared.config import RobotConfig
 from shared.runtime import zenoh_config
 
 pytestmark = pytest.mark.integration
 
-KILLED = ("planner", "legs", "guidance", "tilt", "height", "recorder")
+KILLED = ("planner", "legs", "guidance", "tilt", "height", "recorder", "sim")
+STANDING_Z = 0.8  # of gait.body_height_m: the body stays up while a service is down
 
 
 class Watch:
@@ -33,6 +35,7 @@ class Watch:
         self.pids: dict[str, int] = {}
         self.states: dict[str, str] = {}
         self.position: np.ndarray | None = None
+        self.lowest_z = np.inf
         self.session = zenoh.open(zenoh_config("peer"))
         self.session.declare_subscriber(f"hexapod/{robot}/status/*", self._status)
         self.session.declare_subscriber(keys.key("truth/state", robot), self._truth)
@@ -44,6 +47,7 @@ class Watch:
 
     def _truth(self, sample: zenoh.Sample) -> None:
         self.position = m.decode(m.TruthState, sample.payload.to_bytes()).position
+        self.lowest_z = min(self.lowest_z, float(self.position[2]))
 
     def wait(self, cond, timeout_s: float) -> bool:  # type: ignore[no-untyped-def]
         deadline = time.monotonic() + timeout_s
@@ -84,18 +88,21 @@ def test_killed_services_restart_within_a_second(
                 lambda s=start: np.linalg.norm(watch.position[:2] - s[:2]) > 0.02, 10
             ), f"the robot does not walk before killing {name}"
             old_pid = watch.pids[name]
+            watch.lowest_z = np.inf
             t_kill = time.monotonic()
             os.kill(old_pid, signal.SIGKILL)
             pattern = re.compile(rf"restarted {name} \(pid (\d+)")
             assert watch.wait(lambda p=pattern: any(p.search(ln) for _, ln in lines), 5)
             t_restart = next(t for t, ln in lines if pattern.search(ln))
             assert t_restart - t_kill < 1.0, f"{name} restarted after {t_restart - t_kill:.2f} s"
+            print(f"{name}: SIGKILL -> restarted in {1000 * (t_restart - t_kill):.0f} ms")
             assert any(f"{name} died" in ln for _, ln in lines)
             assert watch.wait(lambda n=name, o=old_pid: watch.pids.get(n) not in (None, o), 15), (
                 f"{name} did not come back on the bus"
             )
-            if name == "planner":
-                assert watch.states.get("legs") in ("holding", "tracking")
+            assert watch.lowest_z > STANDING_Z * RobotConfig().gait.body_height_m, (
+                f"the body sank while {name} was down"
+            )
             lines.clear()
         moved_from = watch.position.copy()
         assert watch.wait(lambda: np.linalg.norm(watch.position[:2] - moved_from[:2]) > 0.05, 15)
