@@ -27,6 +27,7 @@ class KeySpec:
 
 
 _SENSOR_SOURCES = ("sim", "hw_gateway")
+CLOCK_SOURCES = _SENSOR_SOURCES  # who publishes the clock; their keys are listed in its sources
 _CONTROLLERS = ("guidance", "tilt", "planner", "legs", "height")
 
 KEYS: dict[str, KeySpec] = {

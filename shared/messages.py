@@ -155,12 +155,15 @@ def decode(cls: type[M], payload: bytes | bytearray | memoryview) -> M:
 @dataclass(frozen=True)
 class Clock(Message):
     """One control tick. In lockstep the sim publishes tick k+1 only after tick k's joint
-    command arrived; `lockstep` tells controllers to wait for their synced inputs."""
+    command arrived; `lockstep` tells controllers to wait for their synced inputs, and
+    `sources` which sample of each sensor key belongs to this tick (Zenoh delivers each key on
+    its own thread, so the clock may overtake the sensors published before it)."""
 
     NAME: ClassVar[str] = "Clock"
     tick: int
     period_s: float
     lockstep: bool
+    sources: dict[str, float]  # sensor key suffix -> stamp of its latest sample published so far
 
 
 @dataclass(frozen=True)

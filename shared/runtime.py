@@ -130,13 +130,14 @@ class Input(Generic[M]):
             node.counters.add("decode_errors")
             node.log_limited(f"decode:{self.suffix}", f"dropped a malformed {self.suffix}: {exc}")
             return
+        # Listeners first: whoever sees the message as `latest` may rely on them having run.
+        for fn in self._listeners:
+            fn(msg)
         with self._cond:
             self.latest = msg
             self._history.append(msg)
             self.received += 1
             self._cond.notify_all()
-        for fn in self._listeners:
-            fn(msg)
 
     def age(self, now: float) -> float:
         """Bus-time age of the latest message (inf if none)."""
@@ -174,6 +175,12 @@ class Input(Generic[M]):
                     break
                 self._cond.wait(min(left, 0.05))
             return self.latest
+
+    def listen(self, fn: Callable[[M], None]) -> None:
+        """Call `fn(msg)` on the receiving thread for each message, before the message becomes
+        `latest` (so a waiter that sees it knows `fn` has run). `fn` must be quick and
+        thread-safe; handlers that do real work belong on the main thread (`Node.on`)."""
+        self._listeners.append(fn)
 
     def at(self, stamp: float, timeout_s: float | None = None) -> M | None:
         """The newest message stamped at or before `stamp`, once one stamped at or after it
@@ -276,7 +283,7 @@ class Node:
                 self._events[slot] = (handler, msg)
                 self._events_cond.notify()
 
-        inp._listeners.append(enqueue)
+        inp.listen(enqueue)
 
     def on_clock(self, handler: Callable[[Clock], None]) -> Input[Clock]:
         """The usual trigger: the bus clock; also keeps `bus_time` current."""
@@ -290,9 +297,18 @@ class Node:
         return clock
 
     def sync(self, clock: Clock, *inputs: Input[Any]) -> None:
-        """In lockstep, wait until each input has a message of this tick (design point 4)."""
-        if clock.lockstep:
-            for inp in inputs:
+        """In lockstep, wait until each input has its message of this tick (design point 4):
+        for a sensor key the sample the clock lists in `sources` (none listed: nothing to wait
+        for, e.g. no LPS fix yet), for a controller's output the one stamped with the tick."""
+        if not clock.lockstep:
+            return
+        for inp in inputs:
+            if set(inp.spec.publishers) & set(keys.CLOCK_SOURCES):
+                stamp = clock.sources.get(inp.suffix)
+                if stamp is None:
+                    continue
+                inp.wait_stamp(stamp)
+            else:
                 inp.wait_stamp(clock.stamp)
 
     def previous(self, clock: Clock, inp: Input[M]) -> M | None:

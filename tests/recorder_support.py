@@ -72,7 +72,7 @@ def imu(stamp: float) -> m.Imu:
 
 
 def clock(tick: int, period_s: float = 0.02) -> m.Clock:
-    return m.Clock(stamp=tick * period_s, tick=tick, period_s=period_s, lockstep=True)
+    return m.Clock(stamp=tick * period_s, tick=tick, period_s=period_s, lockstep=True, sources={})
 
 
 def depth(stamp: float, rows: int = 240, cols: int = 424) -> m.DepthImage:

@@ -71,7 +71,7 @@ def test_malformed_payload_is_counted_and_dropped(nodes: list[Node]) -> None:
     assert wait_until(lambda: (out.put(feet(0.1)), inp.latest is not None)[1])
     for junk in (
         b"\x00\x01garbage",
-        m.Clock(stamp=1.0, tick=1, period_s=0.02, lockstep=True).encode(),
+        m.Clock(stamp=1.0, tick=1, period_s=0.02, lockstep=True, sources={}).encode(),
     ):
         raw.put(junk)
     assert wait_until(lambda: sub.counters["decode_errors"] == 2)

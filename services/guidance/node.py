@@ -72,7 +72,7 @@ def build(node: Node, args: argparse.Namespace) -> None:
     node.on(mission, lambda msg: core.set_mission(msg.waypoints))
 
     def on_tick(clock: Clock) -> None:
-        node.sync(clock, imu)
+        node.sync(clock, imu, lps)
         attitude = imu.fresh(clock.stamp)
         out = core.update(
             clock.stamp,

@@ -1,11 +1,13 @@
 """The height node: at each tripod touchdown, a depth snapshot and the terrain heights of the
 next footholds (paper sec. 3.1.3).
 
-Inputs: sensors/depth (latest frame, at most timing.max_age_depth_s old at the touchdown),
+Inputs: sensors/depth (at most timing.max_age_depth_s old at the touchdown), clock,
 control/feet (the planner's per-tick world body pose estimate, kept as a short history) and
-control/footholds, the trigger. Each Footholds message (1) stores a snapshot of the latest
-fresh depth frame, (2) computes the heights of the requested footholds, (3) publishes
-height/reply stamped with the request's stamp, which the planner waits for.
+control/footholds, the trigger. Each Footholds message (1) stores a snapshot of the depth
+frame of its tick (in lockstep exactly the one that tick's clock lists in `sources`, so the
+choice does not depend on delivery order), (2) computes the heights of the requested
+footholds, (3) publishes height/reply stamped with the request's stamp, which the planner
+waits for.
 
 The snapshot's pose is the planner's estimate interpolated at the depth frame's own stamp
 (the frame is older than the touchdown). Not the raw LPS: it comes at ~10 Hz with ~5 mm noise
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import threading
 import time
 
 import numpy as np
@@ -66,23 +69,41 @@ class HeightNode:
         self.query = Latency()
         self.reply = Latency()
         self.depth = node.subscribe("sensors/depth", max_age_s=cfg.timing.max_age_depth_s)
+        self.clock = node.subscribe("clock")
+        self.feet = node.subscribe("control/feet")
+        self._poses_lock = threading.Lock()
+        self.feet.listen(self.on_feet)  # on the receiving thread: the history is never behind
         self.out = node.publisher("height/reply")
-        node.on(node.subscribe("control/feet"), self.on_feet)
         node.on(node.subscribe("control/footholds"), self.on_footholds)
         node.state = "waiting_depth"
 
-    def on_feet(self, msg: FootTargets) -> None:
-        self.poses.add(msg.stamp, msg.body_pose)
+    def on_feet(self, msg: FootTargets | Footholds) -> None:
+        with self._poses_lock:
+            self.poses.add(msg.stamp, msg.body_pose)
+
+    def frame_of(self, req: Footholds) -> DepthImage | None:
+        """The depth frame of the touchdown's tick: in lockstep exactly the one the clock of
+        that tick lists (Zenoh may deliver it after the request), with the poses up to its
+        stamp; off lockstep the latest. None when there is none fresh."""
+        clock = self.clock.at(req.stamp)
+        if clock is not None and clock.lockstep:
+            stamp = clock.sources.get("sensors/depth")
+            image = None if stamp is None else self.depth.at(stamp)
+            if image is not None:
+                self.feet.wait_stamp(image.stamp)
+        else:
+            image = self.depth.latest
+        return self.depth.check_age(image, req.stamp)
 
     def on_footholds(self, req: Footholds) -> None:
         t0 = time.perf_counter()
         node = self.node
         node.bus_time = req.stamp
         node.counters.add("requests")
-        self.poses.add(req.stamp, req.body_pose)
+        self.on_feet(req)  # the request carries the pose at its own stamp too
         if len(self.ring) and self.ring.view().stamp[-1] > req.stamp:  # time went back
             self.ring.clear()
-        image = self.depth.fresh(req.stamp)
+        image = self.frame_of(req)
         if image is not None:
             self.take_snapshot(image)
         if len(req.world_xy) == len(req.legs):
@@ -120,7 +141,8 @@ class HeightNode:
         if len(self.ring) and image.stamp <= self.ring.view().stamp[-1]:
             counters.add("snapshot_repeated")  # no new frame since the last touchdown
             return
-        pose = self.poses.at(image.stamp, self.pose_tolerance_s)
+        with self._poses_lock:
+            pose = self.poses.at(image.stamp, self.pose_tolerance_s)
         if pose is None:
             counters.add("snapshot_no_pose")
             return

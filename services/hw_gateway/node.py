@@ -160,7 +160,14 @@ class Gateway:
         self.node.bus_time = now
         if self.servo is not None and self.devices.is_open("servo"):
             self.servo.tick(now)
-        clock = Clock(stamp=now, tick=self.pacer.tick, period_s=self.pacer.period_s, lockstep=False)
+        # Off lockstep nobody waits for sensors, so the clock lists none (wall time is the truth).
+        clock = Clock(
+            stamp=now,
+            tick=self.pacer.tick,
+            period_s=self.pacer.period_s,
+            lockstep=False,
+            sources={},
+        )
         self.clock_out.put(clock)
 
 

@@ -2,7 +2,7 @@
 
 Per tick k: take control/motion of tick k-1 (`Node.previous`: deterministic, and guidance
 stays off the tick's critical path sim -> planner -> legs; stale beyond
-timing.max_age_command_s = zero command, i.e. a smooth stop), the latest fresh sensors/lps
+timing.max_age_command_s = zero command, i.e. a halt), the latest fresh sensors/lps
 and sensors/imu, advance the core, publish control/feet (stamp and tick of the clock).
 At the start of every swing the core's foothold request goes out as control/footholds; in
 lockstep the node then waits for the height/reply of that request (only while the height

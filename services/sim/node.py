@@ -73,6 +73,7 @@ class Sim:
                 "run",
             )
         }
+        self.sources: dict[str, float] = {}  # sensor key -> stamp of its latest sample
         self.started = False
         self.tick = 0
         self.missed = 0
@@ -214,22 +215,32 @@ class Sim:
         if "imu_dropout" not in faults:
             self._publish_imu(stamp, body, accel)
         js = self.world.joint_states()
-        self.out["sensors/joints"].put(
-            m.JointState(stamp=stamp, position=js.position, velocity=js.velocity, effort=js.effort)
+        self._put_sensor(
+            "sensors/joints",
+            m.JointState(stamp=stamp, position=js.position, velocity=js.velocity, effort=js.effort),
         )
         if self._due(k, cfg.timing.lps_rate_hz, "lps_dropout", faults):
             pos = sensors.lps_position(self.lps_rng, body.position, cfg.sim.lps_noise_m)
-            self.out["sensors/lps"].put(m.LpsFix(stamp=stamp, position=pos, valid=True))
+            self._put_sensor("sensors/lps", m.LpsFix(stamp=stamp, position=pos, valid=True))
         if self._due(k, cfg.camera.rate_hz, "depth_dropout", faults):
             pos, orn = self.world.base_pose()
             self.camera.request(Capture(k, pos, orn, self.world.joint_states().position))
         if self.camera.due(k):
             self._publish_depth()
         self._publish_truth(stamp, body)
-        self.out["clock"].put(m.Clock(stamp=stamp, tick=k, period_s=self.period, lockstep=True))
+        self.out["clock"].put(
+            m.Clock(
+                stamp=stamp, tick=k, period_s=self.period, lockstep=True, sources=dict(self.sources)
+            )
+        )
         self.publish_s += (time.perf_counter() - t0) - (self.render_s - render_before)
         self.node.bus_time = stamp
         self.node.details.update(self._stats())
+
+    def _put_sensor(self, suffix: str, msg: m.Message) -> None:
+        """Publish a sensor sample and remember its stamp for the clock's `sources`."""
+        self.sources[suffix] = msg.stamp
+        self.out[suffix].put(msg)
 
     def _due(self, tick: int, rate_hz: float, fault: str, faults: set[str]) -> bool:
         return sensors.sample_due(tick, self.period, rate_hz) and fault not in faults
@@ -245,7 +256,8 @@ class Sim:
             math.radians(s.imu_noise_deg),
             math.radians(s.gyro_noise_dps),
         )
-        self.out["sensors/imu"].put(
+        self._put_sensor(
+            "sensors/imu",
             m.Imu(
                 stamp=stamp,
                 roll=float(r.rpy[0]),
@@ -253,7 +265,7 @@ class Sim:
                 yaw=float(r.rpy[2]),
                 gyro=r.gyro,
                 accel=r.accel,
-            )
+            ),
         )
 
     def _publish_depth(self) -> None:
@@ -263,7 +275,8 @@ class Sim:
         tick, image = self.camera.collect()
         self.render_s += time.perf_counter() - t0  # time spent waiting for the worker
         self.frames += 1
-        self.out["sensors/depth"].put(
+        self._put_sensor(
+            "sensors/depth",
             m.DepthImage(
                 stamp=tick * self.period,
                 depth=image,
@@ -272,7 +285,7 @@ class Sim:
                 cx=cam.cx_px,
                 cy=cam.cy_px,
                 depth_scale_m=0.001,
-            )
+            ),
         )
 
     def _publish_truth(self, stamp: float, body: BodyState) -> None:
