@@ -40,7 +40,9 @@ gait:  # Tripod gait of the foot trajectory planner (paper eqs. 1-5).
   max_step_frequency_hz: 1.5  # Hz [0.1, 5.0]: stride frequency limit (what the servos can follow)
   max_speed_mps: 0.25  # m/s [0.01, 2.0]: commanded speed limit
   max_yaw_rate_dps: 30.0  # deg/s [1.0, 180.0]: commanded yaw rate limit
-  accel_mps2: 0.2  # m/s^2 [0.01, 5.0]: speed ramp for smooth start and stop
+  accel_mps2: 0.2  # m/s^2 [0.01, 5.0]: speed ramp for a smooth start
+  halt_decel_mps2: 2.0  # m/s^2 [0.01, 10.0]: speed ramp down on a zero or stale command (a quick halt)
+  halt_hold_s: 5.0  # s [0.0, 600.0]: a halt holds the feet where they are (tripod stance) this long, then settles on six
   max_step_up_m: 0.08  # m [0.0, 0.3]: highest terrain step the planner accepts
 camera:  # Depth camera mount and model (paper eq. 12, Fig. 6).
   height_m: 0.06  # m [0.0, 1.0]: H_cam: camera optical centre above the body origin
@@ -67,7 +69,7 @@ timing:  # Rates and maximum input ages (design point 7).
   lockstep_timeout_s: 0.5  # s [0.01, 10.0]: sim waits this long for a command
   sync_timeout_s: 0.5  # s [0.01, 10.0]: a controller waits this long for inputs
   max_age_imu_s: 0.1  # s [0.005, 5.0]: IMU older than this is stale
-  max_age_lps_s: 0.5  # s [0.05, 10.0]: LPS fix older than this is stale
+  max_age_lps_s: 0.25  # s [0.05, 10.0]: LPS fix older than this is stale (2 periods at 8 Hz: stop)
   max_age_command_s: 0.2  # s [0.01, 5.0]: motion/tilt command max age
   max_age_feet_s: 0.1  # s [0.01, 5.0]: foot targets max age (legs hold after)
   max_age_joints_s: 0.1  # s [0.01, 5.0]: joint command max age (sim/hw hold after)

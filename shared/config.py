@@ -127,7 +127,17 @@ class Gait:
     )
     max_speed_mps: float = _f(0.25, "m/s", 0.01, 2.0, "commanded speed limit")
     max_yaw_rate_dps: float = _f(30.0, "deg/s", 1.0, 180.0, "commanded yaw rate limit")
-    accel_mps2: float = _f(0.2, "m/s^2", 0.01, 5.0, "speed ramp for smooth start and stop")
+    accel_mps2: float = _f(0.2, "m/s^2", 0.01, 5.0, "speed ramp for a smooth start")
+    halt_decel_mps2: float = _f(
+        2.0, "m/s^2", 0.01, 10.0, "speed ramp down on a zero or stale command (a quick halt)"
+    )
+    halt_hold_s: float = _f(
+        5.0,
+        "s",
+        0.0,
+        600.0,
+        "a halt holds the feet where they are (tripod stance) this long, then settles on six",
+    )
     max_step_up_m: float = _f(0.08, "m", 0.0, 0.3, "highest terrain step the planner accepts")
 
 
@@ -164,7 +174,11 @@ class Timing:
     lockstep_timeout_s: float = _f(0.5, "s", 0.01, 10.0, "sim waits this long for a command")
     sync_timeout_s: float = _f(0.5, "s", 0.01, 10.0, "a controller waits this long for inputs")
     max_age_imu_s: float = _f(0.1, "s", 0.005, 5.0, "IMU older than this is stale")
-    max_age_lps_s: float = _f(0.5, "s", 0.05, 10.0, "LPS fix older than this is stale")
+    # Marvelmind sends 8-16 Hz (the sim 10 Hz): 0.25 s tolerates one lost fix at 10 Hz and
+    # above; more is a dropout, and the robot halts (gait.halt_*) within 0.5 s of its last fix.
+    max_age_lps_s: float = _f(
+        0.25, "s", 0.05, 10.0, "LPS fix older than this is stale (2 periods at 8 Hz: stop)"
+    )
     max_age_command_s: float = _f(0.2, "s", 0.01, 5.0, "motion/tilt command max age")
     max_age_feet_s: float = _f(0.1, "s", 0.01, 5.0, "foot targets max age (legs hold after)")
     max_age_joints_s: float = _f(0.1, "s", 0.01, 5.0, "joint command max age (sim/hw hold after)")

@@ -130,5 +130,5 @@ def test_ramp_turns_the_velocity_vector_smoothly() -> None:
 
 
 def test_yaw_acceleration_limits_the_outer_foot_to_accel() -> None:
-    alpha = gait.yaw_acceleration(G, FEET)
+    alpha = gait.yaw_acceleration(G.accel_mps2, FEET)
     assert alpha * np.max(np.linalg.norm(FEET, axis=1)) == pytest.approx(G.accel_mps2)

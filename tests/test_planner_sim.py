@@ -225,42 +225,80 @@ def test_walking_an_arc_keeps_speed_and_turn_rate_in_the_body_frame() -> None:
     assert rate == pytest.approx(yaw_dps, rel=0.005)
 
 
-def test_stops_smoothly_and_stands_at_neutral() -> None:
-    stop_at = 4.0
-    trace, _ = simulate(constant(0.1, 30.0, until=stop_at), 9.0)
+def speeds(trace: Trace) -> np.ndarray:
+    """Body planar speed per tick (0 for the first)."""
+    v = np.diff(trace.poses()[:, :2], axis=0) / DT
+    return np.linalg.norm(np.vstack([np.zeros(2), v]), axis=1)
+
+
+def test_halts_quickly_holds_the_feet_then_stands_at_neutral() -> None:
+    stop_at, gait = 4.0, CFG.gait
+    seconds = stop_at + gait.halt_hold_s + 4.0
+    trace, _ = simulate(constant(0.1, 30.0, until=stop_at), seconds)
+    t, states, speed = np.array(trace.t), trace.states(), speeds(trace)
     v = np.diff(trace.poses()[:, :2], axis=0) / DT
     dv = np.linalg.norm(np.diff(v, axis=0), axis=1)
-    assert dv.max() <= CFG.gait.accel_mps2 * DT * 1.05  # smooth start and stop: the ramp
-    states = trace.states()
-    first_stop = states.index(PlannerState.STOPPING)
-    assert trace.t[first_stop] == pytest.approx(stop_at)
-    assert PlannerState.STANDING in states[first_stop:]
-    stand = first_stop + states[first_stop:].index(PlannerState.STANDING)
+    walking = t[2:] < stop_at  # dv[i] ends with the pose after tick i + 2
+    assert dv[walking].max() <= gait.accel_mps2 * DT * 1.05  # smooth start: the ramp
+    assert dv.max() <= gait.halt_decel_mps2 * DT * 1.05  # quick, but still a ramp
+    first_halt = states.index(PlannerState.HALTING)
+    assert t[first_halt] == pytest.approx(stop_at)
+    # at rest within the ramp time (0.1 s from 0.1 m/s), then frozen: nothing moves
+    halted = [i for i, s in enumerate(states) if s is PlannerState.HALTED]
+    assert t[halted[0]] - stop_at <= 0.1 / gait.halt_decel_mps2 + DT + 1e-9
+    assert np.all(speed[halted[0] :] < 1e-12)
+    frozen = np.array([trace.out[i].feet for i in halted])
+    assert np.ptp(frozen, axis=0) == pytest.approx(np.zeros((6, 3)), abs=1e-12)
+    assert trace.out[halted[0]].swing.sum() == 3  # the support tripod carries the body
+    assert trace.out[halted[0]].step_frequency_hz == 0.0
+    assert len(halted) * DT == pytest.approx(gait.halt_hold_s, abs=DT + 1e-9)
+    # after the hold: the swing in progress ends, then one step per tripod, then standing
+    stop = halted[-1] + 1
+    assert states[stop] is PlannerState.STOPPING
+    stand = states.index(PlannerState.STANDING, stop)
     assert all(s is PlannerState.STANDING for s in states[stand:])
-    # after the speed is zero: the swing in progress, then one step per tripod
-    speed = np.linalg.norm(np.vstack([np.zeros(2), v]), axis=1)
-    at_rest = next(
-        i for i in range(first_stop, len(v)) if speed[i] < 1e-12 and speed[i + 1] < 1e-12
-    )
     steps = [o.step_index for o in trace.out]
-    assert steps[stand] - steps[at_rest] == 2
+    assert steps[stand] - steps[halted[-1]] == 2
     final = trace.out[-1]
     assert not final.swing.any()
     assert final.feet == pytest.approx(neutral_feet(CFG), abs=1e-9)
     assert final.step_frequency_hz == 0.0
-    still = window(trace, trace.t[stand], 9.0)
+    still = window(trace, trace.t[halted[0]], seconds)
     assert np.ptp(still, axis=0) == pytest.approx(np.zeros(4), abs=1e-12)
     # foot targets never jump
     feet = np.array([o.feet for o in trace.out])
     assert np.linalg.norm(np.diff(feet, axis=0), axis=2).max() < 0.01
 
 
-def test_stale_command_is_a_smooth_stop() -> None:
+def test_halt_resumes_the_step_where_it_stopped() -> None:
+    """A zero command shorter than gait.halt_hold_s: the gait goes on from the frozen swing
+    (no extra steps), the feet land on their predicted footholds, the speed comes back."""
+    walk = constant(0.1, -20.0)
+    trace, _ = simulate(lambda t: walk(t) if not 3.0 <= t < 4.5 else None, 8.0, sensors=False)
+    states, steps = trace.states(), [o.step_index for o in trace.out]
+    halted = [i for i, s in enumerate(states) if s is PlannerState.HALTED]
+    assert halted and states[halted[-1] + 1] is PlannerState.WALKING
+    assert PlannerState.STOPPING not in states and PlannerState.STANDING not in states[1:]
+    assert steps[halted[-1] + 1] == steps[halted[0]]  # the same step goes on
+    predicted = {
+        (r.step_index, int(leg)): xy
+        for r in trace.requests
+        for leg, xy in zip(r.legs, r.world_xy, strict=True)
+    }
+    errors = [
+        np.linalg.norm(world[:2] - predicted[(step, leg)]) for step, leg, world in trace.landings
+    ]
+    assert len(errors) > 10 and max(errors) < 1e-6
+    assert speeds(trace)[-1] == pytest.approx(0.1, abs=1e-3)
+
+
+def test_stale_command_is_a_halt() -> None:
     walk = constant(0.1, 0.0)
-    trace, _ = simulate(lambda t: walk(t) if t < 3.0 else None, 8.0)
-    assert trace.states()[-1] is PlannerState.STANDING
+    trace, _ = simulate(lambda t: walk(t) if t < 3.0 else None, 4.0)
+    assert trace.states()[-1] is PlannerState.HALTED
     v = np.diff(trace.poses()[:, :2], axis=0) / DT
-    assert np.linalg.norm(np.diff(v, axis=0), axis=1).max() <= CFG.gait.accel_mps2 * DT * 1.05
+    assert np.linalg.norm(np.diff(v, axis=0), axis=1).max() <= CFG.gait.halt_decel_mps2 * DT * 1.05
+    assert speeds(trace)[-1] == 0.0
 
 
 @pytest.mark.parametrize(
@@ -325,7 +363,9 @@ def test_steps_onto_a_platform(delay: int, sensors: bool, tol: float) -> None:
 
 
 def test_unknown_heights_keep_the_last_support_height() -> None:
-    trace, core = simulate(constant(0.1, 0.0, until=3.0), 7.0, terrain=None)
+    seconds = 3.0 + CFG.gait.halt_hold_s + 4.0  # the halt, then stand: every swing landed
+    trace, core = simulate(constant(0.1, 0.0, until=3.0), seconds, terrain=None)
+    assert trace.states()[-1] is PlannerState.STANDING
     swings = 3 * trace.out[-1].step_index
     assert core.unknown_heights == swings
     for _, _, world in trace.landings:

@@ -84,9 +84,10 @@ def min_frequency(gait: Gait) -> float:
     return MIN_FREQUENCY_FRACTION * gait.max_step_frequency_hz
 
 
-def yaw_acceleration(gait: Gait, feet_xy: np.ndarray) -> float:
-    """Yaw-rate ramp (rad/s^2): the outermost foot's speed changes by at most accel_mps2."""
-    return gait.accel_mps2 / float(np.max(np.linalg.norm(feet_xy, axis=1)))
+def yaw_acceleration(accel_mps2: float, feet_xy: np.ndarray) -> float:
+    """Yaw-rate ramp (rad/s^2) for a speed ramp of `accel_mps2`: the outermost foot's speed
+    changes by at most that much."""
+    return accel_mps2 / float(np.max(np.linalg.norm(feet_xy, axis=1)))
 
 
 def ramp_twist(

@@ -35,6 +35,14 @@ lift-off and touchdown; in pybullet that slip cost a third of the walked distanc
     s = 1   touchdown: the swing feet become support feet; their world positions are
             recomputed from the pose estimate (drift correction); the next step begins
 
+Stop (decision). A zero or stale command halts quickly (gait.halt_decel_mps2, 0.05 s from
+0.1 m/s) and then freezes the gait where it is instead of finishing the stride: guidance
+stops on a stale LPS fix, and a robot that does not know where it is should not walk on.
+Frozen, the support tripod carries the body (statically stable: the body centre is well
+inside its triangle) and nothing moves; when the command returns the step goes on from where
+it stopped, so a short dropout costs no steps. Only a zero command that lasts
+gait.halt_hold_s (the mission is done) settles the robot on six feet at neutral.
+
 A step boundary inside a tick splits the tick, so the motion is exact (ds <= 1 per tick:
 max_step_frequency_hz <= 5 Hz and control_rate_hz >= 10 Hz in the config schema).
 """
@@ -87,9 +95,14 @@ class PlannerState(enum.Enum):
     #                                feet down at neutral, commands ignored
     STANDING = "standing"  # all six feet down and still; a non-zero command starts walking
     WALKING = "walking"  # tripod gait following the (ramped) non-zero command
-    STOPPING = "stopping"  # zero or stale command: the speed ramps down while the gait goes
-    #                        on; at zero speed the current swing ends, then each tripod makes
-    #                        one more step to neutral, then STANDING
+    HALTING = "halting"  # zero or stale command: the speed ramps down at gait.halt_decel_mps2
+    #                      while the gait goes on; at zero speed HALTED
+    HALTED = "halted"  # the gait frozen with the feet where they are: the support tripod holds
+    #                    the body (statically stable), the swing tripod waits in the air; a
+    #                    non-zero command resumes the step where it stopped; after
+    #                    gait.halt_hold_s of zero command STOPPING
+    STOPPING = "stopping"  # the swing in progress ends, then each tripod makes one more step
+    #                        to neutral (at zero speed), then STANDING
 
 
 @dataclass(frozen=True)
@@ -135,6 +148,11 @@ def frame_pose(ref: np.ndarray) -> np.ndarray:
     return np.array([ref[0, 0], ref[0, 1], np.arctan2(d[1], d[0])])
 
 
+def _moving(twist: np.ndarray) -> bool:
+    """A non-zero command (see ZERO_COMMAND)."""
+    return bool(np.any(np.abs(twist) > ZERO_COMMAND))
+
+
 def _idx(legs: object) -> np.ndarray:
     """Leg ids 1..6 -> array indices."""
     return np.asarray(list(legs), dtype=int) - 1
@@ -148,7 +166,8 @@ class FootPlanner:
         self.gait = cfg.gait
         neutral = neutral_feet(cfg)
         self.neutral_xy = neutral[:, :2]
-        self._yaw_accel = yaw_acceleration(cfg.gait, self.neutral_xy)
+        self._yaw_accel = yaw_acceleration(cfg.gait.accel_mps2, self.neutral_xy)
+        self._yaw_decel = yaw_acceleration(cfg.gait.halt_decel_mps2, self.neutral_xy)
         tau = cfg.guidance.lps_filter_tau_s
         self._k_lps = filter_gain(1.0 / cfg.timing.lps_rate_hz, tau)
         self._k_imu = filter_gain(cfg.control_period_s, tau)
@@ -167,6 +186,7 @@ class FootPlanner:
         self.ground_ref = GROUND_REF.copy()  # the step's ground frame, in body coordinates
         self.heights: dict[int, StepHeights] = {}
         self.final_steps: int | None = None
+        self._halted_at: float | None = None  # stamp at which the gait froze
         self.request: FootholdRequest | None = None
         self.unknown_heights = 0
         self.late_replies = 0
@@ -202,10 +222,10 @@ class FootPlanner:
         )
         self._target, self._dt = target, dt
         self.twist = self._ramped(self.twist)
-        self._update_state(target)
+        self._update_state(stamp, target)
         self.frequency = self._frequency(self.twist)
         request = None
-        if self.state is not PlannerState.STANDING:
+        if self.state not in (PlannerState.STANDING, PlannerState.HALTED):
             if not self.paths:
                 request = self._begin_step(stamp, dt)
             request = self._advance_gait(stamp, dt) or request
@@ -251,7 +271,7 @@ class FootPlanner:
     def output(self) -> PlannerOutput:
         """The foot targets of this tick."""
         self._published = True
-        walking = self.state in (PlannerState.WALKING, PlannerState.STOPPING)
+        walking = self.state in (PlannerState.WALKING, PlannerState.HALTING, PlannerState.STOPPING)
         pose = np.zeros(4) if self.state is PlannerState.INITIALISING else self._pose()
         return PlannerOutput(
             feet=self._feet_body(),
@@ -284,18 +304,21 @@ class FootPlanner:
         self._last_fix = lps.stamp
         self.state = PlannerState.STANDING
 
-    def _update_state(self, target: np.ndarray) -> None:
-        if np.any(np.abs(target) > ZERO_COMMAND):
+    def _update_state(self, stamp: float, target: np.ndarray) -> None:
+        """The transitions of `PlannerState` (see there)."""
+        if _moving(target):
             self.state = PlannerState.WALKING
-            self.final_steps = None
-        elif self.state is PlannerState.WALKING:
-            self.state = PlannerState.STOPPING
+            self.final_steps = self._halted_at = None
+            return
+        if self.state is PlannerState.WALKING:
+            self.state = PlannerState.HALTING
+        if self.state is PlannerState.HALTING and not np.any(self.twist):
+            self.state, self._halted_at = PlannerState.HALTED, stamp
         if (
-            self.state is PlannerState.STOPPING
-            and self.final_steps is None
-            and not np.any(self.twist)
+            self.state is PlannerState.HALTED
+            and stamp - self._halted_at >= self.gait.halt_hold_s - STAMP_EPS
         ):
-            self.final_steps = FINAL_STEPS
+            self.state, self.final_steps = PlannerState.STOPPING, FINAL_STEPS
 
     def _advance_gait(self, stamp: float, dt: float) -> FootholdRequest | None:
         rate = 2.0 * self.frequency
@@ -398,8 +421,11 @@ class FootPlanner:
         )
 
     def _ramped(self, twist: np.ndarray) -> np.ndarray:
-        """One tick of the speed ramp toward the current target."""
-        return ramp_twist(twist, self._target, self._dt, self.gait.accel_mps2, self._yaw_accel)
+        """One tick of the speed ramp toward the current target: gentle towards a non-zero
+        command, quick towards a zero one (a halt: the robot does not walk on blind)."""
+        if _moving(self._target):
+            return ramp_twist(twist, self._target, self._dt, self.gait.accel_mps2, self._yaw_accel)
+        return ramp_twist(twist, self._target, self._dt, self.gait.halt_decel_mps2, self._yaw_decel)
 
     def _frequency(self, twist: np.ndarray) -> float:
         fastest = float(np.max(foot_speeds(twist, self.neutral_xy)))
