@@ -26,6 +26,7 @@ from shared.mcaplog import MSGPACK, LogFile, decode_record
 SETTLE_S = 1.0
 FALL_TILT_DEG = 45.0
 STANDSTILL_MPS = 0.005
+STANDSTILL_S = 0.2  # long enough to tell a stop from a slow moment of the stride
 
 
 @dataclass
@@ -172,7 +173,7 @@ def _cross_track(points: np.ndarray, waypoints: np.ndarray) -> np.ndarray:
     return best
 
 
-def _guidance(log: Log) -> dict[str, Any]:
+def _guidance(log: Log, cfg: RobotConfig) -> dict[str, Any]:
     progress: list[m.GuidanceProgress] = log.get("guidance/progress")
     if not progress or progress[-1].waypoints_total == 0:
         return {}
@@ -199,30 +200,51 @@ def _guidance(log: Log) -> dict[str, Any]:
     else:
         walking = [p.cross_track_m for p in progress if not p.done]
         out["cross_track_error_m"] = _stats(walking)
-    out["stopped_on_stale_s"] = _stopped_on_stale(log)
+    out.update(_stale_stops(log, cfg))
     return out
 
 
-def _stopped_on_stale(log: Log) -> float | None:
-    """Time from the last LPS fix before a dropout to standstill (truth speed), or None."""
-    fixes = [f.stamp for f in log.get("sensors/lps")]
+def _stale_stops(log: Log, cfg: RobotConfig) -> dict[str, Any]:
+    """How the robot stopped in each LPS dropout: two valid fixes further apart than
+    timing.max_age_lps_s (the age at which guidance must stand still).
+
+    `stopped_on_stale_s`: time from the last fix before a dropout to standstill, the start of
+    the first STANDSTILL_S window after it with truth planar speed below STANDSTILL_MPS; the
+    window must start before the fix returns (a robot that only stops later did not stop on
+    the stale fix). The worst dropout counts; None if it never stood still in one (or no
+    dropout: `lps_dropouts` tells). `drift_while_stale_m`: how far the body then moved from
+    where it stood until the fix returned (it stays stopped, not just for one window).
+    """
+    fixes = [f.stamp for f in log.get("sensors/lps") if f.valid]
     states: list[m.TruthState] = log.get("truth/state")
-    limit = 0.5
-    if len(fixes) < 2 or not states:
-        return None
-    gaps = [(a, b) for a, b in itertools.pairwise(fixes) if b - a > 2 * limit]
-    if not gaps:
-        return None
-    last_fix, _ = gaps[0]
+    gaps = [(a, b) for a, b in itertools.pairwise(fixes) if b - a > cfg.timing.max_age_lps_s]
+    out: dict[str, Any] = {
+        "lps_dropouts": len(gaps),
+        "stopped_on_stale_s": None,
+        "drift_while_stale_m": None,
+    }
+    if not gaps or len(states) < 2:
+        return out
     t = np.array([s.stamp for s in states])
     p = np.array([s.position[:2] for s in states])
-    speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.maximum(np.diff(t), 1e-9)
-    # Standstill: speed below the threshold for a whole stride-free 0.2 s window.
-    win = max(1, round(0.2 / max(float(np.median(np.diff(t))), 1e-6)))
-    for k in np.flatnonzero(t[1:] > last_fix):
-        if k + win <= len(speed) and np.all(speed[k : k + win] < STANDSTILL_MPS):
-            return round(float(t[k + 1] - last_fix), 3)
-    return None
+    slow = np.linalg.norm(np.diff(p, axis=0), axis=1) < STANDSTILL_MPS * np.diff(t)
+    win = max(1, round(STANDSTILL_S / float(np.median(np.diff(t)))))
+    # still[k]: slow over the intervals k .. k + win - 1, i.e. from t[k] for STANDSTILL_S
+    runs = np.convolve(slow.astype(int), np.ones(win, dtype=int), "valid")
+    still = np.flatnonzero(runs == win)
+    delays, drifts = [], []
+    for a, b in gaps:
+        k = next((int(k) for k in still if a <= t[k] < b), None)
+        if k is None:
+            return out
+        delays.append(t[k] - a)
+        held = p[(t >= t[k]) & (t <= b)]
+        drifts.append(np.linalg.norm(held - p[k], axis=1).max())
+    return {
+        **out,
+        "stopped_on_stale_s": round(float(max(delays)), 3),
+        "drift_while_stale_m": round(float(max(drifts)), 4),
+    }
 
 
 def summarize(path: str | Path, cfg: RobotConfig) -> dict[str, Any]:
@@ -231,5 +253,5 @@ def summarize(path: str | Path, cfg: RobotConfig) -> dict[str, Any]:
     out = _core(log, cfg)
     out.update(_truth(log, cfg))
     out.update(_footholds(log))
-    out.update(_guidance(log))
+    out.update(_guidance(log, cfg))
     return out
