@@ -11,7 +11,8 @@ It declares
 - triggers (`node.on(input, handler)`): the handler runs on the node's main thread for each
   message of that input, never on a Zenoh thread, so it may block on synced inputs. If a
   newer message of the same trigger arrives before the handler took the older one, the older
-  is dropped and counted in `overruns`;
+  is dropped and counted in `overruns`, except lockstep clock ticks, which are all handled in
+  order;
 - a liveliness token `alive/<service>` and a status message about once a second.
 
 SIGTERM and SIGINT stop the main loop; the session closes cleanly. An exception in a handler
@@ -49,6 +50,13 @@ def hub_endpoint() -> str:
     """The local hub every peer connects to (`HEXAPOD_ZENOH_PORT` moves it, for tests)."""
     port = int(os.environ.get("HEXAPOD_ZENOH_PORT", DEFAULT_HUB_PORT))
     return f"tcp/127.0.0.1:{port}"
+
+
+def _in_order(msg: Message) -> bool:
+    """Lockstep ticks are all handled, in order (a skipped tick would change the result);
+    anything else is conflated when the handler falls behind (on hardware a stale tick is
+    worth nothing)."""
+    return isinstance(msg, Clock) and msg.lockstep
 
 
 def orphaned() -> bool:
@@ -236,9 +244,8 @@ class Node:
         self.bus_time = 0.0
         self.alive: set[str] = set()
         self._stop = threading.Event()
-        self._events: collections.OrderedDict[int, tuple[Callable[[Any], None], Any]] = (
-            collections.OrderedDict()
-        )
+        self._events: collections.deque[list[Any]] = collections.deque()  # [slot, fn, msg]
+        self._pending: dict[int, list[Any]] = {}  # slot -> its newest queued entry
         self._events_cond = threading.Condition()
         self._limited: dict[str, float] = {}
         self._shutdown_hooks: list[Callable[[], None]] = []
@@ -278,9 +285,14 @@ class Node:
 
         def enqueue(msg: M) -> None:
             with self._events_cond:
-                if slot in self._events:
+                entry = self._pending.get(slot)
+                if entry is not None and not _in_order(msg):
                     self.counters.add("overruns")
-                self._events[slot] = (handler, msg)
+                    entry[2] = msg  # conflated: only the newest is worth handling
+                else:
+                    entry = [slot, handler, msg]
+                    self._events.append(entry)
+                    self._pending[slot] = entry
                 self._events_cond.notify()
 
         inp.listen(enqueue)
@@ -296,20 +308,23 @@ class Node:
         self.on(clock, tick)
         return clock
 
-    def sync(self, clock: Clock, *inputs: Input[Any]) -> None:
-        """In lockstep, wait until each input has its message of this tick (design point 4):
-        for a sensor key the sample the clock lists in `sources` (none listed: nothing to wait
-        for, e.g. no LPS fix yet), for a controller's output the one stamped with the tick."""
-        if not clock.lockstep:
-            return
+    def sync(self, clock: Clock, *inputs: Input[Any]) -> list[Any]:
+        """Each input's message of this tick, None when there is none or it is stale (design
+        points 4 and 7). In lockstep that is, whatever the delivery order and however far the
+        bus has moved on, for a sensor key the sample the clock lists in `sources` (none
+        listed: none published yet), for a controller's output the one stamped with the tick;
+        `Input.at` waits for it. Off lockstep, the latest."""
+        out = []
         for inp in inputs:
-            if set(inp.spec.publishers) & set(keys.CLOCK_SOURCES):
+            if not clock.lockstep:
+                msg = inp.latest
+            elif set(inp.spec.publishers) & set(keys.CLOCK_SOURCES):
                 stamp = clock.sources.get(inp.suffix)
-                if stamp is None:
-                    continue
-                inp.wait_stamp(stamp)
+                msg = None if stamp is None else inp.at(stamp)
             else:
-                inp.wait_stamp(clock.stamp)
+                msg = inp.at(clock.stamp)
+            out.append(inp.check_age(msg, clock.stamp))
+        return out
 
     def previous(self, clock: Clock, inp: Input[M]) -> M | None:
         """The input's message of the previous tick (lockstep), else its latest; None when
@@ -386,9 +401,11 @@ class Node:
                 with self._events_cond:
                     if not self._events:
                         self._events_cond.wait(0.1)
-                    event = self._events.popitem(last=False)[1] if self._events else None
+                    event = self._events.popleft() if self._events else None
+                    if event is not None and self._pending.get(event[0]) is event:
+                        del self._pending[event[0]]
                 if event is not None:
-                    event[0](event[1])
+                    event[1](event[2])
         finally:
             self.close()
 

@@ -71,8 +71,13 @@ def imu(stamp: float) -> m.Imu:
     )
 
 
-def clock(tick: int, period_s: float = 0.02) -> m.Clock:
-    return m.Clock(stamp=tick * period_s, tick=tick, period_s=period_s, lockstep=True, sources={})
+def clock(
+    tick: int, period_s: float = 0.02, sensors: tuple[str, ...] = ("sensors/imu",)
+) -> m.Clock:
+    """Tick `tick`, listing the `sensors` as published at it (as the sim does)."""
+    stamp = tick * period_s
+    return m.Clock(stamp=stamp, tick=tick, period_s=period_s, lockstep=True,
+                   sources=dict.fromkeys(sensors, stamp))  # fmt: skip
 
 
 def depth(stamp: float, rows: int = 240, cols: int = 424) -> m.DepthImage:

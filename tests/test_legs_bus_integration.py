@@ -123,7 +123,16 @@ class Bench:
             )
         )
         self.lps.put(m.LpsFix(stamp=stamp, position=np.zeros(3), valid=True))
-        self.clock.put(m.Clock(stamp=stamp, tick=k, period_s=DT, lockstep=True, sources={}))
+        # Like the sim: the clock lists the sensor samples of its tick.
+        self.clock.put(
+            m.Clock(
+                stamp=stamp,
+                tick=k,
+                period_s=DT,
+                lockstep=True,
+                sources={"sensors/imu": stamp, "sensors/lps": stamp},
+            )
+        )
         time.sleep(0.005)  # the planner answers the clock a little later: legs must wait for it
         self.feet_out.put(
             m.FootTargets(

@@ -118,7 +118,16 @@ class Bench:
             m.Imu(stamp=stamp, roll=0.0, pitch=0.0, yaw=0.0, gyro=np.zeros(3), accel=np.zeros(3))
         )
         self.lps.put(m.LpsFix(stamp=stamp, position=np.array([0.0, 0.0, 0.1]), valid=True))
-        self.clock.put(m.Clock(stamp=stamp, tick=k, period_s=DT, lockstep=True, sources={}))
+        # Like the sim: the clock lists the sensor samples of its tick.
+        self.clock.put(
+            m.Clock(
+                stamp=stamp,
+                tick=k,
+                period_s=DT,
+                lockstep=True,
+                sources={"sensors/imu": stamp, "sensors/lps": stamp},
+            )
+        )
         if speed is not None:  # guidance answers the clock; the planner reads it next tick
             time.sleep(0.002)
             self.motion.put(m.MotionCommand(stamp=stamp, speed=speed, crab=0.0, yaw_rate=0.0))

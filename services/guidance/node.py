@@ -72,13 +72,8 @@ def build(node: Node, args: argparse.Namespace) -> None:
     node.on(mission, lambda msg: core.set_mission(msg.waypoints))
 
     def on_tick(clock: Clock) -> None:
-        node.sync(clock, imu, lps)
-        attitude = imu.fresh(clock.stamp)
-        out = core.update(
-            clock.stamp,
-            fix_xy(lps.fresh(clock.stamp)),
-            None if attitude is None else attitude.yaw,
-        )
+        attitude, fix = node.sync(clock, imu, lps)  # this tick's samples
+        out = core.update(clock.stamp, fix_xy(fix), None if attitude is None else attitude.yaw)
         node.state = out.state.value
         motion_out.put(
             MotionCommand(stamp=clock.stamp, speed=out.speed, crab=out.crab, yaw_rate=out.yaw_rate)

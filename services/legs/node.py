@@ -46,8 +46,7 @@ def build(node: Node, args: argparse.Namespace) -> None:
     core = LegController(node.cfg)
 
     def on_tick(clock: Clock) -> None:
-        node.sync(clock, feet_in)
-        feet = feet_in.fresh(clock.stamp)
+        (feet,) = node.sync(clock, feet_in)
         tilt = node.previous(clock, tilt_in)  # one tick late: tilt stays off the tick's path
         result = core.update(
             clock.period_s,

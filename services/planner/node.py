@@ -51,9 +51,10 @@ def build(node: Node, args: argparse.Namespace) -> None:
         core.apply_heights(reply)  # a repeat of what the tick already applied is ignored
 
     def on_tick(clock: Clock) -> None:
+        fix, attitude = node.sync(clock, lps, imu)  # this tick's samples
         now = clock.stamp
         command = node.previous(clock, motion)  # one tick late: see the module docstring
-        request = core.advance(now, clock.period_s, command, lps.fresh(now), imu.fresh(now))
+        request = core.advance(now, clock.period_s, command, fix, attitude)
         if request is not None:
             footholds_out.put(footholds_message(request))
             if clock.lockstep:

@@ -22,6 +22,7 @@ from services.sim.camera import Capture, DepthCamera
 from services.sim.terrain import Terrain, build_terrain, terrain_height
 from services.sim.truth import ContactTracker, classify_contacts
 from services.sim.world import BodyState, World
+from shared import keys
 from shared import messages as m
 from shared.config import RobotConfig, load_config
 from shared.geometry import body_ik, body_to_world, neutral_feet
@@ -74,6 +75,11 @@ class Sim:
             )
         }
         self.sources: dict[str, float] = {}  # sensor key -> stamp of its latest sample
+        self.heard: set[str] = set()  # services whose status reached us
+        self._status_sub = node.session.declare_subscriber(
+            f"{keys.PREFIX}/{node.robot}/status/*",
+            lambda sample: self.heard.add(str(sample.key_expr).rsplit("/", 1)[-1]),
+        )
         self.started = False
         self.tick = 0
         self.missed = 0
@@ -123,7 +129,9 @@ class Sim:
         node.state = "waiting"
         deadline = time.monotonic() + WAIT_FOR_TIMEOUT_S
         next_log = time.monotonic()
-        while missing := [s for s in self.wait_for if s not in node.alive]:
+        # Alive and heard from: a service's first status comes ~1 s after it went alive, by
+        # when its subscriptions have reached us, so tick 0 is not lost on anyone.
+        while missing := [s for s in self.wait_for if s not in node.alive or s not in self.heard]:
             now = time.monotonic()
             if now >= deadline:
                 node.log.warning("starting without %s after %.0f s", missing, WAIT_FOR_TIMEOUT_S)

@@ -29,8 +29,7 @@ def build(node: Node, args: argparse.Namespace) -> None:
     node.details["desired_deg"] = [args.roll_deg, args.pitch_deg]
 
     def on_tick(clock: Clock) -> None:
-        node.sync(clock, imu)
-        msg = imu.fresh(clock.stamp)
+        (msg,) = node.sync(clock, imu)
         result = core.update(clock.stamp, None if msg is None else (msg.roll, msg.pitch))
         node.state = result.state.value
         roll, pitch = (float(v) for v in result.command)
