@@ -102,6 +102,28 @@ def test_guidance_course_steers_towards_the_track_and_saturates(cross: float) ->
     assert math.sin(course - heading) * cross < 0
 
 
+@given(
+    st.floats(-math.pi, math.pi),
+    st.floats(0.005, 2.0),
+    st.sampled_from([1.0, -1.0]),
+    st.floats(-1.0, 3.0),
+)
+def test_guidance_course_closes_the_cross_track_on_either_side_of_any_track(
+    heading: float, offset: float, side: float, along: float
+) -> None:
+    """Left (+) or right (-) of a track in any direction: the cross-track has that sign, and
+    the course leads back towards the track while still going along it."""
+    a = XY([0.5, -0.2])
+    u = XY([math.cos(heading), math.sin(heading)])
+    left = XY([-u[1], u[0]])
+    e = track_errors(a, a + 2.0 * u, a + along * u + side * offset * left)
+    assert math.copysign(1.0, e.cross_track) == side
+    course = course_command(e, GAINS)
+    velocity = XY([math.cos(course), math.sin(course)])
+    assert velocity @ left * side < 0  # back towards the track
+    assert velocity @ u > 0  # and along it: the intercept angle stays below 90 deg
+
+
 # --- closed loop: a kinematic robot walking the commanded course ----------------------------
 
 
@@ -137,8 +159,10 @@ def test_guidance_converges_onto_the_track_from_either_side(walk_mode, start) ->
         assert math.cos(yaw) == pytest.approx(1.0, abs=1e-3)  # faces the track
 
 
-def test_guidance_switches_waypoints_and_stops_at_the_last() -> None:
-    g = mission((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0))
+@pytest.mark.parametrize("walk_mode", ["crab", "turn"])
+def test_guidance_switches_waypoints_and_stops_at_the_last(walk_mode: str) -> None:
+    gains = dataclasses.replace(UNFILTERED, walk_mode=walk_mode)
+    g = mission((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0), gains=gains)
     outs, pos, _ = walk(g, (0.0, 0.0), yaw=0.0, ticks=int(80 / DT))
     legs = [o.leg_index for o in outs]
     assert legs[0] == 1 and sorted(set(legs)) == [1, 2, 3]
@@ -254,11 +278,15 @@ def test_guidance_stale_lps_stops_and_resumes() -> None:
     assert back.leg_index == moving.leg_index
 
 
-def test_guidance_done_stays_done_without_sensors() -> None:
+def test_guidance_done_stays_done_without_sensors_or_when_pushed_off() -> None:
     g = mission((1.0, 0.0))
     g.update(0.0, (0.0, XY([0.0, 0.0])), 0.0)
     assert g.update(0.1, (0.1, XY([1.2, 0.0])), 0.0).state is GuidanceState.DONE
     assert g.update(0.2, None, None).state is GuidanceState.DONE
+    # pushed back behind the last waypoint: the mission is over, it does not walk back
+    out = g.update(0.3, (0.3, XY([0.5, 0.4])), 0.0)
+    assert out.state is GuidanceState.DONE and (out.speed, out.crab, out.yaw_rate) == (0, 0, 0)
+    assert out.waypoints_reached == out.waypoints_total == 1
 
 
 def test_guidance_new_mission_replaces_the_old_one() -> None:

@@ -88,6 +88,31 @@ def test_tilt_integrator_never_exceeds_the_saturation() -> None:
     assert abs(command[0]) < MAX and abs(command[1]) < MAX
 
 
+def test_tilt_saturation_on_one_axis_leaves_the_other_alone() -> None:
+    # roll beyond reach, pitch within it: roll saturates, pitch still levels
+    ctrl = controller()
+    body = closed_loop([(GAINS.max_deg + 10.0, 6.0)] * 400, ctrl)
+    command = last_command(ctrl, 400 * DT)
+    assert command[0] == pytest.approx(-MAX)
+    assert abs(body[-1, 1]) <= GAINS.deadband_deg + 0.01
+
+
+def test_tilt_integrator_is_held_not_unwound_while_the_p_term_saturates() -> None:
+    # A large error whose P term alone reaches the limit: the integrator neither grows
+    # (windup) nor is pushed back (it keeps what it had learned), per axis.
+    integral = np.array([0.5, -0.5]) * MAX
+    error = np.array([1.2, -1.2]) * MAX / GAINS.kp  # kp e beyond the limit
+    command, held = pi_step(integral, error, DT, GAINS)
+    np.testing.assert_allclose(command, [MAX, -MAX])
+    np.testing.assert_array_equal(held, integral)
+    # a smaller error, with room below the limit: it integrates, but only up to the limit
+    small = np.array([0.2, -0.2]) * MAX / GAINS.kp
+    _, grown = pi_step(integral, small, 10.0, GAINS)
+    np.testing.assert_allclose(
+        np.abs(grown), MAX - GAINS.kp * np.abs(apply_deadband(small, DEADBAND))
+    )
+
+
 # (error deg, deadbanded error deg)
 DEADBAND_CASES = [
     (0.0, 0.0),
