@@ -169,16 +169,37 @@ def cmd_run(args: argparse.Namespace) -> int:
     summary["processes"] = sup.processes()
     summary["run_wall_time_s"] = round(wall, 3)
     summary["record"] = record
-    write_summary(summary, args.summary)
+    write_summary(summary, args.summary, args.json)
     return 0
 
 
-def write_summary(summary: dict[str, Any], path: str | None) -> None:
+# What a person reads first; the whole summary goes to --summary (or stdout with --json).
+HEADLINE = ("scenario", "sim_time_s", "real_time_factor", "control_rate_hz", "missed_ticks",
+            "distance_m", "travel_direction_deg", "max_abs_roll_deg", "max_abs_pitch_deg",
+            "body_height_error_mm", "fell", "foothold_error_mm", "terrain_height_error_mm",
+            "unknown_heights", "swing_collisions", "waypoints_reached", "waypoints_total",
+            "cross_track_error_m", "stopped_on_stale_s", "record")  # fmt: skip
+
+
+def _short(value: Any) -> str:
+    if isinstance(value, dict) and {"rms", "max"} <= value.keys():
+        return f"rms {value['rms']}, max {value['max']}"
+    return str(value)
+
+
+def write_summary(summary: dict[str, Any], path: str | None, as_json: bool) -> None:
     text = json.dumps(summary, indent=2, sort_keys=True)
     if path:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         Path(path).write_text(text + "\n")
-    print(text)
+    if as_json:
+        print(text)
+        return
+    for key in HEADLINE:
+        if key in summary:
+            print(f"  {key:<24} {_short(summary[key])}")
+    if path:
+        print(f"  {'summary':<24} {path}")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -198,6 +219,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--viz", action="store_true", help="also run the Foxglove viz service")
     p.add_argument("--realtime", action="store_true", help="pace the sim to the wall clock")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print the whole summary as JSON")
     p.add_argument("--config", help="robot config YAML")
     p.add_argument(
         "--set",
