@@ -86,8 +86,20 @@ def _core(log: Log, cfg: RobotConfig) -> dict[str, Any]:
         "ticks": len(clocks),
         "missed_ticks": end.missed_ticks if end else None,
         "decode_errors": {s: st.counters.get("decode_errors", 0) for s, st in log.status.items()},
+        "cpu_percent": _cpu_percent(log),
         "undecodable_in_log": log.undecodable,
     }
+    return out
+
+
+def _cpu_percent(log: Log) -> dict[str, float]:
+    """Each service's CPU use over its life (% of one core), from its last status; the first
+    second (imports, set-up) is part of it, so short runs read high."""
+    out = {}
+    for service, st in sorted(log.status.items()):
+        cpu, up = st.details.get("cpu_s"), st.details.get("up_s")
+        if cpu is not None and up:
+            out[service] = round(100.0 * cpu / up, 1)
     return out
 
 

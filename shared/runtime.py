@@ -244,6 +244,7 @@ class Node:
         self.bus_time = 0.0
         self.alive: set[str] = set()
         self._stop = threading.Event()
+        self._started = time.monotonic()
         self._events: collections.deque[list[Any]] = collections.deque()  # [slot, fn, msg]
         self._pending: dict[int, list[Any]] = {}  # slot -> its newest queued entry
         self._events_cond = threading.Condition()
@@ -353,6 +354,12 @@ class Node:
             self.log.warning(text)
 
     def status(self) -> ServiceStatus:
+        # cpu_s and up_s let a log tell what each process cost (hexapod.metrics: cpu_percent).
+        details = {
+            **self.details,
+            "cpu_s": round(time.process_time(), 3),
+            "up_s": round(time.monotonic() - self._started, 3),
+        }
         return ServiceStatus(
             stamp=time.time(),
             service=self.name,
@@ -360,7 +367,7 @@ class Node:
             state=self.state,
             bus_time=self.bus_time,
             counters=self.counters.snapshot(),
-            details=dict(self.details),
+            details=details,
         )
 
     def _status_loop(self) -> None:
