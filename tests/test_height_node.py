@@ -1,6 +1,7 @@
 """The height service as a process on a private bus: depth frames and foot targets in, a
 Footholds request triggers a snapshot and a HeightReply with the request's stamp, the
-snapshot tagged with the pose at the depth frame's stamp; query times in the status."""
+snapshot tagged with the pose at the depth frame's stamp (never an initialising planner's zero
+pose); query times in the status."""
 
 from __future__ import annotations
 
@@ -89,11 +90,13 @@ def test_footholds_request_gets_a_reply_with_its_stamp(bus: Node) -> None:
     image = m.DepthImage(
         stamp=1.0, depth=depth, fx=INTR.fx, fy=INTR.fy, cx=INTR.cx, cy=INTR.cy, depth_scale_m=1e-3
     )
-    for t in (0.98, 1.02):  # paced like the control rate: the service conflates bursts
-        feet_out.put(feet(t).encode())
+    # paced like the control rate (the service conflates bursts); an initialising planner's
+    # zero pose at the frame's own stamp is no pose: the snapshot interpolates the others
+    for msg in (feet(0.98), feet(1.0, initialising=True), feet(1.02)):
+        feet_out.put(msg.encode())
         time.sleep(0.05)
     depth_out.put(image.encode())
-    assert wait_for(lambda: statuses[-1].counters.get("msgs_in", 0) >= 3 or None, 5.0)
+    assert wait_for(lambda: statuses[-1].counters.get("msgs_in", 0) >= 4 or None, 5.0)
     # 0.34 is 2 cm onto the box: read with the request's pose (5 cm ahead) it would be floor
     xy = np.array([[0.34, 0.0], [0.29, 0.0], [0.40, 0.2]])
     request_out.put(footholds(1.1, 7, xy).encode())
@@ -121,17 +124,17 @@ def test_footholds_request_gets_a_reply_with_its_stamp(bus: Node) -> None:
     assert s.details["snapshots"] == 1 and s.state == "running"
 
 
-def feet(t: float) -> m.FootTargets:
+def feet(t: float, initialising: bool = False) -> m.FootTargets:
     return m.FootTargets(
         stamp=t,
         tick=round(t * 50),
         feet=np.zeros((6, 3)),
         swing=np.zeros(6, bool),
-        body_pose=pose_at(t),
+        body_pose=np.zeros(4) if initialising else pose_at(t),
         phase=0.0,
-        step_frequency_hz=1.0,
+        step_frequency_hz=0.0 if initialising else 1.0,
         step_index=0,
-        state="walking",
+        state="initialising" if initialising else "walking",
     )
 
 

@@ -139,7 +139,8 @@ def test_planner_walks_in_lockstep_and_uses_the_height_replies(planner, bus) -> 
     side = Bench(bus)
     assert wait_until(lambda: "planner" in bus["sim"].alive, 20.0), "planner did not start"
     warm = 0
-    while side.tick(warm, 0.0) is None:  # until every subscription is routed
+    # until every subscription is routed and the first fixes are averaged into a pose
+    while (out := side.tick(warm, 0.0)) is None or out.state == "initialising":
         warm += 1
         assert warm < 100, "the planner never answered a tick"
     assert side.feet.latest.state == "standing"
@@ -201,7 +202,7 @@ def test_no_command_means_standing_still(planner, bus) -> None:
     bus["guidance"].stop()  # its liveliness token goes: the planner must not wait for it
     assert wait_until(lambda: "guidance" not in bus["sim"].alive, 5.0)
     k = 0
-    while side.tick(k, None) is None:
+    while (out := side.tick(k, None)) is None or out.state == "initialising":
         k += 1
         assert k < 100
     t0 = time.monotonic()

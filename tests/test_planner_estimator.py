@@ -1,4 +1,4 @@
-"""Pose estimate: legged odometry fit, LPS and IMU corrections."""
+"""Pose estimate: legged odometry fit, LPS and IMU corrections, the initial pose."""
 
 from __future__ import annotations
 
@@ -9,9 +9,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from services.planner.estimator import PoseEstimator, filter_gain, fit_rigid_2d
+from services.planner.estimator import (
+    LPS_Z_TAU_S,
+    PoseEstimator,
+    StandingFixes,
+    filter_gain,
+    fit_rigid_2d,
+)
 from services.planner.plane import to_world
+from services.planner.planner import FootPlanner, PlannerState
+from shared.config import RobotConfig
 from shared.geometry import wrap_angle
+from shared.messages import Imu, LpsFix, MotionCommand
 
 FEET = np.array(
     [[0.21, -0.15], [0.0, -0.23], [-0.21, -0.15], [-0.21, 0.15], [0.0, 0.23], [0.21, 0.15]]
@@ -59,7 +68,8 @@ def test_odometry_z_is_mean_support_world_z_minus_body_z() -> None:
     assert est.pose(feet, support, ground)[2] == pytest.approx(0.1 + 0.01 / 3)
 
 
-def test_lps_fixes_pull_the_estimate_with_the_filter_gain() -> None:
+@pytest.mark.parametrize("k_z", [filter_gain(0.1, 0.3), filter_gain(0.1, LPS_Z_TAU_S)])
+def test_lps_fixes_pull_the_estimate_with_the_filter_gains(k_z: float) -> None:
     est, feet, ground = make_estimator(np.array([0.0, 0.0, 0.0]))
     support = np.ones(6, dtype=bool)
     fix = np.array([0.05, -0.02, 0.13])
@@ -67,13 +77,72 @@ def test_lps_fixes_pull_the_estimate_with_the_filter_gain() -> None:
     gap = []
     for _ in range(30):
         pose = est.pose(feet, support, ground)
-        gap.append(np.linalg.norm(fix - pose[:3]))
-        est.correct_lps(pose, fix, k)
-    assert gap[1] == pytest.approx((1 - k) * gap[0])
-    assert gap[-1] < 1e-3 * gap[0]
+        gap.append(np.abs(fix - pose[:3]))
+        est.correct_lps(pose, fix, k, k_z)
+    assert gap[1] == pytest.approx((1 - np.array([k, k, k_z])) * gap[0])
+    assert np.all(gap[-1][:2] < 1e-3 * gap[0][:2])
+    assert gap[-1][2] == pytest.approx((1 - k_z) ** 29 * gap[0][2])  # 29 corrections
     final = est.pose(feet, support, ground)
     assert final[3] == pytest.approx(0.0)  # the fix has no yaw
     assert est.pose(feet, np.array([1, 0, 1, 0, 1, 0], bool), ground) == pytest.approx(final)
+
+
+def test_the_slow_z_filter_keeps_lps_noise_off_the_foot_heights() -> None:
+    """The z offset's step-to-step change (what a foothold height picks up between its
+    snapshot and its use, see the estimator's docstring) under 5 mm LPS noise at 10 Hz."""
+    rng = np.random.default_rng(1)
+    spread = {}
+    for tau in (0.3, LPS_Z_TAU_S):
+        est, feet, ground = make_estimator(np.array([0.0, 0.0, 0.0]))
+        offsets = []
+        for _ in range(2000):
+            pose = est.pose(feet, np.ones(6, bool), ground)
+            fix = np.array([0.0, 0.0, 0.1 + rng.normal(0.0, 0.005)])
+            est.correct_lps(pose, fix, 0.0, filter_gain(0.1, tau))
+            offsets.append(est.z_offset)
+        spread[tau] = float(np.std(np.diff(np.array(offsets[100:])[::10])))  # 1 s apart
+    assert spread[0.3] > 0.0025  # ~2.8 mm: a tripod lands that much high or low
+    assert spread[LPS_Z_TAU_S] < 0.001
+
+
+def test_standing_fixes_average_over_the_window_and_count_a_repeat_once() -> None:
+    fixes = StandingFixes(0.4)
+    pos = [np.array([1.0, 2.0, 0.1]) + d for d in np.linspace(-0.01, 0.01, 5)[:, None]]
+    done = []
+    for k, p in enumerate(pos):
+        fix = LpsFix(stamp=0.5 + 0.1 * k, position=p, valid=True)
+        done.append(fixes.add(fix))
+        done.append(fixes.add(fix))  # the same fix on the next tick
+    assert done == [False] * 8 + [True, True]
+    assert fixes.count == 5
+    assert fixes.mean == pytest.approx(np.mean(pos, axis=0))
+    assert StandingFixes(0.0).add(LpsFix(stamp=3.0, position=pos[0], valid=True))
+
+
+def test_the_planner_starts_from_the_mean_of_its_first_fixes() -> None:
+    """Noisy fixes of a standing robot: INITIALISING over the window, then the pose is their
+    mean (the first fix alone is 13 mm off in the sim's seed), and the command is followed."""
+    cfg = RobotConfig()
+    core = FootPlanner(cfg, initial_average_s=0.4)
+    rng = np.random.default_rng(1)
+    walk = MotionCommand(stamp=0.0, speed=0.1, crab=0.0, yaw_rate=0.0)
+    truth = np.array([1.0, 2.0, 0.1])
+    taken, states, requests = [], [], []
+    for k in range(30):
+        t = k * cfg.control_period_s
+        imu = Imu(stamp=t, roll=0.0, pitch=0.0, yaw=0.3, gyro=np.zeros(3), accel=np.zeros(3))
+        fix = None
+        if k % 5 == 0:
+            fix = LpsFix(stamp=t, position=truth + rng.normal(0.0, 0.005, 3), valid=True)
+            taken.append(fix.position)
+        requests.append(core.advance(t, cfg.control_period_s, walk, fix, imu))
+        states.append(core.output().state)
+    start = states.index(PlannerState.WALKING)
+    assert start == 20  # the fix at 0.4 s closes the window
+    assert all(s is PlannerState.INITIALISING for s in states[:start])
+    first = next(r for r in requests if r is not None)
+    assert first.body_pose[:3] == pytest.approx(np.mean(taken[:5], axis=0), abs=1e-12)
+    assert first.body_pose[3] == pytest.approx(0.3)
 
 
 @pytest.mark.parametrize(("start_deg", "imu_deg"), [(179.0, -179.0), (-179.0, 179.0), (10.0, 30.0)])

@@ -34,6 +34,8 @@ from services.height.search import Heights, Sweep, terrain_heights
 from shared.messages import DepthImage, Footholds, FootTargets, HeightReply
 from shared.runtime import Node, service_main
 
+PLANNER_INITIALISING = "initialising"  # FootTargets.state while the planner has no pose
+
 
 class Latency:
     """Rolling median and p99 of a duration (ms), for the status details."""
@@ -78,6 +80,8 @@ class HeightNode:
         node.state = "waiting_depth"
 
     def on_feet(self, msg: FootTargets | Footholds) -> None:
+        if isinstance(msg, FootTargets) and msg.state == PLANNER_INITIALISING:
+            return  # no pose yet (zeros): it must never tag a snapshot
         with self._poses_lock:
             self.poses.add(msg.stamp, msg.body_pose)
 

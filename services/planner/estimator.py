@@ -8,11 +8,23 @@ body-frame positions onto their world positions (a least-squares fit over the 3 
 feet; exact when they move rigidly, as the planner moves them); z = mean(support world z -
 support body z).
 
-Corrections, complementary-filter style with the time constant guidance.lps_filter_tau_s
-(reused for both): each new valid LPS fix pulls x, y, z toward it, each IMU sample pulls yaw
-toward the IMU yaw. x, y and yaw are corrected by moving the stored world positions of the
-planted feet rigidly with the pose (so the next fit returns the corrected pose); z by an
-offset that the planner's foot heights never see (an LPS jitter must not bounce the body).
+Corrections, complementary-filter style: each new valid LPS fix pulls x, y toward it and
+each IMU sample pulls yaw toward the IMU yaw, with the time constant
+guidance.lps_filter_tau_s; z is pulled with the longer LPS_Z_TAU_S. x, y and yaw are corrected
+by moving the stored world positions of the planted feet rigidly with the pose (so the next
+fit returns the corrected pose); z by an offset that the planner's foot heights never see (an
+LPS jitter must not bounce the body).
+
+Decision (z). The height service answers in the estimate's world (eq. 14 with the snapshot's
+pose z) and the planner turns that back with the pose z of the request, so every change of
+the z offset between a snapshot and its use lands on a foot's height. At 0.3 s the 5 mm LPS
+noise moved it ~3 mm from one step to the next: a tripod landed that much high or low, the
+body rocked between the tripods and the late tripod slipped. The odometry's z only drifts
+when a foot lands off its planned height, so it needs a slow correction only.
+
+Initial pose (decision): the mean of the valid fixes of the first INITIAL_AVERAGE_S, taken
+standing (`StandingFixes`; the planner node's setting): one fix is off by the LPS noise (the
+sim's first one by 13 mm), and the first step's footholds are predicted from it.
 
 Latency: in the sim a fix (and an IMU sample) published before clock k measures the body
 after the targets of tick k-1, so the estimate trails the body by about one tick of motion
@@ -22,15 +34,21 @@ after the targets of tick k-1, so the estimate trails the body by about one tick
         ^   o    o          LPS/IMU:  pose' = pose + k (measurement - pose)
         |     []            planted feet: world' = pose' . pose^-1 . world
         |   o    o
-        +-------->          Initialised from the first valid LPS fix and the IMU yaw.
+        +-------->          Initialised from the mean of the first fixes and the IMU yaw.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from services.planner.plane import move_rigidly, to_world
 from shared.geometry import N_LEGS, wrap_angle
+from shared.messages import LpsFix
+
+LPS_Z_TAU_S = 3.0  # s, z filter (see the module docstring): the offset's noise ~0.6 mm
+INITIAL_AVERAGE_S = 0.4  # s of fixes averaged for the initial pose: 5 at 10 Hz, noise / sqrt(5)
 
 
 def fit_rigid_2d(body_xy: np.ndarray, world_xy: np.ndarray) -> np.ndarray:
@@ -42,6 +60,31 @@ def fit_rigid_2d(body_xy: np.ndarray, world_xy: np.ndarray) -> np.ndarray:
     mb = body_xy.mean(axis=0)
     t = world_xy.mean(axis=0) - np.array([c * mb[0] - s * mb[1], s * mb[0] + c * mb[1]])
     return np.array([t[0], t[1], yaw])
+
+
+@dataclass
+class StandingFixes:
+    """The valid LPS fixes of a robot standing before it first walks, averaged over
+    `window_s` from the first one (a repeated fix counts once)."""
+
+    window_s: float
+    first: float | None = None
+    last: float = -np.inf
+    total: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    count: int = 0
+
+    def add(self, fix: LpsFix) -> bool:
+        """Take a valid fix; True once the window is over (then `mean` is the position)."""
+        if fix.stamp > self.last:
+            self.first = fix.stamp if self.first is None else self.first
+            self.last = fix.stamp
+            self.total = self.total + fix.position
+            self.count += 1
+        return fix.stamp - self.first >= self.window_s - 1e-9
+
+    @property
+    def mean(self) -> np.ndarray:
+        return self.total / self.count
 
 
 def filter_gain(dt: float, tau: float) -> float:
@@ -77,10 +120,12 @@ class PoseEstimator:
         self.world_xy = move_rigidly(self.world_xy, pose[[0, 1, 3]], target[[0, 1, 3]])
         self.z_offset += target[2] - pose[2]
 
-    def correct_lps(self, pose: np.ndarray, position: np.ndarray, gain: float) -> None:
-        """Pull x, y, z toward an LPS fix of the body origin."""
+    def correct_lps(
+        self, pose: np.ndarray, position: np.ndarray, gain: float, gain_z: float
+    ) -> None:
+        """Pull x, y (with `gain`) and z (with `gain_z`) toward an LPS fix of the body origin."""
         target = pose.copy()
-        target[:3] += gain * (np.asarray(position) - pose[:3])
+        target[:3] += np.array([gain, gain, gain_z]) * (np.asarray(position) - pose[:3])
         self.correct(pose, target)
 
     def correct_yaw(self, pose: np.ndarray, yaw: float, gain: float) -> None:

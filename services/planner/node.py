@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 
+from services.planner.estimator import INITIAL_AVERAGE_S
 from services.planner.planner import FootholdRequest, FootPlanner
 from shared.messages import Clock, Footholds, FootTargets, HeightReply
 from shared.runtime import Node, service_main
@@ -45,7 +46,7 @@ def build(node: Node, args: argparse.Namespace) -> None:
     replies = node.subscribe("height/reply")
     feet_out = node.publisher("control/feet")
     footholds_out = node.publisher("control/footholds")
-    core = FootPlanner(node.cfg)
+    core = FootPlanner(node.cfg, initial_average_s=INITIAL_AVERAGE_S)  # a steady first pose
 
     def on_reply(reply: HeightReply) -> None:
         core.apply_heights(reply)  # a repeat of what the tick already applied is ignored

@@ -54,7 +54,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.planner.estimator import PoseEstimator, filter_gain
+from services.planner.estimator import (
+    LPS_Z_TAU_S,
+    PoseEstimator,
+    StandingFixes,
+    filter_gain,
+)
 from services.planner.footholds import frame_feet, predict_footholds
 from services.planner.gait import (
     foot_speeds,
@@ -91,8 +96,9 @@ STAMP_EPS = 1e-6
 class PlannerState(enum.Enum):
     """Gait state, published as FootTargets.state."""
 
-    INITIALISING = "initialising"  # no pose yet (waits for a valid LPS fix and an IMU yaw):
-    #                                feet down at neutral, commands ignored
+    INITIALISING = "initialising"  # no pose yet (waits for the valid LPS fixes it averages,
+    #                                see FootPlanner, and an IMU yaw): feet down at neutral,
+    #                                commands ignored
     STANDING = "standing"  # all six feet down and still; a non-zero command starts walking
     WALKING = "walking"  # tripod gait following the (ramped) non-zero command
     HALTING = "halting"  # zero or stale command: the speed ramps down at gait.halt_decel_mps2
@@ -161,7 +167,9 @@ def _idx(legs: object) -> np.ndarray:
 class FootPlanner:
     """See the module docstring."""
 
-    def __init__(self, cfg: RobotConfig) -> None:
+    def __init__(self, cfg: RobotConfig, initial_average_s: float = 0.0) -> None:
+        """`initial_average_s`: the first pose is the mean of the LPS fixes over this long
+        (estimator.StandingFixes; 0: the first fix)."""
         self.cfg = cfg
         self.gait = cfg.gait
         neutral = neutral_feet(cfg)
@@ -171,7 +179,9 @@ class FootPlanner:
         tau = cfg.guidance.lps_filter_tau_s
         self._k_lps = filter_gain(1.0 / cfg.timing.lps_rate_hz, tau)
         self._k_imu = filter_gain(cfg.control_period_s, tau)
+        self._k_lps_z = filter_gain(1.0 / cfg.timing.lps_rate_hz, LPS_Z_TAU_S)
         self.estimator = PoseEstimator()
+        self._first_fixes = StandingFixes(initial_average_s)
         self.state = PlannerState.INITIALISING
         self.feet_xy = self.neutral_xy.copy()
         self.ground = neutral[:, 2].copy()  # planner world z of each leg's support
@@ -207,9 +217,8 @@ class FootPlanner:
         """Advance one tick; returns the foothold request when a swing starts. `command`
         None (stale) is a zero command; `lps`/`imu` None means none fresh."""
         if self.state is PlannerState.INITIALISING:
-            if lps is None or not lps.valid or imu is None:
+            if lps is None or not lps.valid or imu is None or not self._initialise(lps, imu):
                 return None
-            self._initialise(lps, imu)
             lps = imu = None  # used up: they describe the pose before this tick's motion
         target = (
             reachable_twist(
@@ -295,14 +304,19 @@ class FootPlanner:
 
     # --- state machine ------------------------------------------------------------------
 
-    def _initialise(self, lps: LpsFix, imu: Imu) -> None:
-        x, y, z = (float(c) for c in lps.position)
+    def _initialise(self, lps: LpsFix, imu: Imu) -> bool:
+        """Stand while the first fixes are averaged (`StandingFixes`); True when the pose is
+        set from their mean and the IMU yaw."""
+        if not self._first_fixes.add(lps):
+            return False
+        x, y, z = (float(c) for c in self._first_fixes.mean)
         self.body = BodyHeight(z, z)
         self.ground = z - self.gait.body_height_m + np.zeros(N_LEGS)
         self.feet_xy = self.neutral_xy.copy()
         self.estimator.initialise(np.array([x, y, imu.yaw]), self.feet_xy)
         self._last_fix = lps.stamp
         self.state = PlannerState.STANDING
+        return True
 
     def _update_state(self, stamp: float, target: np.ndarray) -> None:
         """The transitions of `PlannerState` (see there)."""
@@ -468,4 +482,4 @@ class FootPlanner:
             self.estimator.correct_yaw(self._pose(), imu.yaw, self._k_imu)
         if lps is not None and lps.valid and lps.stamp > self._last_fix:
             self._last_fix = lps.stamp
-            self.estimator.correct_lps(self._pose(), lps.position, self._k_lps)
+            self.estimator.correct_lps(self._pose(), lps.position, self._k_lps, self._k_lps_z)
