@@ -21,6 +21,7 @@ import numpy as np
 from shared import keys
 from shared import messages as m
 from shared.config import RobotConfig
+from shared.geometry import body_fk, body_to_world
 from shared.mcaplog import MSGPACK, LogFile, decode_record
 
 SETTLE_S = 1.0
@@ -135,32 +136,64 @@ def _truth(log: Log, cfg: RobotConfig) -> dict[str, Any]:
     }
 
 
-def _match_touchdowns(log: Log) -> list[tuple[m.Footholds, int, m.TruthTouchdown]]:
-    """Each predicted foothold with the first touchdown of that leg after the prediction."""
-    touchdowns: list[m.TruthTouchdown] = log.get("truth/touchdown")
-    out = []
+@dataclass(frozen=True)
+class Landing:
+    """A predicted foothold and where the foot of that swing came down."""
+
+    step_index: int
+    leg: int
+    predicted: np.ndarray  # (2,) m, world xy (control/footholds, eqs. 6-10)
+    touchdown: m.TruthTouchdown  # the leg's first touchdown in that swing
+    tip: np.ndarray  # (3,) m, world foot tip at the touchdown
+
+
+def foothold_landings(log: Log, cfg: RobotConfig) -> tuple[list[Landing], int]:
+    """Each predicted foothold with the first touchdown of its leg in that swing: after the
+    prediction and before the leg's next one, so a swing that never came down borrows nothing
+    from the next (such swings are counted, the second value). The foot's position there is
+    its tip, the point the planner places (shared.geometry's FK point, the paper's "actual
+    foot position from forward kinematics and the body pose", Fig. 9-10): FK of that tick's
+    measured joints with the true body pose. truth/touchdown's own position is the foot
+    sphere's centre, which sits up to r cos(tibia angle) = 4 mm behind the tip, towards the
+    hip; its terrain_height is taken there, under the point of contact."""
+    by_leg: dict[int, list[tuple[float, m.Footholds, int]]] = defaultdict(list)
     for fh in log.get("control/footholds"):
         for i, leg in enumerate(fh.legs):
-            td = next((x for x in touchdowns if x.leg == leg and x.stamp > fh.stamp), None)
-            if td is not None:
-                out.append((fh, i, td))
-    return out
+            by_leg[int(leg)].append((fh.stamp, fh, i))
+    touchdowns: list[m.TruthTouchdown] = log.get("truth/touchdown")
+    states = {s.stamp: s for s in log.get("truth/state")}
+    joints = {j.stamp: j for j in log.get("sensors/joints")}
+    landings, missed = [], 0
+    for leg, swings in by_leg.items():
+        ends = [t for t, _, _ in swings[1:]] + [math.inf]
+        for (t0, fh, i), t1 in zip(swings, ends, strict=True):
+            td = next((x for x in touchdowns if x.leg == leg and t0 < x.stamp < t1), None)
+            if td is None:
+                missed += t1 < math.inf  # the run may end during the last swing
+                continue
+            state, js = states.get(td.stamp), joints.get(td.stamp)
+            if state is None or js is None:
+                continue
+            tips = body_to_world(state.position, state.rpy, body_fk(cfg, js.position))
+            landings.append(Landing(fh.step_index, leg, fh.world_xy[i], td, tips[leg - 1]))
+    landings.sort(key=lambda x: (x.touchdown.stamp, x.leg))
+    return landings, missed
 
 
-def _footholds(log: Log) -> dict[str, Any]:
+def _footholds(log: Log, cfg: RobotConfig) -> dict[str, Any]:
     if not log.get("control/footholds"):
         return {}
-    pairs = _match_touchdowns(log)
-    errors = [1000 * float(np.hypot(*(fh.world_xy[i] - td.position[:2]))) for fh, i, td in pairs]
+    landings, missed = foothold_landings(log, cfg)
+    errors = [1000 * float(np.hypot(*(x.predicted - x.tip[:2]))) for x in landings]
     replies = {r.step_index: r for r in log.get("height/reply")}
     h_err, unknown = [], 0
-    for fh, i, td in pairs:
-        r = replies.get(fh.step_index)
+    for x in landings:
+        r = replies.get(x.step_index)
         if r is None:
             continue
-        j = int(np.flatnonzero(r.legs == fh.legs[i])[0])
+        j = int(np.flatnonzero(r.legs == x.leg)[0])
         if r.valid[j]:
-            h_err.append(1000 * (float(r.height[j]) - td.terrain_height))
+            h_err.append(1000 * (float(r.height[j]) - x.touchdown.terrain_height))
         else:
             unknown += 1
     query = {}
@@ -168,6 +201,7 @@ def _footholds(log: Log) -> dict[str, Any]:
         query = log.status["height"].details.get("height_query_ms", {})
     return {
         "foothold_error_mm": _stats(errors),
+        "swings_without_touchdown": missed,
         "terrain_height_error_mm": _stats(h_err),
         "unknown_heights": unknown,
         "swing_collisions": len(log.get("truth/collision")),
@@ -264,6 +298,6 @@ def summarize(path: str | Path, cfg: RobotConfig) -> dict[str, Any]:
     log = read_log(path)
     out = _core(log, cfg)
     out.update(_truth(log, cfg))
-    out.update(_footholds(log))
+    out.update(_footholds(log, cfg))
     out.update(_guidance(log, cfg))
     return out

@@ -1,0 +1,102 @@
+"""The foothold figures of the run summary (hexapod.metrics) on synthetic logs: each predicted
+foothold is paired with the first touchdown of its own swing, measured at the foot tip (FK of
+the measured joints with the true body pose), and the terrain height error."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hexapod.metrics import Log, _footholds, foothold_landings
+from shared import messages as m
+from shared.config import RobotConfig
+from shared.geometry import body_ik, body_to_world, neutral_feet
+
+CFG = RobotConfig()
+DT = CFG.control_period_s
+BODY = np.array([1.0, 2.0, 0.1])
+RPY = np.array([0.0, 0.0, np.pi / 2])
+FEET = neutral_feet(CFG)
+TIPS = body_to_world(BODY, RPY, FEET)  # where the measured joints put the tips
+
+
+def log_of(requests: list[tuple[float, int]], touchdowns: list[tuple[float, int]]) -> Log:
+    """Requests (stamp, step) of leg 1 predicted at its true tip + 3 mm in x, touchdowns
+    (stamp, leg) reporting the sphere centre 4 mm off the tip; the body stands at BODY.
+    Stamps are ticks times DT, bit for bit as the sim stamps them."""
+    log = Log()
+    joints, _ = body_ik(CFG, FEET)
+    for k in range(200):
+        t = k * DT
+        log.by_key["sensors/joints"].append(
+            m.JointState(stamp=t, position=joints, velocity=np.zeros(18), effort=np.zeros(18))
+        )
+        log.by_key["truth/state"].append(
+            m.TruthState(
+                stamp=t,
+                tick=k,
+                position=BODY,
+                rpy=RPY,
+                feet=TIPS - [0.004, 0.0, 0.0],
+                contact=np.ones(6, bool),
+                force=np.zeros(6),
+                body_ground_contact=False,
+            )
+        )
+    for stamp, step in requests:
+        log.by_key["control/footholds"].append(
+            m.Footholds(
+                stamp=stamp,
+                step_index=step,
+                legs=np.array([1]),
+                world_xy=TIPS[None, 0, :2] + [0.003, 0.0],
+                support_legs=np.array([2]),
+                support_world=np.zeros((1, 3)),
+                support_body=np.zeros((1, 3)),
+                body_pose=np.zeros(4),
+            )
+        )
+        log.by_key["height/reply"].append(
+            m.HeightReply(
+                stamp=stamp,
+                step_index=step,
+                legs=np.array([1]),
+                height=np.array([0.052]),
+                valid=np.array([step != 5]),
+                snapshot=np.zeros(1, np.int64),
+                snapshot_age_s=np.zeros(1),
+            )
+        )
+    for stamp, leg in touchdowns:
+        log.by_key["truth/touchdown"].append(
+            m.TruthTouchdown(
+                stamp=round(stamp / DT) * DT,
+                leg=leg,
+                position=TIPS[leg - 1] - [0.004, 0.0, 0.0],
+                terrain_height=0.05,
+            )
+        )
+    return log
+
+
+def test_each_swing_takes_the_first_touchdown_of_its_own_leg_within_it() -> None:
+    # swing 1: an early touchdown and a bounce; swing 3: none (not the next one's); swing 5:
+    # its own; swing 7: the run ends before it comes down (not a missing touchdown)
+    log = log_of(
+        [(0.2, 1), (1.2, 3), (2.2, 5), (3.2, 7)],
+        [(0.5, 4), (0.9, 1), (1.0, 1), (2.9, 1)],
+    )
+    landings, missed = foothold_landings(log, CFG)
+    assert [(x.step_index, round(x.touchdown.stamp, 9)) for x in landings] == [(1, 0.9), (5, 2.9)]
+    assert missed == 1
+    for x in landings:
+        assert x.tip == pytest.approx(TIPS[0], abs=1e-9)  # FK, not the sphere centre
+
+
+def test_errors_are_measured_at_the_tip_and_unknown_heights_counted() -> None:
+    log = log_of([(0.2, 1), (1.2, 5)], [(0.9, 1), (1.9, 1)])
+    out = _footholds(log, CFG)
+    assert out["foothold_error_mm"] == {"rms": 3.0, "max": 3.0, "n": 2}
+    assert out["terrain_height_error_mm"] == {"rms": 2.0, "max": 2.0, "n": 1}
+    assert out["unknown_heights"] == 1  # step 5's reply was not valid
+    assert out["swings_without_touchdown"] == 0
