@@ -1,6 +1,6 @@
 name: ramp
 description: Walk up a 10 deg ramp to a 100 mm plateau and down a 10 deg ramp on the other side.
-duration_s: 36
+duration_s: 42
 start: {x_m: 0.0, y_m: 0.0, yaw_deg: 0.0}
 terrain:
   # up: 0.567 m of 10 deg slope from x = 0.6, then the plateau to x = 1.77
