@@ -124,7 +124,9 @@ class GuidanceState(Enum):
     IDLE = "idle"  # no script and no mission: zero command
     SCRIPT = "script"  # the scenario's timed commands, as they are
     TRACKING = "tracking"  # following the ground track to the current waypoint
-    STALE_STOP = "stale_stop"  # mission, but the LPS fix (or IMU yaw) is stale: stand still
+    STALE_STOP = "stale_stop"  # mission, but the LPS fix (older than timing.max_age_lps_s) or
+    #                            the IMU yaw is stale: a zero command, the planner halts at once
+    #                            and resumes the step when the fix returns
     DONE = "done"  # the last waypoint is reached: zero command
 
 
