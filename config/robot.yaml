@@ -75,8 +75,8 @@ timing:  # Rates and maximum input ages (design point 7).
   max_age_joints_s: 0.1  # s [0.01, 5.0]: joint command max age (sim/hw hold after)
   max_age_depth_s: 0.5  # s [0.05, 10.0]: depth image max age for a snapshot
 tilt:  # Body tilt controller (paper section 3.4).
-  kp: 0.3  # rad/rad [0.0, 10.0]: proportional gain on the attitude error
-  ki: 2.0  # 1/s [0.0, 100.0]: integral gain (rad of command per rad s of error)
+  kp: 0.5  # rad/rad [0.0, 10.0]: proportional gain on the attitude error
+  ki: 5.0  # 1/s [0.0, 100.0]: integral gain (rad of command per rad s of error)
   max_deg: 15.0  # deg [0.0, 45.0]: roll/pitch command saturation
   deadband_deg: 0.2  # deg [0.0, 5.0]: errors below this are ignored
   stale_hold_s: 0.5  # s [0.0, 10.0]: hold the last command this long on stale IMU

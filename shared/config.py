@@ -189,8 +189,12 @@ class Timing:
 class TiltGains:
     """Body tilt controller (paper section 3.4)."""
 
-    kp: float = _f(0.3, "rad/rad", 0.0, 10.0, "proportional gain on the attitude error")
-    ki: float = _f(2.0, "1/s", 0.0, 100.0, "integral gain (rad of command per rad s of error)")
+    # The planner already levels the body on known terrain; tilt rejects what it misses (a foot
+    # landing off its planned height, servo sag). Measured in pybullet (ramp, side-slope) against
+    # 0.3 / 2.0: body roll/pitch rms 0.49/0.48 -> 0.21/0.32 deg on the ramp, 0.58/0.56 ->
+    # 0.40/0.49 deg on the side slope; above kp ~0.8 the P term's jumps scuff lifting feet.
+    kp: float = _f(0.5, "rad/rad", 0.0, 10.0, "proportional gain on the attitude error")
+    ki: float = _f(5.0, "1/s", 0.0, 100.0, "integral gain (rad of command per rad s of error)")
     max_deg: float = _f(15.0, "deg", 0.0, 45.0, "roll/pitch command saturation")
     deadband_deg: float = _f(0.2, "deg", 0.0, 5.0, "errors below this are ignored")
     stale_hold_s: float = _f(0.5, "s", 0.0, 10.0, "hold the last command this long on stale IMU")

@@ -185,7 +185,7 @@ def test_tilt_resumes_from_the_eased_command_when_the_imu_returns() -> None:
     out = ctrl.update(430 * DT, tuple(np.radians([-8.0, 6.0]) + eased.command))
     assert out.state is TiltState.ACTIVE
     # The PI goes on from the eased command (a restart from zero would jump ~8 deg): it reacts
-    # to the error the easing made, by about kp of it, towards the held command.
+    # to the error the easing made, by one PI step on it (kp + ki dt), towards the held command.
     moved = out.command - eased.command
     assert np.all(np.sign(moved) == np.sign(held - eased.command))
-    assert np.all(np.abs(moved) <= GAINS.kp * eased_by + math.radians(0.05))
+    assert np.all(np.abs(moved) <= (GAINS.kp + GAINS.ki * DT) * eased_by + 1e-9)
