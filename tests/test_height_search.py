@@ -1,7 +1,8 @@
 """The height search (eqs. 11-14) on depth images rendered analytically from the camera
-model: flat floors, a 50 mm box, holes, out-of-view and out-of-range footholds, the choice of
-the newest snapshot, the first crossing from above, and the vectorised search against both
-references: the same algorithm as plain Python loops, and the scalar early-exit loop."""
+model: flat floors, a 50 mm box, its shadow, holes, out-of-view and out-of-range footholds,
+the choice of the newest snapshot, the first crossing from above, and the vectorised search
+against both references: the same algorithm as plain Python loops, and the scalar early-exit
+loop."""
 
 from __future__ import annotations
 
@@ -100,17 +101,32 @@ def test_world_height_adds_the_snapshot_body_z() -> None:
     np.testing.assert_allclose(query(xy, lifted).height, query(xy, snaps).height + 0.2)
 
 
-def test_foothold_in_the_shadow_of_the_box_reads_the_grazing_ray() -> None:
-    """Behind the box as the camera sees it, the first crossing from above is where the ray
-    over the box's far top edge passes the foothold: an upper bound of the hidden floor."""
+@pytest.mark.parametrize("x", [0.482, 0.50, 0.56])
+def test_a_foothold_in_the_shadow_of_the_box_is_unknown(x: float) -> None:
+    """Behind the box as the camera sees it the first crossing from above is the grazing ray
+    over its far top edge (49, 44, 26 mm here over a 0 mm floor): the measured depth jumps
+    there from the edge to the floor behind, so it is a shadow's edge, not the surface."""
+    got = query([(x, 0.0)], snapshots([np.array([0.0, 0.0, 0.10, 0.0])], (BOX,)))
+    assert not got.valid[0] and got.height[0] == 0.0 and got.seq[0] == -1
+
+
+def test_a_short_shadow_reads_its_grazing_ray_at_most_four_steps_high() -> None:
+    """A 3 mm slab casts a 7 mm shadow: no bigger jump than a level surface's, so the
+    crossing stands, an upper bound within 4 candidate steps (the bound of the docstring)."""
     pose = np.array([0.0, 0.0, 0.10, 0.0])
-    got = query([(0.56, 0.0)], snapshots([pose], (BOX,)))
-    cam_x, cam_z = MOUNT.forward_m, pose[2] + MOUNT.height_m
-    edge_x, edge_z = 0.48, 0.05
-    grazing = cam_z + (edge_z - cam_z) * (0.56 - cam_x) / (edge_x - cam_x)
-    assert got.valid[0]
-    assert 0.0 < got.height[0] < 0.05
-    assert abs(got.height[0] - grazing) < 0.003
+    slab = box_on_floor(0.40, 0.0, 0.16, 0.20, 0.003)  # far edge at x 0.48
+    got = query([(0.481, 0.0), (0.483, 0.0)], snapshots([pose], (slab,)))
+    assert got.valid.all()
+    assert np.all((got.height > 0.0) & (got.height <= 4 * Sweep(0.0).step_m))
+
+
+def test_a_view_in_the_shadow_leaves_the_answer_to_an_older_view_that_saw_it() -> None:
+    """The older snapshot looks down on the foothold from beyond the box, the newer one
+    from behind it, where the foothold lies in the box's shadow: the older answers."""
+    xy = [(0.56, 0.0)]
+    ahead, behind = np.array([0.3, 0.0, 0.10, 0.0]), np.array([0.0, 0.0, 0.10, 0.0])
+    got = query(xy, snapshots([ahead, behind], (BOX,)))
+    assert got.valid[0] and got.seq[0] == 0 and abs(got.height[0]) < 0.002
 
 
 def test_holes_at_the_foothold_make_it_unknown_holes_elsewhere_do_not() -> None:

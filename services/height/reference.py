@@ -1,7 +1,7 @@
 """The height search as plain Python loops: the references that the vectorised search in
 `search` is tested against, and the baselines of the benchmark. Both give the same result as
 `search.terrain_heights` (per foothold the newest snapshot with a crossing, the first crossing
-from above in the candidate sweep).
+from above in the candidate sweep, unless it is a shadow's edge).
 
 `terrain_heights_plain_loop` is the vectorised algorithm itself with its snapshot, foothold
 and candidate axes turned into Python `for` loops: every candidate of every foothold in every
@@ -33,7 +33,7 @@ from services.height.frames import (
     world_to_snapshot_body,
 )
 from services.height.ring import Snapshots
-from services.height.search import Heights, _lerp
+from services.height.search import Heights, _lerp, shadow_edge
 
 
 def terrain_heights_plain_loop(
@@ -86,6 +86,9 @@ def _crossing_plain(
             j = c
     if not (0 <= j < k - 1 and ok[j + 1]):  # r_j < 0 <= r_j+1 with both valid, or none
         return 0.0, False
+    jump, step = residual[j + 1] - residual[j], candidates[j + 1] - candidates[j]
+    if shadow_edge(jump, measured[j], candidates[j], step, mount.origin[2]):
+        return 0.0, False
     t = residual[j] / (residual[j] - residual[j + 1])
     y_x = _lerp(y_c[j], y_c[j + 1], t)
     z_x = _lerp(measured[j], measured[j + 1], t)  # measured = predicted z_c at the crossing
@@ -123,7 +126,7 @@ def _crossing(
     th_hl = math.atan2(mount.height_m, mount.forward_m)
     fx, fy, cx, cy = snaps.intrinsics[i].tolist()
     image, scale = snaps.depth[i], float(snaps.scale_m[i])
-    above = None  # (residual, y_c, measured) of the candidate just above, if it was valid
+    above = None  # (residual, y_c, measured, h) of the candidate just above, if it was valid
     for h in reversed(candidates.tolist()):
         # eq. 12 as printed
         x_c = -y_b + li
@@ -138,11 +141,13 @@ def _crossing(
         measured = counts * scale
         residual = measured - z_c
         if residual >= 0:
-            above = (residual, y_c, measured)
+            above = (residual, y_c, measured, h)
             continue
         if above is None:
             return None
-        r1, y1, m1 = above
+        r1, y1, m1, h1 = above
+        if shadow_edge(r1 - residual, measured, h, h1 - h, mount.height_m):
+            return None
         t = residual / (residual - r1)
         y_x, z_x = y_c + t * (y1 - y_c), measured + t * (m1 - measured)
         # eq. 13 as printed

@@ -22,14 +22,27 @@ with valid depth, with r_k < 0 <= r_(k+1); linear interpolation of r between the
 crossing, and its camera point (y_c, measured z_c) goes back to a body height by eq. 13 and to
 the world by eq. 14 (Z_w = Z_B + z of the snapshot body). Why the first from above: along the
 line the camera proves every candidate above that point to be free space, nothing below it.
-On open terrain that is the surface; for a foothold in an obstacle's shadow (hidden behind
-its top edge as seen from the camera) it is where the grazing ray passes over the edge, i.e.
-an upper bound of the hidden terrain: conservative for foot clearance, and a nearer (newer)
-view of the same spot has a shorter shadow.
+On open terrain that is the surface. For a foothold in an obstacle's shadow (hidden behind
+its top edge as seen from the camera) it is where the grazing ray passes over the edge, an
+upper bound of the hidden terrain, and there the measured depth jumps from the edge to the
+floor behind it. Between two candidates dh apart, a level surface under a camera H above it
+changes the residual by about (depth / H + 1) dh (its measured depth grows as the ray flattens;
+~12 mm at 3 mm steps 0.4 m away, more at grazing views); a shadow's edge by the shadow's length
+along the ray. Decision: a crossing whose residual jumps by more than SHADOW_FACTOR times
+that is a shadow's edge, not a surface (`shadow_edge`), and that view does not know the height
+there. Beside a box, where every view from the centre line is in its shadow, that is the
+truth: the planner keeps the leg's support height; behind a step down a nearer view sees over
+the edge. A shorter shadow (a jump under the bound: a few mm of obstacle) still reads its
+grazing ray, at most ~4 candidate steps high: L sin(depression) with L < 2 (1 / sin + 1) dh.
+
+      r (measured - predicted) along the candidates, from the top down:
+        surface:  +9 +6 +3 | -1 -4 -7      shadow:  +60 +55 +52 | -24 -24 -23
+                           ^ the usual step                     ^ the jump
 
 Unknown (valid false, height 0), never a guess: the foothold out of view, a 0 (no return)
-pixel at the crossing, a hole between the bracketing candidates, or no crossing in the sweep
-(terrain out of the candidate range). Per foothold the NEWEST snapshot with a crossing wins.
+pixel at the crossing, a hole between the bracketing candidates, a shadow's edge, or no
+crossing in the sweep (terrain out of the candidate range). Per foothold the NEWEST snapshot
+with a crossing wins.
 """
 
 from __future__ import annotations
@@ -46,6 +59,19 @@ from services.height.frames import (
     world_to_snapshot_body,
 )
 from services.height.ring import Snapshots
+
+SHADOW_FACTOR = 2.0  # a crossing's residual jump beyond this many level-surface steps: a shadow
+
+
+def shadow_edge(
+    jump: np.ndarray, measured: np.ndarray, height: np.ndarray, dh: np.ndarray, camera_h: float
+) -> np.ndarray:
+    """Whether a crossing is a shadow's edge (module docstring): its residual `jump` between
+    candidates `dh` apart, the first of them at body height `height` with `measured` depth,
+    against a level surface seen from the camera at body height `camera_h`."""
+    with np.errstate(divide="ignore"):  # at the camera's own height any jump is a surface
+        level = (measured / np.maximum(camera_h - height, 0.0) + 1.0) * dh
+    return jump > SHADOW_FACTOR * level
 
 
 @dataclass(frozen=True)
@@ -126,10 +152,12 @@ def crossing_heights(
     j = k - 1 - np.argmax(hidden[..., ::-1], axis=-1)  # highest hidden candidate, (S, F)
     row = np.arange(j.size).reshape(j.shape) * k  # flat indices of candidates j and j + 1
     lo, hi = row + j, row + np.minimum(j + 1, k - 1)
+    r, z_m = residual.reshape(-1), measured.reshape(-1)
     found = hidden.any(axis=-1) & (j < k - 1) & ok.reshape(-1)[hi]
-    r = residual.reshape(-1)
+    step = candidates[np.minimum(j + 1, k - 1)] - candidates[j]
+    found &= ~shadow_edge(r[hi] - r[lo], z_m[lo], candidates[j], step, origin[2])
     t = np.divide(r[lo], r[lo] - r[hi], out=np.zeros(j.shape), where=found)  # r_j < 0 <= r_j+1
-    y_c, z_m = cam[..., 1].reshape(-1), measured.reshape(-1)
+    y_c = cam[..., 1].reshape(-1)
     y_x = _lerp(y_c[lo], y_c[hi], t)
     z_x = _lerp(z_m[lo], z_m[hi], t)  # measured = predicted z_c at the crossing
     return camera_to_body_height(y_x, z_x, mount), found  # eq. 13
