@@ -143,14 +143,16 @@ class Landing:
     step_index: int
     leg: int
     predicted: np.ndarray  # (2,) m, world xy (control/footholds, eqs. 6-10)
-    touchdown: m.TruthTouchdown  # the leg's first touchdown in that swing
+    touchdown: m.TruthTouchdown  # the leg's landing of that swing
     tip: np.ndarray  # (3,) m, world foot tip at the touchdown
 
 
 def foothold_landings(log: Log, cfg: RobotConfig) -> tuple[list[Landing], int]:
-    """Each predicted foothold with the first touchdown of its leg in that swing: after the
-    prediction and before the leg's next one, so a swing that never came down borrows nothing
-    from the next (such swings are counted, the second value). The foot's position there is
+    """Each predicted foothold with its swing's landing: the leg's last touchdown after the
+    prediction and before the leg's next one, the one after which the foot stayed down (a foot
+    scuffing the ground as it lifts off, or bouncing, touches down before it); a swing that
+    never came down borrows nothing from the next (such swings are counted, the second
+    value). The foot's position there is
     its tip, the point the planner places (shared.geometry's FK point, the paper's "actual
     foot position from forward kinematics and the body pose", Fig. 9-10): FK of that tick's
     measured joints with the true body pose. truth/touchdown's own position is the foot
@@ -167,7 +169,7 @@ def foothold_landings(log: Log, cfg: RobotConfig) -> tuple[list[Landing], int]:
     for leg, swings in by_leg.items():
         ends = [t for t, _, _ in swings[1:]] + [math.inf]
         for (t0, fh, i), t1 in zip(swings, ends, strict=True):
-            td = next((x for x in touchdowns if x.leg == leg and t0 < x.stamp < t1), None)
+            td = next((x for x in reversed(touchdowns) if x.leg == leg and t0 < x.stamp < t1), None)
             if td is None:
                 missed += t1 < math.inf  # the run may end during the last swing
                 continue

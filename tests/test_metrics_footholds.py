@@ -1,6 +1,6 @@
 """The foothold figures of the run summary (hexapod.metrics) on synthetic logs: each predicted
-foothold is paired with the first touchdown of its own swing, measured at the foot tip (FK of
-the measured joints with the true body pose), and the terrain height error."""
+foothold is paired with the landing of its own swing, measured at the foot tip (FK of the
+measured joints with the true body pose), and the terrain height error."""
 
 from __future__ import annotations
 
@@ -79,15 +79,15 @@ def log_of(requests: list[tuple[float, int]], touchdowns: list[tuple[float, int]
     return log
 
 
-def test_each_swing_takes_the_first_touchdown_of_its_own_leg_within_it() -> None:
-    # swing 1: an early touchdown and a bounce; swing 3: none (not the next one's); swing 5:
-    # its own; swing 7: the run ends before it comes down (not a missing touchdown)
+def test_each_swing_takes_the_landing_of_its_own_leg_within_it() -> None:
+    # swing 1: a scuff at lift-off, then the landing; swing 3: none (not the next one's);
+    # swing 5: its own; swing 7: the run ends before it comes down (not a missing touchdown)
     log = log_of(
         [(0.2, 1), (1.2, 3), (2.2, 5), (3.2, 7)],
-        [(0.5, 4), (0.9, 1), (1.0, 1), (2.9, 1)],
+        [(0.3, 1), (0.5, 4), (1.0, 1), (2.9, 1)],
     )
     landings, missed = foothold_landings(log, CFG)
-    assert [(x.step_index, round(x.touchdown.stamp, 9)) for x in landings] == [(1, 0.9), (5, 2.9)]
+    assert [(x.step_index, round(x.touchdown.stamp, 9)) for x in landings] == [(1, 1.0), (5, 2.9)]
     assert missed == 1
     for x in landings:
         assert x.tip == pytest.approx(TIPS[0], abs=1e-9)  # FK, not the sphere centre
