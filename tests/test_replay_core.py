@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -108,7 +109,7 @@ def test_key_result() -> None:
     r = KeyResult()
     r.add(clock(1), clock(1), 1e-9)
     assert not r.failed(1e-9) and r.compared == 1
-    r.add(clock(2), clock(3), 1e-9)
+    r.add(clock(2), dataclasses.replace(clock(3), sources=clock(2).sources), 1e-9)
     assert r.failed(1e-9) and r.field == "tick" and r.first_bad_s == 0.04
     r2 = KeyResult()
     r2.add(clock(1), None, 1.0)
