@@ -187,6 +187,20 @@ def test_guidance_switches_when_in_track_reaches_the_track_length() -> None:
     assert last.state is GuidanceState.DONE and last.speed == 0.0
 
 
+def test_guidance_switches_when_the_robot_not_its_filtered_fix_reaches_the_waypoint() -> None:
+    # With the LPS low-pass on, the filtered position trails the robot by about v tau; the
+    # switch allows for it, so the robot turns at the waypoint instead of overshooting it.
+    g = mission((0.0, 0.0), (2.0, 0.0), (2.0, 2.0), gains=GAINS)
+    outs, _, _ = walk(g, (0.0, 0.0), yaw=0.0, ticks=int(60 / DT))
+    switch = next(k for k, o in enumerate(outs) if o.leg_index == 2)
+    pos = XY([0.0, 0.0])
+    for o in outs[:switch]:  # the true position at the switch (walk's model, replayed)
+        pos = pos + o.speed * DT * XY([math.cos(o.crab), math.sin(o.crab)])
+    lag = GAINS.cruise_speed_mps * GAINS.lps_filter_tau_s
+    assert lag > 0.02  # what the switch would be late by, without the allowance
+    assert abs(pos[0] - 2.0) < 0.1 * lag
+
+
 # (remaining along the last track m, expected speed m/s)
 SPEED_CASES = [
     (5.0, GAINS.cruise_speed_mps),

@@ -7,6 +7,11 @@ First-track rule: the first track runs from the robot's (filtered) position at m
 to waypoint 1, unless waypoint 1 is within AT_WAYPOINT_M of the robot, in which case it counts
 as reached and the first track is waypoint 1 -> waypoint 2. A waypoint within AT_WAYPOINT_M of
 the previous track point is reached with it (a zero-length track has no heading).
+
+Waypoint switching: a track ends when the in-track distance reaches its length, less the
+filter's lag (guidance.lps_filter_tau_s times the commanded speed: a first-order low-pass
+trails a robot walking at v by about v tau), so the switch comes when the robot, not its
+filtered fix, reaches the waypoint (2.5 cm late at 0.1 m/s otherwise, all of it overshoot).
 """
 
 from __future__ import annotations
@@ -170,6 +175,7 @@ class Guidance:
         self._track = 0
         self._yaw_hold = 0.0
         self._errors = TrackErrors(0.0, 0.0, 0.0, 0.0)
+        self._speed = 0.0  # the last commanded speed (m/s): what the robot walks at now
 
     @property
     def track_points(self) -> np.ndarray | None:
@@ -212,11 +218,13 @@ class Guidance:
         )
 
     def _follow(self, position: np.ndarray, yaw: float) -> GuidanceOutput:
-        """Switch tracks while the in-track distance reaches the track length, then steer."""
+        """Switch tracks while the in-track distance reaches the track length (less the
+        filter's lag, see the module docstring), then steer."""
+        lag = self._gains.lps_filter_tau_s * self._speed
         while self._track < len(self._dest):
             a, b = self._points[self._track], self._points[self._track + 1]
             self._errors = track_errors(a, b, position)
-            if self._errors.in_track < self._errors.length:
+            if self._errors.in_track < self._errors.length - lag:
                 break
             self._track += 1
         if self.done:
@@ -231,6 +239,7 @@ class Guidance:
     def _output(
         self, state: GuidanceState, speed: float = 0.0, crab: float = 0.0, yaw_rate: float = 0.0
     ) -> GuidanceOutput:
+        self._speed = speed
         total = 0 if self._waypoints is None else len(self._waypoints)
         if self._points is None:
             target = 0
