@@ -17,10 +17,11 @@ from services.height.frames import (
     camera_to_body,
     camera_to_body_height,
     project,
+    tilt_rotation,
     world_to_snapshot_body,
 )
 from shared.config import RobotConfig
-from shared.geometry import rot_z
+from shared.geometry import rot_rpy, rot_z
 
 coord = st.floats(-20.0, 20.0)
 yaw = st.floats(-2 * math.pi, 2 * math.pi)
@@ -118,3 +119,15 @@ def test_camera_sign_conventions() -> None:
     assert project(near, INTR)[1] > project(far, INTR)[1]
     below = body_to_camera(m.origin + np.array([0.0, 0.0, -1.0]), m)  # straight down
     assert math.isclose(below[2], math.sin(t), abs_tol=1e-12)
+
+
+@given(roll=st.floats(-0.5, 0.5), pitch=st.floats(-0.5, 0.5))
+def test_tilt_rotation_is_the_body_attitude_of_the_shared_convention(
+    roll: float, pitch: float
+) -> None:
+    """R_t = Ry(pitch) Rx(roll) (shared.geometry.rot_rpy without yaw), vectorised; level = I."""
+    r = tilt_rotation(np.array([[roll, pitch], [0.0, 0.0]]))
+    np.testing.assert_allclose(r[0], rot_rpy(roll, pitch, 0.0), atol=1e-12)
+    np.testing.assert_allclose(r[1], np.eye(3), atol=0)
+    nose = r[0] @ np.array([1.0, 0.0, 0.0])  # a positive pitch lowers the nose
+    assert math.copysign(1.0, -nose[2]) == math.copysign(1.0, pitch) or pitch == 0.0

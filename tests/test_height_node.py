@@ -1,7 +1,7 @@
 """The height service as a process on a private bus: depth frames and foot targets in, a
 Footholds request triggers a snapshot and a HeightReply with the request's stamp, the
-snapshot tagged with the pose at the depth frame's stamp (never an initialising planner's zero
-pose); query times in the status."""
+snapshot tagged with the pose (never an initialising planner's zero pose) and the IMU's roll
+and pitch at the depth frame's stamp; query times in the status."""
 
 from __future__ import annotations
 
@@ -28,6 +28,7 @@ CFG = RobotConfig()
 CAM = CFG.camera
 INTR = Intrinsics(CAM.width_px, CAM.height_px, CAM.fx_px, CAM.fy_px, CAM.cx_px, CAM.cy_px)
 BOX = box_on_floor(0.40, 0.0, 0.16, 0.20, 0.05)  # top from world x 0.32 to 0.48
+TILT = (0.03, -0.05)  # body roll, pitch (rad) while the frame is taken
 
 
 def pose_at(t: float) -> np.ndarray:
@@ -72,8 +73,9 @@ def test_footholds_request_gets_a_reply_with_its_stamp(bus: Node) -> None:
         status_key("height", bus.robot),
         lambda sample: statuses.append(m.decode(m.ServiceStatus, sample.payload.to_bytes())),
     )
-    feet_out, depth_out, request_out = (
-        raw_publisher(bus, k) for k in ("control/feet", "sensors/depth", "control/footholds")
+    feet_out, imu_out, depth_out, request_out = (
+        raw_publisher(bus, k)
+        for k in ("control/feet", "sensors/imu", "sensors/depth", "control/footholds")
     )
 
     def height_status(queries: int) -> m.ServiceStatus | None:
@@ -83,10 +85,11 @@ def test_footholds_request_gets_a_reply_with_its_stamp(bus: Node) -> None:
         return s if n == queries else None
 
     assert wait_for(lambda: height_status(0), 15.0) is not None
-    for pub in (feet_out, depth_out, request_out):  # the service's inputs are routed to us
+    for pub in (feet_out, imu_out, depth_out, request_out):  # the inputs are routed to us
         assert wait_for(lambda pub=pub: pub.matching_status.matching or None, 5.0)
 
-    depth = render_depth(pose_at(1.0), CameraMount.from_config(CAM), INTR, (BOX,))
+    # the body pitched up 3 deg and rolled 2 deg: read as level, the floor would be 1-3 cm off
+    depth = render_depth(pose_at(1.0), CameraMount.from_config(CAM), INTR, (BOX,), attitude=TILT)
     image = m.DepthImage(
         stamp=1.0, depth=depth, fx=INTR.fx, fy=INTR.fy, cx=INTR.cx, cy=INTR.cy, depth_scale_m=1e-3
     )
@@ -94,9 +97,10 @@ def test_footholds_request_gets_a_reply_with_its_stamp(bus: Node) -> None:
     # zero pose at the frame's own stamp is no pose: the snapshot interpolates the others
     for msg in (feet(0.98), feet(1.0, initialising=True), feet(1.02)):
         feet_out.put(msg.encode())
+        imu_out.put(imu(msg.stamp).encode())
         time.sleep(0.05)
     depth_out.put(image.encode())
-    assert wait_for(lambda: statuses[-1].counters.get("msgs_in", 0) >= 4 or None, 5.0)
+    assert wait_for(lambda: statuses[-1].counters.get("msgs_in", 0) >= 7 or None, 5.0)
     # 0.34 is 2 cm onto the box: read with the request's pose (5 cm ahead) it would be floor
     xy = np.array([[0.34, 0.0], [0.29, 0.0], [0.40, 0.2]])
     request_out.put(footholds(1.1, 7, xy).encode())
@@ -121,7 +125,12 @@ def test_footholds_request_gets_a_reply_with_its_stamp(bus: Node) -> None:
     assert s.details["height_query_ms"]["median"] > 0
     assert s.details["height_query_ms"]["p99"] >= s.details["height_query_ms"]["median"]
     assert s.counters["snapshots_taken"] == 1 and s.counters["snapshot_repeated"] == 1
+    assert "snapshot_level" not in s.counters  # the attitude at the frame was known
     assert s.details["snapshots"] == 1 and s.state == "running"
+
+
+def imu(t: float) -> m.Imu:
+    return m.Imu(stamp=t, roll=TILT[0], pitch=TILT[1], yaw=0.0, gyro=np.zeros(3), accel=np.zeros(3))
 
 
 def feet(t: float, initialising: bool = False) -> m.FootTargets:

@@ -1,5 +1,5 @@
 """The snapshot ring (six, newest last, shift left, oldest dropped) and the pose history that
-tags each snapshot with the body pose at its depth image's stamp."""
+tags each snapshot with the body pose (and the attitude) at its depth image's stamp."""
 
 from __future__ import annotations
 
@@ -14,7 +14,8 @@ from services.height.ring import RING_SIZE, PoseHistory, SnapshotRing
 
 def push(ring: SnapshotRing, i: int, shape: tuple[int, int] = (4, 5)) -> int:
     depth = np.full(shape, 100 + i, np.uint16)
-    return ring.push(depth, 0.001 * (i + 1), np.full(4, i), np.array([i, 0, 0.1, 0]), 10.0 + i)
+    pose, attitude = np.array([i, 0, 0.1, 0]), (0.01 * i, -0.02 * i)
+    return ring.push(depth, 0.001 * (i + 1), np.full(4, i), pose, 10.0 + i, attitude)
 
 
 def test_ring_keeps_the_last_six_newest_last() -> None:
@@ -31,6 +32,7 @@ def test_ring_keeps_the_last_six_newest_last() -> None:
     np.testing.assert_array_equal(view.stamp, 10.0 + np.arange(2, 8))
     np.testing.assert_array_equal(view.depth[:, 0, 0], 100 + np.arange(2, 8))
     np.testing.assert_array_equal(view.pose[:, 0], np.arange(2, 8))
+    np.testing.assert_allclose(view.attitude, np.array([0.01, -0.02]) * np.arange(2, 8)[:, None])
     np.testing.assert_array_equal(view.intrinsics[:, 0], np.arange(2, 8))
     np.testing.assert_allclose(view.scale_m, 0.001 * np.arange(3, 9))
 
@@ -54,6 +56,16 @@ def test_pose_history_interpolates_at_the_image_stamp() -> None:
     np.testing.assert_allclose(got[:3], [0.0025, 0.005, 0.105])
     assert math.isclose(got[3], math.pi - 0.05)  # the short way round, not through 0
     np.testing.assert_allclose(h.at(1.1, 0.0), [0.01, 0.02, 0.12, -math.pi + 0.1])
+
+
+def test_an_attitude_history_interpolates_roll_and_pitch_as_angles() -> None:
+    h = PoseHistory(angles=(0, 1))
+    h.add(2.0, np.array([0.02, -0.04]))
+    h.add(2.02, np.array([0.04, -0.02]))
+    np.testing.assert_allclose(h.at(2.005, tolerance_s=0.1), [0.025, -0.035])
+    h.add(2.04, np.array([math.pi - 0.01, 0.0]))  # nonsense for a body, but an angle
+    h.add(2.06, np.array([-math.pi + 0.01, 0.0]))
+    assert math.isclose(h.at(2.05, 0.1)[0], math.pi)
 
 
 def test_pose_history_holds_the_end_within_tolerance_only() -> None:

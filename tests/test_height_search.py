@@ -38,14 +38,17 @@ def snapshots(
     boxes: tuple[Box, ...] = (),
     mount: CameraMount = MOUNT,
     holes: list[np.ndarray] | None = None,
+    attitudes: list[tuple[float, float]] | None = None,
 ) -> Snapshots:
-    """A ring of rendered snapshots, oldest first; holes[i] (bool image) zeroes pixels."""
+    """A ring of rendered snapshots, oldest first; holes[i] (bool image) zeroes pixels;
+    attitudes[i] (roll, pitch) tilts the body (level if None)."""
     ring = SnapshotRing()
     for i, pose in enumerate(poses):
-        depth = render_depth(pose, mount, INTR, boxes, CFG.camera.min_range_m)
+        tilt = (0.0, 0.0) if attitudes is None else attitudes[i]
+        depth = render_depth(pose, mount, INTR, boxes, CFG.camera.min_range_m, attitude=tilt)
         if holes is not None:
             depth[holes[i]] = 0
-        ring.push(depth, 0.001, INTR.array, pose, float(i))
+        ring.push(depth, 0.001, INTR.array, pose, float(i), attitude=tilt)
     return ring.view()
 
 
@@ -90,6 +93,22 @@ def test_box_top_reads_50_mm_and_the_floor_beside_it_0() -> None:
     assert got.valid.all()
     np.testing.assert_allclose(got.height[: len(top)], 0.05, atol=0.002)
     np.testing.assert_allclose(got.height[len(top) :], 0.0, atol=0.002)
+
+
+@pytest.mark.parametrize(("roll_deg", "pitch_deg"), [(3.0, 0.0), (0.0, -4.0), (-2.5, 3.5)])
+def test_a_tilted_body_reads_the_box_and_the_floor(roll_deg: float, pitch_deg: float) -> None:
+    """The snapshot's roll and pitch turn the level candidates into the tilted body: the box
+    top and the floor read right; taken as level, the same image reads them 0.5-2.5 cm off."""
+    tilt = (np.radians(roll_deg), np.radians(pitch_deg))
+    pose = np.array([0.0, 0.0, 0.10, 0.0])
+    xy = [(0.35, -0.05), (0.38, 0.05), (0.36, -0.16), (0.27, 0.1), (0.30, -0.12)]
+    want = [0.05, 0.05, 0.0, 0.0, 0.0]
+    snaps = snapshots([pose], (BOX,), attitudes=[tilt])
+    got = query(xy, snaps)
+    assert got.valid.all()
+    np.testing.assert_allclose(got.height, want, atol=0.002)
+    as_level = query(xy, dataclasses.replace(snaps, attitude=np.zeros((1, 2))))
+    assert np.max(np.abs(np.where(as_level.valid, as_level.height, 1.0) - want)) > 0.005
 
 
 def test_world_height_adds_the_snapshot_body_z() -> None:
@@ -182,19 +201,20 @@ def test_the_newest_snapshot_that_sees_the_foothold_wins() -> None:
 
 @pytest.fixture(scope="module", params=["default mount", "tilted 30 deg, offset imager"])
 def walk(request: pytest.FixtureRequest) -> tuple[Snapshots, CameraMount]:
-    """Six snapshots along a curving walk among boxes, with speckle holes."""
+    """Six snapshots along a curving walk among boxes, with speckle holes, the body tilted."""
     mount = MOUNT
     if request.param != "default mount":
         mount = dataclasses.replace(MOUNT, tilt_rad=np.radians(30), left_imager_m=-0.02)
     rng = np.random.default_rng(7)
     poses = [np.array([0.1 * k, 0.02 * k, 0.10 + 0.005 * k, 0.08 * k]) for k in range(6)]
+    tilts = [(0.03 * np.sin(k), 0.04 * np.cos(k)) for k in range(6)]  # up to 2.3 deg
     holes = [rng.random((INTR.height, INTR.width)) < 0.02 for _ in poses]
     boxes = (
         box_on_floor(0.6, 0.1, 0.2, 0.3, 0.05),
         box_on_floor(0.9, 0.4, 0.3, 0.2, 0.08),
         Box((0.8, -0.1, 0.06), (0.1, 0.1, 0.04)),  # floating: two surfaces on one line
     )
-    return snapshots(poses, boxes, mount, holes), mount
+    return snapshots(poses, boxes, mount, holes, tilts), mount
 
 
 REFERENCES = {"plain loop": terrain_heights_plain_loop, "scalar loop": terrain_heights_scalar}

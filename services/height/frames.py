@@ -32,8 +32,13 @@ its +L_I puts the depth origin left of the centre line. Eq. 13 is the z row of P
 
     Z_B = H - cos t y_c - sin t z_c = sin(-pi/2 - t) y_c + cos(-pi/2 - t) z_c + HL sin(theta_HL)
 
-The body is assumed level (the tilt controller's job, paper sec. 3.4): the snapshot pose is
-(x, y, z, yaw), as in the paper.
+The paper takes the body level (the tilt controller's job, sec. 3.4), its snapshot pose
+(x, y, z, yaw). It is not quite level while walking over obstacles: a 3 deg pitch at a
+snapshot moves the height of a foothold 0.4 m ahead by 20 mm. Decision: a snapshot also
+carries the body's roll and pitch (the IMU's), eq. 11 gives the foothold in the LEVEL frame
+(the body frame of a level body: heading x, z up) and a point goes on into the tilted body by
+P_B = R_t^T P_L, R_t = Ry(pitch) Rx(roll) (`tilt_rotation`), then eq. 12; back from eq. 13's
+side, P_L = R_t P_B. A level body has R_t = I: the paper's equations exactly.
 """
 
 from __future__ import annotations
@@ -90,6 +95,17 @@ def world_to_snapshot_body(world_xy: np.ndarray, pose: np.ndarray) -> np.ndarray
     d = world_xy - pose[..., :2]
     c, s = np.cos(pose[..., 3]), np.sin(pose[..., 3])
     return np.stack([c * d[..., 0] + s * d[..., 1], c * d[..., 1] - s * d[..., 0]], axis=-1)
+
+
+def tilt_rotation(attitude: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation R_t = Ry(pitch) Rx(roll) from the body frame of a body at
+    attitude (..., 2) = (roll, pitch) into the level frame: P_L = R_t P_B (module docstring;
+    the z-y-x convention of shared.geometry.rot_rpy without the yaw)."""
+    roll, pitch = attitude[..., 0], attitude[..., 1]
+    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
+    zero = np.zeros_like(cr)
+    rows = [[cp, sp * sr, sp * cr], [zero, cr, -sr], [-sp, cp * sr, cp * cr]]
+    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
 
 
 def body_to_camera(points_b: np.ndarray, mount: CameraMount) -> np.ndarray:

@@ -2,20 +2,21 @@
 next footholds (paper sec. 3.1.3).
 
 Inputs: sensors/depth (at most timing.max_age_depth_s old at the touchdown), clock,
-control/feet (the planner's per-tick world body pose estimate, kept as a short history) and
-control/footholds, the trigger. Each Footholds message (1) stores a snapshot of the depth
-frame of its tick (in lockstep exactly the one that tick's clock lists in `sources`, so the
-choice does not depend on delivery order), (2) computes the heights of the requested
-footholds, (3) publishes height/reply stamped with the request's stamp, which the planner
-waits for.
+control/feet (the planner's per-tick world body pose estimate, kept as a short history),
+sensors/imu (the body's roll and pitch, likewise) and control/footholds, the trigger. Each
+Footholds message (1) stores a snapshot of the depth frame of its tick (in lockstep exactly
+the one that tick's clock lists in `sources`, so the choice does not depend on delivery
+order), (2) computes the heights of the requested footholds, (3) publishes height/reply
+stamped with the request's stamp, which the planner waits for.
 
 The snapshot's pose is the planner's estimate interpolated at the depth frame's own stamp
 (the frame is older than the touchdown). Not the raw LPS: it comes at ~10 Hz with ~5 mm noise
 and no yaw, and the footholds to look up are predicted in the planner's estimate, so tagging
 the snapshots with that same estimate keeps both in one frame (a slow estimate error moves
-footholds and terrain alike). The IMU and LPS are therefore not needed here. Foot targets
-are handled on the main thread like every trigger: at the control rate none is lost; a burst
-faster than that is conflated (counted in `overruns`), which only thins the history.
+footholds and terrain alike). The LPS is therefore not needed here; the IMU gives the body's
+roll and pitch at the frame's stamp (`frames.tilt_rotation`; without a sample there the body
+is taken as level, the paper's premise, and `snapshot_level` counted). Both histories are fed
+on the receiving threads, so they are never behind a request.
 """
 
 from __future__ import annotations
@@ -29,9 +30,9 @@ import numpy as np
 
 from services.height.depth import prepare_depth
 from services.height.frames import CameraMount
-from services.height.ring import PoseHistory, SnapshotRing
+from services.height.ring import LEVEL, PoseHistory, SnapshotRing
 from services.height.search import Heights, Sweep, terrain_heights
-from shared.messages import DepthImage, Footholds, FootTargets, HeightReply
+from shared.messages import DepthImage, Footholds, FootTargets, HeightReply, Imu
 from shared.runtime import Node, service_main
 
 PLANNER_INITIALISING = "initialising"  # FootTargets.state while the planner has no pose
@@ -67,14 +68,17 @@ class HeightNode:
         self.candidates = sweep.heights()
         self.ring = SnapshotRing()
         self.poses = PoseHistory()
+        self.attitudes = PoseHistory(angles=(0, 1))  # roll, pitch
         self.pose_tolerance_s = cfg.timing.max_age_feet_s
         self.query = Latency()
         self.reply = Latency()
         self.depth = node.subscribe("sensors/depth", max_age_s=cfg.timing.max_age_depth_s)
         self.clock = node.subscribe("clock")
         self.feet = node.subscribe("control/feet")
+        self.imu = node.subscribe("sensors/imu")
         self._poses_lock = threading.Lock()
         self.feet.listen(self.on_feet)  # on the receiving thread: the history is never behind
+        self.imu.listen(self.on_imu)
         self.out = node.publisher("height/reply")
         node.on(node.subscribe("control/footholds"), self.on_footholds)
         node.state = "waiting_depth"
@@ -85,16 +89,21 @@ class HeightNode:
         with self._poses_lock:
             self.poses.add(msg.stamp, msg.body_pose)
 
+    def on_imu(self, msg: Imu) -> None:
+        with self._poses_lock:
+            self.attitudes.add(msg.stamp, np.array([msg.roll, msg.pitch]))
+
     def frame_of(self, req: Footholds) -> DepthImage | None:
         """The depth frame of the touchdown's tick: in lockstep exactly the one the clock of
-        that tick lists (Zenoh may deliver it after the request), with the poses up to its
-        stamp; off lockstep the latest. None when there is none fresh."""
+        that tick lists (Zenoh may deliver it after the request), with the poses and attitudes
+        up to its stamp; off lockstep the latest. None when there is none fresh."""
         clock = self.clock.at(req.stamp)
         if clock is not None and clock.lockstep:
             stamp = clock.sources.get("sensors/depth")
             image = None if stamp is None else self.depth.at(stamp)
             if image is not None:
                 self.feet.wait_stamp(image.stamp)
+                self.imu.wait_stamp(image.stamp)
         else:
             image = self.depth.latest
         return self.depth.check_age(image, req.stamp)
@@ -140,13 +149,18 @@ class HeightNode:
         node.state = "running" if len(self.ring) else "waiting_depth"
 
     def take_snapshot(self, image: DepthImage) -> None:
-        """Store the frame with the pose at its stamp, unless it is already the newest."""
+        """Store the frame with the pose and attitude at its stamp, unless it is already the
+        newest."""
         counters = self.node.counters
         if len(self.ring) and image.stamp <= self.ring.view().stamp[-1]:
             counters.add("snapshot_repeated")  # no new frame since the last touchdown
             return
         with self._poses_lock:
             pose = self.poses.at(image.stamp, self.pose_tolerance_s)
+            attitude = self.attitudes.at(image.stamp, self.pose_tolerance_s)
+        if attitude is None:
+            counters.add("snapshot_level")
+            attitude = LEVEL
         if pose is None:
             counters.add("snapshot_no_pose")
             return
@@ -154,7 +168,7 @@ class HeightNode:
             image.depth, self.node.cfg.camera.median_filter_px, self.node.cfg.camera.fill_holes
         )
         intrinsics = np.array([image.fx, image.fy, image.cx, image.cy])
-        self.ring.push(depth, image.depth_scale_m, intrinsics, pose, image.stamp)
+        self.ring.push(depth, image.depth_scale_m, intrinsics, pose, image.stamp, attitude)
         counters.add("snapshots_taken")
 
 

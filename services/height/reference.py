@@ -13,9 +13,10 @@ candidate heights: the benchmark's `plain_loop`.
 
 `terrain_heights_scalar` is the strongest pure-Python baseline: written from the paper's
 printed equations with scalar `math` (eq. 11 with its Y_B sign corrected, eq. 12 with HL and
-theta_HL, eq. 13), not from the matrix form in `frames`, so the two implementations check each
-other; per foothold it takes the snapshots newest first and the candidates from the top down
-and stops at the first crossing, so it evaluates only a fraction of the candidates.
+theta_HL, eq. 13; the body's tilt written out), not from the matrix form in `frames`, so the
+two implementations check each other; per foothold it takes the snapshots newest first and the
+candidates from the top down and stops at the first crossing, so it evaluates only a fraction
+of the candidates.
 """
 
 from __future__ import annotations
@@ -28,8 +29,9 @@ from services.height.depth import sample_bilinear
 from services.height.frames import (
     CameraMount,
     body_to_camera,
-    camera_to_body_height,
+    camera_to_body,
     project,
+    tilt_rotation,
     world_to_snapshot_body,
 )
 from services.height.ring import Snapshots
@@ -70,18 +72,21 @@ def _crossing_plain(
     _, rows, cols = snaps.depth.shape
     flat = snaps.depth.reshape(-1)
     xy = world_to_snapshot_body(world_xy, snaps.pose[i])  # eq. 11, (2,)
+    tilt = tilt_rotation(snaps.attitude[i])
     k = len(candidates)
-    ok, residual, y_c, measured = [False] * k, [0.0] * k, [0.0] * k, [0.0] * k
+    ok, residual, measured = [False] * k, [0.0] * k, [0.0] * k
+    x_c, y_c = [0.0] * k, [0.0] * k
     j = -1  # the highest hidden candidate so far
     for c in range(k):
-        cam = body_to_camera(np.array([xy[0], xy[1], candidates[c]]), mount)  # eq. 12, (3,)
+        body = tilt.T @ np.array([xy[0], xy[1], candidates[c]])  # P_B = R_t^T P_L
+        cam = body_to_camera(body, mount)  # eq. 12, (3,)
         with np.errstate(divide="ignore", invalid="ignore"):  # z_c <= 0 is masked below
             u, v = project(cam, snaps.intrinsics[i])
         counts, valid = sample_bilinear(flat, cols, rows, i, u, v)
         ok[c] = bool(valid) and cam[2] > 0
         measured[c] = counts * snaps.scale_m[i]
         residual[c] = measured[c] - cam[2]
-        y_c[c] = cam[1]
+        x_c[c], y_c[c] = cam[0], cam[1]
         if ok[c] and residual[c] < 0:
             j = c
     if not (0 <= j < k - 1 and ok[j + 1]):  # r_j < 0 <= r_j+1 with both valid, or none
@@ -90,9 +95,14 @@ def _crossing_plain(
     if shadow_edge(jump, measured[j], candidates[j], step, mount.origin[2]):
         return 0.0, False
     t = residual[j] / (residual[j] - residual[j + 1])
-    y_x = _lerp(y_c[j], y_c[j + 1], t)
-    z_x = _lerp(measured[j], measured[j + 1], t)  # measured = predicted z_c at the crossing
-    return float(camera_to_body_height(y_x, z_x, mount)), True  # eq. 13
+    crossing = np.array(  # measured = predicted z_c at the crossing
+        [
+            _lerp(x_c[j], x_c[j + 1], t),
+            _lerp(y_c[j], y_c[j + 1], t),
+            _lerp(measured[j], measured[j + 1], t),
+        ]
+    )
+    return float(tilt[2] @ camera_to_body(crossing, mount)), True  # eq. 13's z, P_L = R_t P_B
 
 
 def terrain_heights_scalar(
@@ -107,7 +117,8 @@ def terrain_heights_scalar(
             phi, r_s = math.atan2(y_s, x_s), math.hypot(x_s, y_s)
             x_b = x_w * math.cos(-psi) - y_w * math.sin(-psi) - math.cos(phi - psi) * r_s
             y_b = x_w * math.sin(-psi) + y_w * math.cos(-psi) - math.sin(phi - psi) * r_s
-            z_b = _crossing(x_b, y_b, snaps, i, mount, candidates)
+            roll, pitch = snaps.attitude[i].tolist()
+            z_b = _crossing(x_b, y_b, roll, pitch, snaps, i, mount, candidates)
             if z_b is not None:
                 out.height[f] = z_b + z_s  # eq. 14
                 out.valid[f] = True
@@ -118,16 +129,29 @@ def terrain_heights_scalar(
 
 
 def _crossing(
-    x_b: float, y_b: float, snaps: Snapshots, i: int, mount: CameraMount, candidates: np.ndarray
+    x_l: float,
+    y_l: float,
+    roll: float,
+    pitch: float,
+    snaps: Snapshots,
+    i: int,
+    mount: CameraMount,
+    candidates: np.ndarray,
 ) -> float | None:
-    """Body height of the first crossing from above on the line over (x_b, y_b), or None."""
+    """Level-frame height of the first crossing from above on the line over (x_l, y_l), or
+    None; the body at (roll, pitch)."""
     th, li = mount.tilt_rad, mount.left_imager_m
     hl = math.hypot(mount.height_m, mount.forward_m)
     th_hl = math.atan2(mount.height_m, mount.forward_m)
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
     fx, fy, cx, cy = snaps.intrinsics[i].tolist()
     image, scale = snaps.depth[i], float(snaps.scale_m[i])
-    above = None  # (residual, y_c, measured, h) of the candidate just above, if it was valid
-    for h in reversed(candidates.tolist()):
+    above = None  # (residual, x_c, y_c, measured, h) of the candidate just above, if valid
+    for h_l in reversed(candidates.tolist()):
+        # into the tilted body, P_B = (Ry(pitch) Rx(roll))^T P_L, written out
+        x_b = cp * x_l - sp * h_l
+        y_b = sp * sr * x_l + cr * y_l + cp * sr * h_l
+        h = sp * cr * x_l - sr * y_l + cp * cr * h_l
         # eq. 12 as printed
         x_c = -y_b + li
         y_c = math.cos(math.pi / 2 + th) * x_b - math.sin(math.pi / 2 + th) * h
@@ -141,21 +165,25 @@ def _crossing(
         measured = counts * scale
         residual = measured - z_c
         if residual >= 0:
-            above = (residual, y_c, measured, h)
+            above = (residual, x_c, y_c, measured, h_l)
             continue
         if above is None:
             return None
-        r1, y1, m1, h1 = above
-        if shadow_edge(r1 - residual, measured, h, h1 - h, mount.height_m):
+        r1, x1, y1, m1, h1 = above
+        if shadow_edge(r1 - residual, measured, h_l, h1 - h_l, mount.height_m):
             return None
         t = residual / (residual - r1)
-        y_x, z_x = y_c + t * (y1 - y_c), measured + t * (m1 - measured)
-        # eq. 13 as printed
-        return (
+        x_x, y_x = x_c + t * (x1 - x_c), y_c + t * (y1 - y_c)
+        z_x = measured + t * (m1 - measured)
+        # eq. 13 as printed, and the x, y rows of the same inverse of eq. 12
+        z_b = (
             math.sin(-math.pi / 2 - th) * y_x
             + math.cos(-math.pi / 2 - th) * z_x
             + hl * (math.sin(th_hl))
         )
+        x_b = hl * math.cos(th_hl) - math.sin(th) * y_x + math.cos(th) * z_x
+        y_b = li - x_x
+        return -sp * x_b + cp * sr * y_b + cp * cr * z_b  # the level frame's z, P_L = R_t P_B
     return None
 
 

@@ -1,8 +1,8 @@
 """The snapshot ring (paper sec. 3.1.3) and the pose history that tags each snapshot.
 
 The camera cannot see under the body, so the rear feet land on terrain seen steps earlier: a
-snapshot (depth image + body pose) is taken at every touchdown and the last six are kept,
-newest last; a new one shifts the others left and the oldest drops out.
+snapshot (depth image + body pose + body attitude) is taken at every touchdown and the last
+six are kept, newest last; a new one shifts the others left and the oldest drops out.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import numpy as np
 from shared.geometry import wrap_angle
 
 RING_SIZE = 6  # paper: six snapshots see where the rear legs land three gait cycles later
+LEVEL = (0.0, 0.0)  # roll, pitch of a level body
 _STAMP_EPS = 1e-9  # bus stamps are tick * period: 1.1 - 1.0 must count as 0.1
 
 
@@ -26,6 +27,7 @@ class Snapshots:
     scale_m: np.ndarray  # (S,) metres per count
     intrinsics: np.ndarray  # (S, 4) fx, fy, cx, cy (px)
     pose: np.ndarray  # (S, 4) world body pose x, y, z (m), yaw (rad) at the image's stamp
+    attitude: np.ndarray  # (S, 2) body roll, pitch (rad) at the image's stamp
     stamp: np.ndarray  # (S,) image stamps (s)
     seq: np.ndarray  # (S,) sequence numbers, increasing with every snapshot taken
 
@@ -46,6 +48,7 @@ class SnapshotRing:
         self._scale = np.zeros(size)
         self._intr = np.zeros((size, 4))
         self._pose = np.zeros((size, 4))
+        self._attitude = np.zeros((size, 2))
         self._stamp = np.zeros(size)
         self._seq = np.full(size, -1, np.int64)
         self._count = 0
@@ -64,8 +67,10 @@ class SnapshotRing:
         intrinsics: np.ndarray,
         pose: np.ndarray,
         stamp: float,
+        attitude: tuple[float, float] | np.ndarray = LEVEL,
     ) -> int:
-        """Store a snapshot as the newest; returns its sequence number."""
+        """Store a snapshot as the newest (`attitude`: roll, pitch); returns its sequence
+        number."""
         if depth.shape != self._depth.shape[1:]:
             self._depth = np.zeros((self.size, *depth.shape), np.uint16)
             self._count = 0
@@ -76,6 +81,7 @@ class SnapshotRing:
             (self._scale, scale_m),
             (self._intr, intrinsics),
             (self._pose, pose),
+            (self._attitude, attitude),
             (self._stamp, stamp),
             (self._seq, seq),
         ):
@@ -91,13 +97,16 @@ class SnapshotRing:
             self._scale[k:],
             self._intr[k:],
             self._pose[k:],
+            self._attitude[k:],
             self._stamp[k:],
             self._seq[k:],
         )
 
 
 class PoseHistory:
-    """Recent (stamp, pose) pairs of the planner's world body pose estimate (x, y, z, yaw).
+    """Recent (stamp, pose) pairs: the planner's world body pose estimate (x, y, z, yaw), or
+    the IMU's body attitude (roll, pitch); `angles` are the components interpolated the short
+    way round.
 
     A depth image is up to timing.max_age_depth_s old when a touchdown takes it, so its
     snapshot is tagged with the pose at the image's own stamp, not the touchdown's. Entries
@@ -105,9 +114,12 @@ class PoseHistory:
     means a new run and clears the history.
     """
 
-    def __init__(self, maxlen: int = 256, reset_s: float = 1.0) -> None:
+    def __init__(
+        self, maxlen: int = 256, reset_s: float = 1.0, angles: tuple[int, ...] = (3,)
+    ) -> None:
         self.maxlen = maxlen
         self.reset_s = reset_s
+        self.angles = list(angles)
         self._stamps: list[float] = []
         self._poses: list[np.ndarray] = []
 
@@ -129,7 +141,7 @@ class PoseHistory:
             del self._stamps[0], self._poses[0]
 
     def at(self, t: float, tolerance_s: float) -> np.ndarray | None:
-        """Pose at time t: linear between the entries around t (yaw the short way round);
+        """Pose at time t: linear between the entries around t (angles the short way round);
         outside the history the nearest entry if it is within tolerance_s, else None."""
         stamps = self._stamps
         i = bisect.bisect_left(stamps, t)
@@ -142,5 +154,5 @@ class PoseHistory:
         a, b = self._poses[i - 1], self._poses[i]
         w = (t - stamps[i - 1]) / (stamps[i] - stamps[i - 1])
         step = b - a
-        step[3] = wrap_angle(step[3])
+        step[self.angles] = wrap_angle(step[self.angles])
         return a + w * step

@@ -4,8 +4,9 @@ every snapshot in one numpy pass.
 For a foothold at (X_B, Y_B) in a snapshot's body frame, the terrain height h is unknown, so
 candidates h_k are swept along the vertical line above it. Each candidate is a body point
 (X_B, Y_B, h_k) -> camera point (eq. 12) -> pixel (u, v) and predicted depth z_c; the image
-gives the measured depth at (u, v). The residual r = measured - predicted tells free space
-from hidden space:
+gives the measured depth at (u, v). (A tilted body: (X_B, Y_B, h_k) is in the level frame and
+turns into the body first, `frames.tilt_rotation`.) The residual r = measured - predicted
+tells free space from hidden space:
 
       camera o .  .                   . : rays to candidates on the vertical line over a foothold
                 .    .   .   . +      + : r >= 0, free space: the ray ends beyond the candidate
@@ -19,8 +20,9 @@ from hidden space:
 
 The FIRST crossing from above is the answer: the highest candidate pair (k, k + 1), both
 with valid depth, with r_k < 0 <= r_(k+1); linear interpolation of r between them gives the
-crossing, and its camera point (y_c, measured z_c) goes back to a body height by eq. 13 and to
-the world by eq. 14 (Z_w = Z_B + z of the snapshot body). Why the first from above: along the
+crossing, and its camera point (x_c, y_c, measured z_c) goes back to the body (eq. 13 is the
+z of that), into the level frame, and to the world by eq. 14 (Z_w = Z_B + z of the snapshot
+body). Why the first from above: along the
 line the camera proves every candidate above that point to be free space, nothing below it.
 On open terrain that is the surface. For a foothold in an obstacle's shadow (hidden behind
 its top edge as seen from the camera) it is where the grazing ray passes over the edge, an
@@ -54,8 +56,10 @@ import numpy as np
 from services.height.depth import sample_bilinear
 from services.height.frames import (
     CameraMount,
-    camera_to_body_height,
+    body_to_camera,
+    camera_to_body,
     project,
+    tilt_rotation,
     world_to_snapshot_body,
 )
 from services.height.ring import Snapshots
@@ -127,18 +131,18 @@ def terrain_heights(
 def crossing_heights(
     world_xy: np.ndarray, snaps: Snapshots, mount: CameraMount, candidates: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Body-frame terrain height Z_B (S, F) of each foothold in each snapshot, and whether a
-    crossing was found there (S, F)."""
+    """Level-frame terrain height (S, F) of each foothold in each snapshot (the body-frame
+    Z_B of eq. 13 for a level body), and whether a crossing was found there (S, F)."""
     n_snap, rows, cols = snaps.depth.shape
     k = len(candidates)
     origin = mount.origin
     xy = world_to_snapshot_body(world_xy[None], snaps.pose[:, None])  # eq. 11, (S, F, 2)
-    # eq. 12 as body_to_camera, (P_B - O) @ R, with P_B - O filled in directly: the same
-    # subtraction per element, bit for bit, without the (S, F, K, 3) array of body points
-    offset = np.empty((*xy.shape[:2], k, 3))
-    offset[..., :2] = (xy - origin[:2])[:, :, None]
-    offset[..., 2] = candidates - origin[2]
-    cam = offset @ mount.rotation  # (S, F, K, 3)
+    level = np.empty((*xy.shape[:2], k, 3))  # candidates on the vertical over each foothold
+    level[..., :2] = xy[:, :, None]
+    level[..., 2] = candidates
+    tilt = tilt_rotation(snaps.attitude)  # (S, 3, 3)
+    body = np.einsum("sji,sfkj->sfki", tilt, level)  # P_B = R_t^T P_L
+    cam = body_to_camera(body, mount)  # eq. 12, (S, F, K, 3)
     z_c = cam[..., 2]
     with np.errstate(divide="ignore", invalid="ignore"):  # z_c <= 0 is masked below
         u, v = project(cam, snaps.intrinsics[:, None, None])
@@ -147,7 +151,6 @@ def crossing_heights(
     ok &= z_c > 0
     measured = counts * snaps.scale_m[:, None, None]
     residual = measured - z_c
-
     hidden = ok & (residual < 0)
     j = k - 1 - np.argmax(hidden[..., ::-1], axis=-1)  # highest hidden candidate, (S, F)
     row = np.arange(j.size).reshape(j.shape) * k  # flat indices of candidates j and j + 1
@@ -157,10 +160,13 @@ def crossing_heights(
     step = candidates[np.minimum(j + 1, k - 1)] - candidates[j]
     found &= ~shadow_edge(r[hi] - r[lo], z_m[lo], candidates[j], step, origin[2])
     t = np.divide(r[lo], r[lo] - r[hi], out=np.zeros(j.shape), where=found)  # r_j < 0 <= r_j+1
-    y_c = cam[..., 1].reshape(-1)
-    y_x = _lerp(y_c[lo], y_c[hi], t)
-    z_x = _lerp(z_m[lo], z_m[hi], t)  # measured = predicted z_c at the crossing
-    return camera_to_body_height(y_x, z_x, mount), found  # eq. 13
+    x_c, y_c = cam[..., 0].reshape(-1), cam[..., 1].reshape(-1)
+    crossing = np.stack(  # measured = predicted z_c there
+        [_lerp(x_c[lo], x_c[hi], t), _lerp(y_c[lo], y_c[hi], t), _lerp(z_m[lo], z_m[hi], t)],
+        axis=-1,
+    )
+    at = camera_to_body(crossing, mount)  # eq. 13 is its z
+    return np.einsum("sj,sfj->sf", tilt[:, 2], at), found  # P_L = R_t P_B, its z
 
 
 def _lerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:

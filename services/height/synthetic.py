@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.height.frames import CameraMount, back_project, camera_to_body
-from shared.geometry import rot_z
+from services.height.ring import LEVEL
+from shared.geometry import rot_rpy
 
 _EPS = 1e-12
 
@@ -51,12 +52,16 @@ D435_848 = Intrinsics(848, 480, 427.0, 427.0, 422.0, 234.0)  # REFERENCE.md
 
 
 def camera_rays_world(
-    pose: np.ndarray, mount: CameraMount, intr: Intrinsics
+    pose: np.ndarray,
+    mount: CameraMount,
+    intr: Intrinsics,
+    attitude: tuple[float, float] = LEVEL,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """World origin (3,) and per-pixel directions (H, W, 3) with unit camera z component."""
+    """World origin (3,) and per-pixel directions (H, W, 3) with unit camera z component, of
+    the camera on a body at pose (x, y, z, yaw) and attitude (roll, pitch)."""
     v, u = np.mgrid[0 : intr.height, 0 : intr.width].astype(float)
     ray_c = back_project(u, v, np.ones_like(u), intr.array)
-    to_world = rot_z(pose[3])
+    to_world = rot_rpy(attitude[0], attitude[1], pose[3])
     origin = to_world @ mount.origin + pose[:3]
     ends = camera_to_body(ray_c, mount) @ to_world.T + pose[:3]  # each ray's point at z_c = 1
     return origin, ends - origin
@@ -70,9 +75,11 @@ def render_depth(
     min_range_m: float = 0.17,
     max_range_m: float = 3.0,
     scale_m: float = 0.001,
+    attitude: tuple[float, float] = LEVEL,
 ) -> np.ndarray:
-    """uint16 depth image (counts of scale_m) of floor + boxes from body pose (x, y, z, yaw)."""
-    origin, d = camera_rays_world(np.asarray(pose, float), mount, intr)
+    """uint16 depth image (counts of scale_m) of floor + boxes from body pose (x, y, z, yaw)
+    and attitude (roll, pitch)."""
+    origin, d = camera_rays_world(np.asarray(pose, float), mount, intr, attitude)
     d = np.where(np.abs(d) < _EPS, _EPS, d)
     with np.errstate(invalid="ignore"):
         depth = np.where(d[..., 2] < 0, -origin[2] / d[..., 2], np.inf)  # floor z = 0
