@@ -34,6 +34,7 @@ class Watch:
     def __init__(self, robot: str) -> None:
         self.pids: dict[str, int] = {}
         self.states: dict[str, str] = {}
+        self.decode_errors: dict[str, int] = {}
         self.position: np.ndarray | None = None
         self.lowest_z = np.inf
         self.session = zenoh.open(zenoh_config("peer"))
@@ -44,6 +45,7 @@ class Watch:
         st = m.decode(m.ServiceStatus, sample.payload.to_bytes())
         self.pids[st.service] = st.pid
         self.states[st.service] = st.state
+        self.decode_errors[st.service] = st.counters.get("decode_errors", 0)
 
     def _truth(self, sample: zenoh.Sample) -> None:
         self.position = m.decode(m.TruthState, sample.payload.to_bytes()).position
@@ -111,3 +113,43 @@ def test_killed_services_restart_within_a_second(
         up.send_signal(signal.SIGINT)
         assert up.wait(30) == 0
     assert (tmp_path / "up.mcap").stat().st_size > 0
+
+
+def test_junk_on_every_key_is_counted_and_dropped(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Random bytes and valid messages of the wrong type on every key of the table: each
+    subscriber counts them in `decode_errors`, no service dies, the robot walks on."""
+    robot = f"junk{os.getpid()}"
+    env = dict(os.environ, HEXAPOD_ZENOH_PORT=str(free_port()), HEXAPOD_ROBOT=robot)
+    for k in ("HEXAPOD_ZENOH_PORT", "HEXAPOD_ROBOT"):
+        monkeypatch.setenv(k, env[k])
+    up = subprocess.Popen([sys.executable, "-m", "hexapod", "up", "--without", "viz",
+                           "--record", str(tmp_path / "up.mcap")], cwd=ROOT, env=env,
+                          stderr=subprocess.DEVNULL)  # fmt: skip
+    watch = Watch(robot)
+    try:
+        assert watch.wait(lambda: len(watch.pids) >= 7 and watch.position is not None, 60)
+        pids = dict(watch.pids)
+        start = watch.position.copy()
+        junk = [
+            np.random.default_rng(1).bytes(40),
+            m.RunInfo(
+                stamp=0.0, scenario="x", event="x", ticks=0, missed_ticks=0, details={}
+            ).encode(),
+        ]
+        controllers = {"guidance", "tilt", "planner", "legs", "height", "sim"}
+        for suffix, spec in keys.KEYS.items():
+            if "*" in suffix or suffix == "run" or not controllers & set(spec.subscribers):
+                continue  # only keys a controller or the sim decodes
+            for payload in junk:
+                watch.session.put(keys.key(suffix, robot), payload)
+        want = {s for spec in keys.KEYS.values() for s in spec.subscribers} & controllers
+        errors = watch.decode_errors
+        assert watch.wait(lambda: all(errors.get(s, 0) >= 2 for s in want), 10), errors
+        assert watch.wait(lambda: np.linalg.norm(watch.position[:2] - start[:2]) > 0.1, 20)
+        assert watch.pids == pids, "a service restarted"
+    finally:
+        watch.session.close()
+        up.send_signal(signal.SIGINT)
+        assert up.wait(30) == 0
