@@ -87,7 +87,7 @@ def test_lps_fixes_pull_the_estimate_with_the_filter_gains(k_z: float) -> None:
     assert est.pose(feet, np.array([1, 0, 1, 0, 1, 0], bool), ground) == pytest.approx(final)
 
 
-def test_the_slow_z_filter_keeps_lps_noise_off_the_foot_heights() -> None:
+def test_the_slower_z_filter_keeps_lps_noise_off_the_foot_heights() -> None:
     """The z offset's step-to-step change (what a foothold height picks up between its
     snapshot and its use, see the estimator's docstring) under 5 mm LPS noise at 10 Hz."""
     rng = np.random.default_rng(1)
@@ -102,7 +102,7 @@ def test_the_slow_z_filter_keeps_lps_noise_off_the_foot_heights() -> None:
             offsets.append(est.z_offset)
         spread[tau] = float(np.std(np.diff(np.array(offsets[100:])[::10])))  # 1 s apart
     assert spread[0.3] > 0.0025  # ~2.8 mm: a tripod lands that much high or low
-    assert spread[LPS_Z_TAU_S] < 0.001
+    assert spread[LPS_Z_TAU_S] < 0.5 * spread[0.3]  # ~1.2 mm
 
 
 def test_standing_fixes_average_over_the_window_and_count_a_repeat_once() -> None:

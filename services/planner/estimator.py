@@ -19,8 +19,12 @@ Decision (z). The height service answers in the estimate's world (eq. 14 with th
 pose z) and the planner turns that back with the pose z of the request, so every change of
 the z offset between a snapshot and its use lands on a foot's height. At 0.3 s the 5 mm LPS
 noise moved it ~3 mm from one step to the next: a tripod landed that much high or low, the
-body rocked between the tripods and the late tripod slipped. The odometry's z only drifts
-when a foot lands off its planned height, so it needs a slow correction only.
+body rocked between the tripods and the late tripod slipped. The odometry's z drifts only
+when a foot lands off its planned height, but then (rubble) by up to 1-2 cm, and every
+terrain height read meanwhile is off by as much. LPS_Z_TAU_S = 1 s halves the step-to-step
+noise (1.2 mm) and still takes such a drift out within a step or two (measured: flat
+foothold error rms 3.8 -> 3.2 mm, rubble terrain height error rms 6.4 -> 5.6 mm; 3 s: 3.0
+and 8.0).
 
 Initial pose (decision): the mean of the valid fixes of the first INITIAL_AVERAGE_S, taken
 standing (`StandingFixes`; the planner node's setting): one fix is off by the LPS noise (the
@@ -47,7 +51,7 @@ from services.planner.plane import move_rigidly, to_world
 from shared.geometry import N_LEGS, wrap_angle
 from shared.messages import LpsFix
 
-LPS_Z_TAU_S = 3.0  # s, z filter (see the module docstring): the offset's noise ~0.6 mm
+LPS_Z_TAU_S = 1.0  # s, z filter (see the module docstring)
 INITIAL_AVERAGE_S = 0.4  # s of fixes averaged for the initial pose: 5 at 10 Hz, noise / sqrt(5)
 
 
