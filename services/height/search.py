@@ -141,7 +141,7 @@ def crossing_heights(
     level[..., :2] = xy[:, :, None]
     level[..., 2] = candidates
     tilt = tilt_rotation(snaps.attitude)  # (S, 3, 3)
-    body = np.einsum("sji,sfkj->sfki", tilt, level)  # P_B = R_t^T P_L
+    body = level @ tilt[:, None]  # P_B = R_t^T P_L, as rows
     cam = body_to_camera(body, mount)  # eq. 12, (S, F, K, 3)
     z_c = cam[..., 2]
     with np.errstate(divide="ignore", invalid="ignore"):  # z_c <= 0 is masked below
