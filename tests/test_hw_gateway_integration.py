@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import pytest
 import zenoh
+from conftest import wait_until
 
 from services.hw_gateway.marvelmind import FusedImu, Position, RawImu, encode_packet
 from services.hw_gateway.servo_link import (
@@ -43,15 +44,6 @@ pytestmark = pytest.mark.integration
 ROLL, PITCH, YAW = 0.05, -0.1, 1.0
 POSITION_MM = (1234, -567, 89)
 GYRO_COUNTS, ACCEL_COUNTS = (100, -200, 300), (0, 0, 1000)
-
-
-def wait_until(cond: Callable[[], Any], timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 def quaternion(roll: float, pitch: float, yaw: float) -> list[int]:

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import wait_until
 
 from shared import messages as m
 from shared.config import RobotConfig
@@ -25,15 +26,6 @@ CFG = RobotConfig()
 DT = CFG.control_period_s
 TERRAIN_Z = 0.02  # every requested foothold is this high: tripod A steps up on its first step
 pytestmark = pytest.mark.integration
-
-
-def wait_until(cond, timeout_s: float) -> bool:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 @pytest.fixture

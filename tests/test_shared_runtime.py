@@ -11,6 +11,7 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 import zenoh
+from conftest import wait_until
 
 from shared import messages as m
 from shared.config import RobotConfig
@@ -37,15 +38,6 @@ def run_in_thread(node: Node) -> threading.Thread:
     t = threading.Thread(target=node.run, daemon=True)
     t.start()
     return t
-
-
-def wait_until(cond, timeout_s: float = 5.0) -> bool:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 def feet(stamp: float) -> m.FootTargets:
