@@ -25,7 +25,9 @@ import argparse
 import collections
 import logging
 import os
+import random
 import signal
+import struct
 import sys
 import threading
 import time
@@ -40,6 +42,14 @@ from shared.messages import Clock, DecodeError, Message, ServiceStatus, decode
 
 M = TypeVar("M", bound=Message)
 REPLAY_ATTACHMENT = b"replay"
+SEQUENCE = struct.Struct("<IQ")  # attachment of a live sample: publisher id, sequence number
+
+
+def sequence_of(attachment: bytes) -> tuple[int, int] | None:
+    """(publisher id, sequence number) of a live sample's attachment, else None."""
+    return SEQUENCE.unpack(attachment) if len(attachment) == SEQUENCE.size else None
+
+
 DEFAULT_HUB_PORT = 7447
 STATUS_PERIOD_S = 1.0
 _STAMP_EPS = 1e-6
@@ -210,16 +220,19 @@ class Output(Generic[M]):
         self.key = full_key
         enc = zenoh.Encoding("application/msgpack").with_schema(spec.message.NAME)
         self._pub = node.session.declare_publisher(full_key, encoding=enc)
-        self._source_id = self._pub.id
+        self._source = random.getrandbits(32)  # tells this publisher from a restarted one
         self._sn = 0
 
     def put(self, msg: M, attachment: bytes | None = None) -> None:
         if not isinstance(msg, self.spec.message):
             raise TypeError(f"{self.key} carries {self.spec.message.NAME}, not {type(msg)}")
-        # A sequence number per publisher lets the recorder count samples lost on the bus.
-        source = zenoh.SourceInfo(self._source_id, self._sn)
-        self._sn += 1
-        self._pub.put(msg.encode(), attachment=attachment, source_info=source)
+        # A sequence number per publisher lets the recorder count samples lost on the bus. In
+        # the attachment, not zenoh.SourceInfo: that cost the control chain a quarter of its
+        # speed (real-time factor 2.1 -> 1.5 measured). Replayed samples carry the marker.
+        if attachment is None:
+            attachment = SEQUENCE.pack(self._source, self._sn)
+            self._sn += 1
+        self._pub.put(msg.encode(), attachment=attachment)
         self.node.counters.add("msgs_out")
 
 

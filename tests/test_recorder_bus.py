@@ -12,11 +12,10 @@ from pathlib import Path
 import msgpack
 import pytest
 import yaml
-import zenoh
 from recorder_support import StatusWatch, bus_node, clock, depth, imu, start_service, wait_until
 
 from shared import mcaplog
-from shared.runtime import Node
+from shared.runtime import SEQUENCE, Node
 
 SCENARIO = """name: tiny
 duration_s: 5
@@ -172,7 +171,7 @@ def test_counts_samples_lost_on_the_bus(
     proc = start_recorder(bus_env, node, watch, "--out", str(tmp_path / "d.mcap"))
     pub = node.session.declare_publisher(f"hexapod/{node.robot}/clock")
     for sn in (0, 1, 2, 5, 6, 10):
-        pub.put(clock(sn).encode(), source_info=zenoh.SourceInfo(pub.id, sn))
+        pub.put(clock(sn).encode(), attachment=SEQUENCE.pack(7, sn))
     status = watch.wait("recorder", lambda s: s.counters.get("recorded", 0) >= 6)
     proc.terminate()
     assert proc.wait(10) == 0

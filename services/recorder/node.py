@@ -25,7 +25,7 @@ from services.recorder.core import BoundedQueue, DropTracker, Sample
 from services.recorder.writer import LogSet
 from shared import keys, mcaplog
 from shared.config import as_dict
-from shared.runtime import Node, service_main
+from shared.runtime import Node, sequence_of, service_main
 from shared.scenario import load_scenario, scenario_path
 
 REPO = Path(__file__).resolve().parents[2]
@@ -120,10 +120,10 @@ def build(node: Node, args: argparse.Namespace) -> Callable[[], None]:
             return
         key = str(sample.key_expr)
         item = Sample(key, str(sample.encoding), sample.payload.to_bytes(), log_time)
-        source = sample.source_info
+        seq = None if sample.attachment is None else sequence_of(sample.attachment.to_bytes())
         with lock:
-            if source is not None:
-                lost = drops.see(key, str(source.source_id), source.source_sn)
+            if seq is not None:
+                lost = drops.see(key, str(seq[0]), seq[1])
                 if lost:
                     node.counters.add("dropped", lost)
                     node.counters.add("dropped_bus", lost)
