@@ -14,6 +14,7 @@ that do not match dtype and shape.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import typing
 from dataclasses import dataclass, field
@@ -32,6 +33,15 @@ def arr(dtype: str, shape: tuple[int, ...], doc: str = "") -> Any:
     return field(metadata={"dtype": np.dtype(dtype).str, "shape": shape, "doc": doc})
 
 
+@functools.lru_cache(maxsize=64)
+def _dtype(text: str) -> np.dtype | None:
+    """numpy dtype of a dtype string, cached (a dtype is parsed for every array received)."""
+    try:
+        return np.dtype(text)
+    except TypeError:
+        return None
+
+
 def _encode_array(a: np.ndarray) -> dict[str, Any]:
     a = np.ascontiguousarray(a)
     return {"dtype": a.dtype.str, "shape": list(a.shape), "data": a.tobytes()}
@@ -40,10 +50,9 @@ def _encode_array(a: np.ndarray) -> dict[str, Any]:
 def _decode_array(name: str, raw: Any, meta: typing.Mapping[str, Any]) -> np.ndarray:
     if not isinstance(raw, dict) or set(raw) != {"dtype", "shape", "data"}:
         raise DecodeError(f"{name}: expected an array record {{dtype, shape, data}}")
-    try:
-        dtype = np.dtype(raw["dtype"])
-    except TypeError:
-        raise DecodeError(f"{name}: unknown dtype {raw['dtype']!r}") from None
+    dtype = _dtype(raw["dtype"]) if isinstance(raw["dtype"], str) else None
+    if dtype is None:
+        raise DecodeError(f"{name}: unknown dtype {raw['dtype']!r}")
     shape = raw["shape"]
     if not isinstance(shape, list) or not all(isinstance(n, int) and n >= 0 for n in shape):
         raise DecodeError(f"{name}: bad shape {shape!r}")
@@ -112,6 +121,24 @@ def _hints(cls: type) -> dict[str, Any]:
     return cached
 
 
+_SCHEMAS: dict[type, tuple[frozenset[str], tuple[tuple[str, str, Any, Any], ...]]] = {}
+
+
+def _schema(cls: type) -> tuple[frozenset[str], tuple[tuple[str, str, Any, Any], ...]]:
+    """Field names and (name, label, type, metadata) per field of a message type, built once:
+    decoding runs for every sample every service receives."""
+    cached = _SCHEMAS.get(cls)
+    if cached is None:
+        hints = _hints(cls)
+        fields = dataclasses.fields(cls)
+        cached = (
+            frozenset(f.name for f in fields),
+            tuple((f.name, f"{cls.NAME}.{f.name}", hints[f.name], f.metadata) for f in fields),
+        )
+        _SCHEMAS[cls] = cached
+    return cached
+
+
 def encode(msg: Message) -> bytes:
     """msgpack bytes of a message; arrays as raw bytes with dtype and shape."""
     out: dict[str, Any] = {}
@@ -132,20 +159,18 @@ def decode(cls: type[M], payload: bytes | bytearray | memoryview) -> M:
         raise DecodeError(f"{cls.NAME}: not msgpack ({type(exc).__name__})") from None
     if not isinstance(raw, dict):
         raise DecodeError(f"{cls.NAME}: expected a map, got {type(raw).__name__}")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    extra, missing = set(raw) - set(fields), set(fields) - set(raw)
-    if extra:
-        raise DecodeError(f"{cls.NAME}: unknown field {sorted(map(str, extra))[0]}")
-    if missing:
+    names, schema = _schema(cls)
+    if raw.keys() != names:
+        extra, missing = set(raw) - names, names - set(raw)
+        if extra:
+            raise DecodeError(f"{cls.NAME}: unknown field {sorted(map(str, extra))[0]}")
         raise DecodeError(f"{cls.NAME}: missing field {sorted(missing)[0]}")
-    hints = _hints(cls)
     values = {}
-    for name, f in fields.items():
-        where = f"{cls.NAME}.{name}"
-        if hints[name] is np.ndarray:
-            values[name] = _decode_array(where, raw[name], f.metadata)
+    for name, where, tp, meta in schema:
+        if tp is np.ndarray:
+            values[name] = _decode_array(where, raw[name], meta)
         else:
-            values[name] = _check_scalar(where, raw[name], hints[name])
+            values[name] = _check_scalar(where, raw[name], tp)
     return cls(**values)
 
 

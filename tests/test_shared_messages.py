@@ -72,6 +72,8 @@ MALFORMED = [
     ("nan stamp", _mutate(GOOD, stamp=float("nan")), ["JointCommand.stamp", "not finite"]),
     ("wrong shape", _mutate(GOOD, position={**ARRAY, "shape": [17]}), ["shape [17]"]),
     ("wrong dtype", _mutate(GOOD, position={**ARRAY, "dtype": "<f4"}), ["dtype <f4"]),
+    ("unhashable dtype", _mutate(GOOD, position={**ARRAY, "dtype": [1]}), ["unknown dtype"]),
+    ("nonsense dtype", _mutate(GOOD, position={**ARRAY, "dtype": "zz9"}), ["unknown dtype"]),
     ("short data", _mutate(GOOD, position={**ARRAY, "data": b"\x00" * 8}), ["bytes"]),
     (
         "nan in array",
