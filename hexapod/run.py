@@ -19,7 +19,7 @@ import zenoh
 
 from hexapod import metrics
 from hexapod.supervisor import ChildState, Supervisor
-from hexapod.up import choose_services, common_args, service_args
+from hexapod.up import add_config_args, choose_services, common_args, service_args
 from shared import keys
 from shared.config import ConfigError, load_config
 from shared.messages import Clock, DecodeError, decode
@@ -220,12 +220,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--realtime", action="store_true", help="pace the sim to the wall clock")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the whole summary as JSON")
-    p.add_argument("--config", help="robot config YAML")
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="config override for every service (repeatable)",
-    )
+    add_config_args(p)
     p.set_defaults(func=cmd_run)

@@ -57,6 +57,18 @@ def common_args(config: str | None, sets: list[str]) -> list[str]:
     return out
 
 
+def add_config_args(p: argparse.ArgumentParser) -> None:
+    """--config and --set, which the launcher passes on to every service."""
+    p.add_argument("--config", help="robot config YAML")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="config override passed to every service (repeatable)",
+    )
+
+
 def cmd_up(args: argparse.Namespace) -> int:
     names = choose_services(args.only, args.without, args.hardware)
     sup = Supervisor()
@@ -118,12 +130,5 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="do not start the local Zenoh hub (one runs already, e.g. zenohd)",
     )
-    p.add_argument("--config", help="robot config YAML")
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="config override passed to every service (repeatable)",
-    )
+    add_config_args(p)
     p.set_defaults(func=cmd_up)
