@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from shared.runtime import Node
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -60,3 +62,15 @@ def bus_env() -> Iterator[dict[str, str]]:
     finally:
         router.terminate()
         router.wait(10)
+
+
+@pytest.fixture
+def node(bus_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[Node]:
+    """A test-side node on the private bus (`bus_env`), for tests that play a service."""
+    from recorder_support import bus_node
+
+    for k in ("HEXAPOD_ZENOH_PORT", "HEXAPOD_ROBOT"):
+        monkeypatch.setenv(k, bus_env[k])
+    n = bus_node(bus_env["HEXAPOD_ROBOT"])
+    yield n
+    n.close()

@@ -6,13 +6,11 @@ import itertools
 import json
 import signal
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import msgpack
-import pytest
 import yaml
-from recorder_support import StatusWatch, bus_node, clock, depth, imu, start_service, wait_until
+from recorder_support import StatusWatch, clock, depth, imu, start_service, wait_until
 
 from shared import mcaplog
 from shared.runtime import SEQUENCE, Node
@@ -22,15 +20,6 @@ duration_s: 5
 terrain: []
 waypoints: [[0, 0], [1, 0]]
 """
-
-
-@pytest.fixture
-def node(bus_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[Node]:
-    for k in ("HEXAPOD_ZENOH_PORT", "HEXAPOD_ROBOT"):
-        monkeypatch.setenv(k, bus_env[k])
-    n = bus_node(bus_env["HEXAPOD_ROBOT"])
-    yield n
-    n.close()
 
 
 def start_recorder(env: dict[str, str], node: Node, watch: StatusWatch, *args: str):  # type: ignore[no-untyped-def]

@@ -7,14 +7,12 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-import pytest
 import yaml
 import zenoh
-from recorder_support import ROOT, StatusWatch, bus_node, clock, imu, start_service
+from recorder_support import ROOT, StatusWatch, clock, imu, start_service
 
 from services.recorder.core import Sample
 from services.recorder.writer import McapFile
@@ -24,15 +22,6 @@ from shared.mcaplog import LogFile, stamp_ns
 from shared.runtime import REPLAY_ATTACHMENT, Node
 
 CLOCK_ENC, IMU_ENC, TILT_ENC = (f"application/msgpack;{n}" for n in ("Clock", "Imu", "TiltCommand"))
-
-
-@pytest.fixture
-def node(bus_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[Node]:
-    for k in ("HEXAPOD_ZENOH_PORT", "HEXAPOD_ROBOT"):
-        monkeypatch.setenv(k, bus_env[k])
-    n = bus_node(bus_env["HEXAPOD_ROBOT"])
-    yield n
-    n.close()
 
 
 def replay(env: dict[str, str], *args: str) -> subprocess.CompletedProcess[str]:

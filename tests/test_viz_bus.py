@@ -8,26 +8,15 @@ import os
 import signal
 import socket
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-import pytest
 from conftest import free_port, wait_port
-from recorder_support import StatusWatch, bus_node, depth, imu, start_service
+from recorder_support import StatusWatch, depth, imu, start_service
 
 from shared import messages as m
 from shared.mcaplog import LogFile
 from shared.runtime import Node
-
-
-@pytest.fixture
-def node(bus_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[Node]:
-    for k in ("HEXAPOD_ZENOH_PORT", "HEXAPOD_ROBOT"):
-        monkeypatch.setenv(k, bus_env[k])
-    n = bus_node(bus_env["HEXAPOD_ROBOT"])
-    yield n
-    n.close()
 
 
 def websocket_handshake(port: int) -> bytes:
