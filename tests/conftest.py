@@ -6,9 +6,11 @@ import os
 import socket
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -74,3 +76,26 @@ def node(bus_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[N
     n = bus_node(bus_env["HEXAPOD_ROBOT"])
     yield n
     n.close()
+
+
+@contextmanager
+def running_nodes(
+    bus_env: dict[str, str], monkeypatch: pytest.MonkeyPatch, names: tuple[str, ...]
+) -> Iterator[dict[str, Node]]:
+    """Test-side nodes named like the services they stand in for, running on the private bus
+    (running declares their liveliness tokens: the services' lockstep waits follow them)."""
+    from shared.config import RobotConfig
+
+    for k in ("HEXAPOD_ZENOH_PORT", "HEXAPOD_ROBOT"):
+        monkeypatch.setenv(k, bus_env[k])
+    nodes = {name: Node(name, RobotConfig()) for name in names}
+    threads = [threading.Thread(target=n.run, daemon=True) for n in nodes.values()]
+    for t in threads:
+        t.start()
+    try:
+        yield nodes
+    finally:
+        for n in nodes.values():
+            n.stop()
+        for t in threads:
+            t.join(10)

@@ -6,14 +6,13 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import wait_until
+from conftest import running_nodes, wait_until
 
 from shared import messages as m
 from shared.config import RobotConfig
@@ -63,18 +62,8 @@ def processes(bus_env: dict[str, str], tmp_path: Path) -> Iterator[dict[str, sub
 
 @pytest.fixture
 def bus(bus_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[dict[str, Node]]:
-    for k in ("HEXAPOD_ZENOH_PORT", "HEXAPOD_ROBOT"):
-        monkeypatch.setenv(k, bus_env[k])
-    nodes = {name: Node(name, CFG) for name in ("sim", "planner")}
-    # Running declares their liveliness tokens: the services' lockstep waits follow them.
-    threads = [threading.Thread(target=n.run, daemon=True) for n in nodes.values()]
-    for t in threads:
-        t.start()
-    yield nodes
-    for n in nodes.values():
-        n.stop()
-    for t in threads:
-        t.join(10)
+    with running_nodes(bus_env, monkeypatch, ("sim", "planner")) as nodes:
+        yield nodes
 
 
 class Bench:
