@@ -16,7 +16,7 @@ from conftest import running_nodes, wait_until
 
 from shared import messages as m
 from shared.config import RobotConfig
-from shared.geometry import body_fk, neutral_feet, rot_rpy
+from shared.geometry import body_fk, neutral_feet
 from shared.keys import status_key
 from shared.runtime import Node
 
@@ -143,8 +143,11 @@ class Bench:
         cmd, tilt = self.joints.latest, self.tilt.at((k - 1) * DT, 0.0)
         if cmd.tick != k or tilt is None or abs(tilt.stamp - (k - 1) * DT) > 1e-9:
             return False
-        feet = body_fk(CFG, cmd.position) @ rot_rpy(tilt.roll, tilt.pitch, 0.0).T
-        return bool(np.allclose(feet, self.feet(k), rtol=0.0, atol=1e-9))
+        expected = self.feet(k).copy()  # with sec. 3.4's height offsets of the tilt
+        expected[:, 2] += expected[:, 0] * math.sin(tilt.pitch) - expected[:, 1] * math.sin(
+            tilt.roll
+        )
+        return bool(np.allclose(body_fk(CFG, cmd.position), expected, rtol=0.0, atol=1e-9))
 
     def status_after(self, stamp: float, timeout_s: float = 3.0) -> m.ServiceStatus:
         assert wait_until(

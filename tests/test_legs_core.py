@@ -158,12 +158,14 @@ TILT_CASES = [(0.1, 0.0), (0.0, 0.1), (-0.15, 0.05), (0.08, -0.12)]
 
 
 @pytest.mark.parametrize(("roll", "pitch"), TILT_CASES)
-def test_legs_tilted_stance_rotated_by_the_command_gives_the_planned_feet(roll, pitch) -> None:
+def test_legs_tilted_stance_offsets_the_planned_feet_in_height(roll, pitch) -> None:
     out = settle(LegController(CFG), NEUTRAL, (roll, pitch))
     assert out.state is LegState.TRACKING and not out.rate_limited.any()
     feet_body = body_fk(CFG, out.joints)
-    # The body is at R(roll, pitch) relative to the feet's plane: R p_body = p_planned.
-    np.testing.assert_allclose(feet_body @ rot_rpy(roll, pitch, 0.0).T, NEUTRAL, atol=1e-9)
+    # x, y as planned; z offset by x sin(pitch) - y sin(roll) (sec. 3.4's height offsets)
+    np.testing.assert_allclose(feet_body[:, :2], NEUTRAL[:, :2], atol=1e-9)
+    dz = NEUTRAL[:, 0] * math.sin(pitch) - NEUTRAL[:, 1] * math.sin(roll)
+    np.testing.assert_allclose(feet_body[:, 2], NEUTRAL[:, 2] + dz, atol=1e-9)
 
 
 def test_legs_positive_roll_raises_the_left_side_and_positive_pitch_lowers_the_nose() -> None:
@@ -176,11 +178,13 @@ def test_legs_positive_roll_raises_the_left_side_and_positive_pitch_lowers_the_n
 
 
 @given(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3))
-def test_legs_tilt_is_mostly_a_height_offset(roll: float, pitch: float) -> None:
-    dz = tilt_feet(NEUTRAL, roll, pitch)[:, 2] - NEUTRAL[:, 2]
-    approx = NEUTRAL[:, 0] * math.sin(pitch) - NEUTRAL[:, 1] * math.sin(roll)
-    # The rest is second order in the angles, times the feet's lever arms (< 0.3 m).
-    np.testing.assert_allclose(dz, approx, atol=0.3 * (roll**2 + pitch**2) + 1e-15)
+def test_legs_tilt_offsets_are_the_rotation_to_first_order(roll: float, pitch: float) -> None:
+    """The height offsets are the heights of the rotation R^T p about the body origin, up to
+    second order in the angles times the feet's lever arms (< 0.3 m); x, y stay as planned."""
+    tilted = tilt_feet(NEUTRAL, roll, pitch)
+    rotated = NEUTRAL @ rot_rpy(roll, pitch, 0.0)
+    np.testing.assert_array_equal(tilted[:, :2], NEUTRAL[:, :2])
+    np.testing.assert_allclose(tilted[:, 2], rotated[:, 2], atol=0.3 * (roll**2 + pitch**2) + 1e-15)
 
 
 # --- time, stale inputs, never NaN -----------------------------------------------------------

@@ -3,7 +3,7 @@
 Per tick, with fresh foot targets (body frame, before tilt, from the planner):
 
 1. tilt: the commanded roll and pitch are the body attitude the legs add relative to the plane
-   of the feet, so the feet move by R^T about the body origin (`tilt_feet`);
+   of the feet, applied as per-foot height offsets (`tilt_feet`);
 2. reach: a target outside the leg's reachable annulus is pulled onto it (`clamp_to_reach`);
 3. inverse kinematics, eq. 15 (`shared.geometry.leg_ik`), then the joint limits (`solve_joints`);
 4. time: the paper interpolates the planned path points in time; the planner already sends one
@@ -26,7 +26,6 @@ from shared.geometry import (
     joint_limits,
     leg_ik,
     neutral_feet,
-    rot_rpy,
     wrap_angle,
 )
 
@@ -37,17 +36,23 @@ LIMIT_TOL_RAD = 1e-9
 
 
 def tilt_feet(feet_body: np.ndarray, roll: float, pitch: float) -> np.ndarray:
-    """Foot targets for a body tilted by (roll, pitch) relative to the plane of the feet
-    (sec. 3.2: the leg motion controller adds roll and pitch to the planned positions).
+    """Foot targets for a body tilted by (roll, pitch) relative to the plane of the feet, as
+    per-foot height offsets (paper sec. 3.4: the leg motion controller applies the tilt
+    commands as foot height offsets):
 
-    With R = Ry(pitch) Rx(roll) (`rot_rpy`, roll about +x, pitch about +y) the body frame is
-    R relative to the feet's frame, so a foot p becomes R^T p (exact, about the body origin).
-    Mostly this is a per-foot height offset, sec. 3.4:
-        dz_i ~= x_i sin(pitch) - y_i sin(roll)
+        dz_i = x_i sin(pitch) - y_i sin(roll)
+
     A positive roll lowers the left feet (y > 0) in the body frame: the left side rises.
     A positive pitch raises the front feet: the nose goes down (the ROS convention).
+
+    Decision: offsets, not the rotation R^T p about the body origin. To first order they are
+    the same tilt, but a rotation also moves the feet sideways by z sin(angle) (14 mm for
+    8 deg at 100 mm body height), so a foot would land that far from the foothold the planner
+    predicted on a slope the tilt holds level; with offsets the feet keep their planned x, y.
     """
-    return feet_body @ rot_rpy(roll, pitch, 0.0)  # row vectors: (R^T p)^T = p^T R
+    out = np.array(feet_body, dtype=float, copy=True)
+    out[..., 2] += out[..., 0] * math.sin(pitch) - out[..., 1] * math.sin(roll)
+    return out
 
 
 def clamp_to_reach(cfg: RobotConfig, feet_leg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
