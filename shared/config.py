@@ -139,6 +139,13 @@ class Gait:
         "a halt holds the feet where they are (tripod stance) this long, then settles on six",
     )
     max_step_up_m: float = _f(0.08, "m", 0.0, 0.3, "highest terrain step the planner accepts")
+    # The planner's heights are in the frame the legs tilt against (services.planner.heights);
+    # taking the tilt command over into them brings that frame back to level, so tilt is left
+    # with what the planner does not know. Body tilt error while it does: ~ rate x command /
+    # tilt.ki (0.4 deg for an 8 deg command).
+    tilt_takeover_per_s: float = _f(
+        0.25, "1/s", 0.0, 5.0, "rate at which the foot heights take over the tilt command"
+    )
 
 
 @dataclass(frozen=True)

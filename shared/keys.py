@@ -54,7 +54,7 @@ KEYS: dict[str, KeySpec] = {
         ),
         KeySpec("cmd/joints", m.JointCommand, ("legs",), _SENSOR_SOURCES, "control rate"),
         KeySpec("control/motion", m.MotionCommand, ("guidance",), ("planner",), "control rate"),
-        KeySpec("control/tilt", m.TiltCommand, ("tilt",), ("legs",), "control rate"),
+        KeySpec("control/tilt", m.TiltCommand, ("tilt",), ("legs", "planner"), "control rate"),
         KeySpec(
             "control/feet", m.FootTargets, ("planner",), ("legs", "height", "viz"), "control rate"
         ),

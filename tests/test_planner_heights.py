@@ -4,13 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
+from services.legs.core import tilt_feet
 from services.planner.heights import (
     BodyHeight,
     body_height_target,
     foot_height_from_terrain,
+    plan_z_row,
     step_heights,
 )
+from services.planner.plane import to_world
 from shared.config import RobotConfig
 
 G = RobotConfig().gait
@@ -49,14 +54,54 @@ def test_height_rules(case: str, lift: float, terrain: float | None, rule: str) 
 
 def test_terrain_height_goes_through_the_body_frame() -> None:
     """World (estimate frame) terrain -> body frame with the pose z -> planner frame."""
-    pose_z, body_z = 0.135, 0.12  # the estimate sits 15 mm above the planner's own frame
-    z = foot_height_from_terrain(0.04, pose_z, body_z)
-    assert z - body_z == pytest.approx(0.04 - pose_z)  # the same body-frame height
+    pose = np.array([1.0, 2.0, 0.135, 0.7])  # the estimate sits 15 mm above the planner's frame
+    body_z, level = 0.12, plan_z_row((0.0, 0.0))
+    z = foot_height_from_terrain(0.04, np.array([1.1, 2.05]), pose, body_z, level)
+    assert z - body_z == pytest.approx(0.04 - pose[2])  # the same body-frame height
 
 
-def test_body_target_is_clearance_above_the_mean_support_height() -> None:
-    ground = np.array([0.0, 0.05, 0.0, 0.0, 0.05, 0.02])
-    assert body_height_target(ground, G) == pytest.approx(ground.mean() + G.body_height_m)
+TILT_CASES = [(0.0, 0.0), (-8.0, 0.0), (-5.0, 4.0), (3.0, -10.0)]  # (roll, pitch) deg
+ANGLE = st.floats(-0.2, 0.2)  # rad
+
+
+def check_round_trip(tilt: np.ndarray, p: np.ndarray) -> None:
+    """A foot the legs put at plan-frame point p, the body level (what the tilt controller
+    aims for): it stands at the world height of `tilt_feet` of p; the planner turns that
+    height back into p's."""
+    pose = np.array([0.5, -0.3, 0.2, 0.4])  # x y z yaw
+    body_z = 0.17
+    level = tilt_feet(p, *tilt)
+    world_xy = to_world(pose[[0, 1, 3]], level[None, :2])[0]
+    z = foot_height_from_terrain(pose[2] + level[2], world_xy, pose, body_z, plan_z_row(tilt))
+    assert z - body_z == pytest.approx(p[2], abs=1e-12)
+
+
+@pytest.mark.parametrize("tilt", TILT_CASES)
+def test_terrain_on_a_slope_reads_where_the_legs_put_the_foot(tilt: tuple[float, float]) -> None:
+    for p in ([0.14, 0.16, -0.095], [-0.2, -0.15, -0.12]):
+        check_round_trip(np.radians(tilt), np.array(p))
+
+
+@given(ANGLE, ANGLE, st.floats(-0.3, 0.3), st.floats(-0.3, 0.3))
+def test_plan_frame_round_trip_holds_at_any_tilt(tr: float, tp: float, x: float, y: float) -> None:
+    check_round_trip(np.array([tr, tp]), np.array([x, y, -0.1]))
+
+
+BODY_CASES = [  # (support heights, the rule that binds): mean + H, or apex room over the max
+    ([0.0, 0.01, 0.0, 0.0, 0.01, 0.005], "mean"),
+    ([0.0, 0.05, 0.0, 0.0, 0.05, 0.02], "room"),
+]
+
+
+@pytest.mark.parametrize(("ground", "rule"), BODY_CASES)
+def test_body_target_is_clearance_above_the_mean_and_room_over_the_highest(
+    ground: list[float], rule: str
+) -> None:
+    z, room = np.array(ground), 0.09
+    target = body_height_target(z, G, room)
+    assert target >= z.mean() + G.body_height_m and target >= z.max() + room
+    bound = z.mean() + G.body_height_m if rule == "mean" else z.max() + room
+    assert target == pytest.approx(bound)
 
 
 def test_body_height_moves_smoothly_and_never_jumps() -> None:

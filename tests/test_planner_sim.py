@@ -12,7 +12,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
+from services.legs.core import tilt_feet
+from services.planner.heights import RISE_BY_S
 from services.planner.planner import FootholdRequest, FootPlanner, PlannerOutput, PlannerState
+from services.planner.reach import ReachCeiling
 from shared.config import RobotConfig
 from shared.geometry import neutral_feet
 from shared.messages import HeightReply, Imu, LpsFix, MotionCommand
@@ -351,12 +354,18 @@ def test_steps_onto_a_platform(delay: int, sensors: bool, tol: float) -> None:
         assert world[2] == pytest.approx(terrain(world[None, :2])[0], abs=tol)
     assert any(abs(world[2] - top) < tol for _, _, world in trace.landings)
     z = trace.poses()[:, 3]
-    assert np.abs(np.diff(z)).max() < 0.002  # the body rises smoothly, never a jump
+    # The body rises smoothly, never a jump: at most the min-jerk peak slope (1.875) of the
+    # largest rise in one step (the first foot on the platform lifts the target to
+    # top + apex_room over the floor), done by RISE_BY_S, at 2 f dt of step per tick.
+    rise = top + core.apex_room - H
+    ds = 2.0 * 0.1 / CFG.gait.step_size_m * DT  # 0.1 m/s: f = v / stride
+    assert np.abs(np.diff(z)).max() <= 1.875 * rise * ds / RISE_BY_S
     final = trace.out[-1]
     feet_world = IdealBody(*trace.pose[-1][:3]).to_world(final.feet)[:, :2]
-    mean_terrain = terrain(feet_world).mean()
-    assert 0 < mean_terrain < top  # standing partly on the platform
-    assert z[-1] - mean_terrain == pytest.approx(H, abs=tol)  # the clearance is kept
+    under = terrain(feet_world)
+    assert 0 < under.mean() < top  # standing partly on the platform
+    clearance = max(under.mean() + H, under.max() + core.apex_room)  # heights.body_height_target
+    assert z[-1] == pytest.approx(clearance, abs=tol)  # the clearance is kept
     if delay == 0:  # lockstep: the height is known at lift-off, the foot rises first
         for swing in trace.swing_world:
             assert np.all(swing[:, 2] >= terrain(swing[:, :2]) - tol)  # never into the step
@@ -396,3 +405,54 @@ def test_waits_for_a_pose_before_walking() -> None:
     assert req is not None and list(req.legs) == [1, 3, 5]  # walking: tripod A swings first
     assert req.body_pose == pytest.approx([1.0, 2.0, 0.12, 0.5], abs=1e-9)
     assert core.output().state is PlannerState.WALKING
+
+
+def ramp(x0: float, angle_deg: float, top: float) -> Terrain:
+    """A slope up from world x = x0 to a plateau `top` high."""
+    slope = math.tan(math.radians(angle_deg))
+    return lambda xy: np.clip((xy[:, 0] - x0) * slope, 0.0, top)
+
+
+def worst_reach_up_a_ramp() -> float:
+    """The least headroom under the leg's ceiling of any swing point up a 10 deg ramp (m)."""
+    ceiling = ReachCeiling.of(CFG)
+    trace, _ = simulate(constant(0.1, 0.0, until=12.0), 13.0, ramp(0.5, 10.0, 0.1))
+    assert trace.pose[-1][0] > 1.4  # it walked all the way up
+    return min(
+        ceiling.headroom(int(leg) + 1, out.feet[leg : leg + 1])[0]
+        for out in trace.out
+        for leg in np.flatnonzero(out.swing)
+    )
+
+
+def test_the_body_rises_over_the_highest_foot_to_keep_swings_in_reach(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Up a 10 deg ramp the front feet stand ~40 mm above the mean. Keeping the body
+    apex_room over the highest foot, risen by mid-step, takes the swings over 20 mm closer
+    to the leg's reach than the mean rule alone (measured: 19 against 42 mm past the
+    ceiling, at the back of a front leg's stride; the legs clamp the rest)."""
+    with_room = worst_reach_up_a_ramp()
+    monkeypatch.setattr(ReachCeiling, "apex_room", lambda self, feet, step: -1.0)  # mean rule
+    mean_only = worst_reach_up_a_ramp()
+    assert mean_only < -0.04
+    assert with_room > mean_only + 0.02
+
+
+def test_planner_takes_the_tilt_command_over_into_the_foot_heights() -> None:
+    """Standing with a constant tilt command, the support heights move by the legs' offsets
+    of that command at gait.tilt_takeover_per_s (the tilt controller then unwinds it)."""
+    core = FootPlanner(CFG)
+    imu = Imu(stamp=0.0, roll=0.0, pitch=0.0, yaw=0.0, gyro=np.zeros(3), accel=np.zeros(3))
+    fix = LpsFix(stamp=0.0, position=np.array([0.0, 0.0, H]), valid=True)
+    core.advance(0.0, DT, None, fix, imu, (0.0, 0.0))
+    start = core.output().feet
+    tilt, seconds = (-0.1, 0.05), 2.0
+    for k in range(1, round(seconds / DT) + 1):
+        core.advance(k * DT, DT, None, None, imu, tilt)
+    out = core.output()
+    assert out.state is PlannerState.STANDING
+    expected = CFG.gait.tilt_takeover_per_s * seconds * tilt_feet(start, *tilt)[:, 2]
+    expected -= CFG.gait.tilt_takeover_per_s * seconds * start[:, 2]
+    np.testing.assert_allclose(out.feet[:, 2] - start[:, 2], expected, rtol=0.02)
+    np.testing.assert_array_equal(out.feet[:, :2], start[:, :2])

@@ -12,12 +12,8 @@ from test_run_scenarios import run_scenario
 
 pytestmark = pytest.mark.integration
 
-# Body roll and pitch on a slope with tilt on, held over the run (rms). The issue asks for a
-# max under 2 deg, which is NOT met yet: peaks of 2.9 deg (ramp: rear legs at their fold
-# limit at the foot of the down ramp) and 3.6/5.1 deg (side slope: the first seconds, while
-# the planner still plans flat feet and the tilt integrator winds up). This checks the level
-# held between them; the peaks are the open part of issue 4.
-LEVEL_RMS_DEG = 1.0
+# Body roll and pitch with tilt on, the issue's criterion: max under 2 deg.
+MAX_TILT_DEG = 2.0
 
 
 def check_mission(s: dict[str, Any]) -> None:
@@ -42,7 +38,7 @@ def test_slopes_keep_the_body_level(tmp_path: Path, scenario: str) -> None:
     s = run_scenario(tmp_path, scenario)
     check_mission(s)
     tilt = s["body_tilt_deg"]
-    assert tilt["roll"]["rms"] < LEVEL_RMS_DEG and tilt["pitch"]["rms"] < LEVEL_RMS_DEG, tilt
+    assert tilt["roll"]["max"] < MAX_TILT_DEG and tilt["pitch"]["max"] < MAX_TILT_DEG, tilt
 
 
 def test_lps_dropout_stops_at_once_and_completes_after(tmp_path: Path) -> None:

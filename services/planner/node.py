@@ -2,8 +2,10 @@
 
 Per tick k: take control/motion of tick k-1 (`Node.previous`: deterministic, and guidance
 stays off the tick's critical path sim -> planner -> legs; stale beyond
-timing.max_age_command_s = zero command, i.e. a halt), the latest fresh sensors/lps
-and sensors/imu, advance the core, publish control/feet (stamp and tick of the clock).
+timing.max_age_command_s = zero command, i.e. a halt) and control/tilt of tick k-1 (the
+command the legs apply with this tick's targets: it defines the plan frame, see
+`heights`), the latest fresh sensors/lps and sensors/imu, advance the core, publish
+control/feet (stamp and tick of the clock).
 At the start of every swing the core's foothold request goes out as control/footholds; in
 lockstep the node then waits for the height/reply of that request (only while the height
 service is alive) and plans the swing with it. Off lockstep, or when the reply comes late,
@@ -43,6 +45,7 @@ def build(node: Node, args: argparse.Namespace) -> None:
     motion = node.subscribe("control/motion", max_age_s=timing.max_age_command_s, actuating=True)
     lps = node.subscribe("sensors/lps", max_age_s=timing.max_age_lps_s)
     imu = node.subscribe("sensors/imu", max_age_s=timing.max_age_imu_s)
+    tilt = node.subscribe("control/tilt", max_age_s=timing.max_age_command_s)
     replies = node.subscribe("height/reply")
     feet_out = node.publisher("control/feet")
     footholds_out = node.publisher("control/footholds")
@@ -55,7 +58,15 @@ def build(node: Node, args: argparse.Namespace) -> None:
         fix, attitude = node.sync(clock, lps, imu)  # this tick's samples
         now = clock.stamp
         command = node.previous(clock, motion)  # one tick late: see the module docstring
-        request = core.advance(now, clock.period_s, command, fix, attitude)
+        tilted = node.previous(clock, tilt)  # what the legs apply this tick, as they take it
+        request = core.advance(
+            now,
+            clock.period_s,
+            command,
+            fix,
+            attitude,
+            None if tilted is None else (tilted.roll, tilted.pitch),
+        )
         if request is not None:
             footholds_out.put(footholds_message(request))
             if clock.lockstep:

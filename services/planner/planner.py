@@ -3,10 +3,11 @@
 Pure (numpy, no I/O): `advance` once per control tick with the inputs of that tick, optionally
 `apply_heights` with the height service's reply, then `output` for the foot targets.
 
-Frames. Foot x, y are in the body frame. Heights (z) are kept in the planner's world frame,
-the frame of the legged odometry: `ground[i]` is the world z of leg i's support (its foot tip
-on the terrain) and `body` the world z of the body origin; a foot's body-frame z is its world
-z minus the body z. The published pose estimate adds the LPS z offset (`estimator`).
+Frames. Foot x, y are in the body frame. Heights (z) are kept in the plan frame, the frame
+of the legged odometry that the legs tilt the body against (`heights`, plan frame):
+`ground[i]` is the z of leg i's support (its foot tip on the terrain) and `body` the z of
+the body origin; a foot's z in the published targets is its z minus the body z. The
+published pose estimate adds the LPS z offset (`estimator`).
 
 One step (s = step progress, 0 -> 1 at ds/dt = 2f):
 
@@ -76,9 +77,11 @@ from services.planner.heights import (
     StepHeights,
     body_height_target,
     foot_height_from_terrain,
+    plan_z_row,
     step_heights,
 )
 from services.planner.plane import to_body, to_world
+from services.planner.reach import ReachCeiling
 from services.planner.stride import stride_points, support_motion
 from services.planner.swing import SwingPath, plan_swing
 from shared.config import RobotConfig
@@ -124,6 +127,7 @@ class FootholdRequest:
     support_body: np.ndarray  # (m, 3) body frame, now
     body_pose: np.ndarray  # (4,) x y z yaw estimate, now
     body_z: float  # planner-frame body z, now (to read the reply's world heights)
+    plan_z: np.ndarray  # (3,) level-frame offset -> plan z, now (`heights.plan_z_row`)
 
 
 @dataclass(frozen=True)
@@ -203,6 +207,10 @@ class FootPlanner:
         self._heights_applied = False
         self._published = False
         self._last_fix = -np.inf
+        self._tilt = (0.0, 0.0)  # the tilt command in force (rad)
+        self.swing_shift = np.zeros(N_LEGS)  # tilt taken over by a swinging foot (m)
+        # m, least body height over the highest support foot (heights.body_height_target)
+        self.apex_room = ReachCeiling.of(cfg).apex_room(neutral, cfg.gait.step_height_m)
 
     # --- per tick -----------------------------------------------------------------------
 
@@ -213,9 +221,12 @@ class FootPlanner:
         command: MotionCommand | None,
         lps: LpsFix | None,
         imu: Imu | None,
+        tilt: tuple[float, float] | None = None,
     ) -> FootholdRequest | None:
         """Advance one tick; returns the foothold request when a swing starts. `command`
-        None (stale) is a zero command; `lps`/`imu` None means none fresh."""
+        None (stale) is a zero command; `lps`/`imu` None means none fresh; `tilt` is the
+        (roll, pitch) command the legs apply (rad), None when there is none."""
+        self._tilt = tilt if tilt is not None else (0.0, 0.0)
         if self.state is PlannerState.INITIALISING:
             if lps is None or not lps.valid or imu is None or not self._initialise(lps, imu):
                 return None
@@ -238,6 +249,7 @@ class FootPlanner:
             if not self.paths:
                 request = self._begin_step(stamp, dt)
             request = self._advance_gait(stamp, dt) or request
+        self._take_over_tilt(dt)
         self._correct(lps, imu)
         return request
 
@@ -257,9 +269,11 @@ class FootPlanner:
             self.late_replies += 1
             return False
         terrain = valid_heights(reply)
-        for leg in (int(x) for x in req.legs):
+        for k, leg in enumerate(int(x) for x in req.legs):
             z = (
-                foot_height_from_terrain(terrain[leg], req.body_pose[2], req.body_z)
+                foot_height_from_terrain(
+                    terrain[leg], req.world_xy[k], req.body_pose, req.body_z, req.plan_z
+                )
                 if leg in terrain
                 else None
             )
@@ -399,6 +413,7 @@ class FootPlanner:
             support_body=feet[pi],
             body_pose=pose,
             body_z=self.body.at(0.0),
+            plan_z=plan_z_row(self._tilt),
         )
         self._heights_applied = False
         self._published = False
@@ -411,7 +426,8 @@ class FootPlanner:
         for leg, path in self.paths.items():
             end = path.at(1.0)
             self.feet_xy[leg - 1] = to_world(frame, end[:2])
-            self.ground[leg - 1] = end[2]
+            self.ground[leg - 1] = end[2] + self.swing_shift[leg - 1]
+        self.swing_shift[:] = 0.0
         self.unknown_heights += sum(not h.known for h in self.heights.values())
         self.paths, self.heights, self.request = {}, {}, None
         self.body = self.body.settled()
@@ -454,7 +470,7 @@ class FootPlanner:
         z = self.ground.copy()
         for leg, h in self.heights.items():
             z[leg - 1] = h.end_z
-        return body_height_target(z, self.gait)
+        return body_height_target(z, self.gait, self.apex_room)
 
     def _swing_mask(self) -> np.ndarray:
         mask = np.zeros(N_LEGS, dtype=bool)
@@ -466,7 +482,7 @@ class FootPlanner:
         frame = frame_pose(self.ground_ref)
         for leg, path in self.paths.items():
             q = path.at(self.s)
-            feet[leg - 1] = (*to_world(frame, q[:2]), q[2])
+            feet[leg - 1] = (*to_world(frame, q[:2]), q[2] + self.swing_shift[leg - 1])
         feet[:, 2] -= self.body.at(self.s)
         return feet
 
@@ -476,6 +492,22 @@ class FootPlanner:
     def _phase(self) -> float:
         step = self.step_index if self.paths else self.step_index + 1
         return ((step + 1) % 2 + (self.s if self.paths else 0.0)) / 2.0
+
+    def _take_over_tilt(self, dt: float) -> None:
+        """Move a share of the tilt command in force into the foot heights (gait.
+        tilt_takeover_per_s): the legs' offsets (`tilt_feet`) grow by that share, the tilt
+        controller sees the body tip by as much and unwinds it. So the plan frame returns to
+        level (a robot started on a side slope learns the slope) and the tilt command to
+        zero instead of wandering with every landing error. Swinging feet keep their share
+        apart (`swing_shift`) until they land."""
+        if self.state is PlannerState.INITIALISING:
+            return
+        share = self.gait.tilt_takeover_per_s * dt
+        feet = self._feet_body()
+        dz = share * (feet[:, 0] * np.sin(self._tilt[1]) - feet[:, 1] * np.sin(self._tilt[0]))
+        swing = self._swing_mask()
+        self.ground[~swing] += dz[~swing]
+        self.swing_shift[swing] += dz[swing]
 
     def _correct(self, lps: LpsFix | None, imu: Imu | None) -> None:
         if imu is not None:

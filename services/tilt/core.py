@@ -1,9 +1,11 @@
 """Body tilt controller core (paper sec. 3.4): pure numpy, no I/O.
 
 A PI controller per axis (roll, pitch) on the attitude error e = desired - measured (IMU).
-Plant, for reasoning and tests: the legs realise the command relative to the feet
-(services.legs tilt_feet), so the body attitude is terrain slope + command; on a constant slope
-the integral term is what holds the command at -slope, the proportional term only speeds it up.
+Plant, for reasoning and tests: the legs realise the command relative to the feet as height
+offsets (services.legs tilt_feet), so the body attitude is (the slope the planner's foot
+heights do not know) + command; on such a slope the integral term is what holds the command
+at -slope, the proportional term only speeds it up. The planner takes the command over into
+its foot heights slowly (gait.tilt_takeover_per_s), and the integral unwinds as it does.
 """
 
 from __future__ import annotations
