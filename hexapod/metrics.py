@@ -3,8 +3,10 @@
 
 Conventions: `travel_direction_deg` is the direction of the overall displacement relative to
 the start yaw (so it compares with the crab angle); `body_height_error_mm` is the largest
-deviation of the body's height above its supporting feet from `gait.body_height_m`, after the
-first `SETTLE_S` seconds (the drop onto the feet at spawn is not walking).
+deviation of the body's height from the planner's rule over its supporting feet
+(`gait.body_height_m` over their mean, at least the reach's apex room over the highest:
+services.planner.heights.body_height_target), after the first `SETTLE_S` seconds (the drop
+onto the feet at spawn is not walking).
 """
 
 from __future__ import annotations
@@ -18,10 +20,12 @@ from typing import Any
 
 import numpy as np
 
+from services.planner.heights import body_height_target
+from services.planner.reach import ReachCeiling
 from shared import keys
 from shared import messages as m
 from shared.config import RobotConfig
-from shared.geometry import body_fk, body_to_world
+from shared.geometry import body_fk, body_to_world, neutral_feet
 from shared.mcaplog import MSGPACK, LogFile, decode_record
 
 SETTLE_S = 1.0
@@ -117,10 +121,11 @@ def _truth(log: Log, cfg: RobotConfig) -> dict[str, Any]:
     direction = (direction + 180.0) % 360.0 - 180.0
     settled = t >= t[0] + SETTLE_S
     heights = []
+    room = ReachCeiling.of(cfg).apex_room(neutral_feet(cfg), cfg.gait.step_height_m)
     for s, ok in zip(states, settled, strict=True):
         if ok and s.contact.any():
-            ground = float(np.mean(s.feet[s.contact, 2])) - cfg.leg.foot_radius_m
-            heights.append(s.position[2] - ground - cfg.gait.body_height_m)
+            ground = s.feet[s.contact, 2] - cfg.leg.foot_radius_m
+            heights.append(s.position[2] - body_height_target(ground, cfg.gait, room))
     fell = any(s.body_ground_contact for s in states) or bool(
         np.any(np.abs(rpy[:, :2]) > FALL_TILT_DEG)
     )
