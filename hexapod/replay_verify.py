@@ -41,7 +41,7 @@ import zenoh
 from hexapod.replay import declare_publishers
 from hexapod.run import free_port
 from hexapod.supervisor import HARDWARE_SERVICES, SERVICES, Supervisor
-from hexapod.up import service_args
+from hexapod.up import ServiceOptions, service_args
 from shared import keys
 from shared.mcaplog import (
     META_RUN_CONFIG,
@@ -216,18 +216,9 @@ class PrivateBus:
         scenario = self._scenario_file(metadata)
         self.sup = Supervisor(env=dict(os.environ), log_dir=self.dir / "logs")
         self.sup.add("router", restart=False)
+        options = ServiceOptions(scenario, record=None, duration=0.0, realtime=False, gui=False)
         for name in names:
-            args = service_args(
-                name,
-                common,
-                scenario=scenario,
-                record=None,
-                duration=0.0,
-                realtime=False,
-                gui=False,
-                wait_for=[],
-            )
-            self.sup.add(name, args, restart=False)
+            self.sup.add(name, service_args(name, common, options, []), restart=False)
         self.session: zenoh.Session | None = None
         self.publishers: dict[str, zenoh.Publisher] = {}
         self.handles: list[Any] = []  # stand-in tokens and output subscribers

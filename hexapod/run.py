@@ -19,7 +19,13 @@ import zenoh
 
 from hexapod import metrics
 from hexapod.supervisor import ChildState, Supervisor
-from hexapod.up import add_config_args, choose_services, common_args, service_args
+from hexapod.up import (
+    ServiceOptions,
+    add_config_args,
+    add_services,
+    choose_services,
+    common_args,
+)
 from shared import keys
 from shared.config import ConfigError, load_config
 from shared.messages import Clock, DecodeError, decode
@@ -85,23 +91,8 @@ def build_supervisor(
         names.remove("viz")
     sup = Supervisor(env=env, log_dir=log_dir)
     sup.add("router")
-    common = common_args(args.config, args.set)
-    controllers = [n for n in names if n != "sim"]
-    for name in names:
-        sup.add(
-            name,
-            service_args(
-                name,
-                common,
-                scenario=scenario_name,
-                record=record,
-                duration=duration,
-                realtime=args.realtime,
-                gui=False,
-                wait_for=controllers,
-            ),
-            restart=name != "sim",
-        )
+    options = ServiceOptions(scenario_name, record, duration, args.realtime, gui=False)
+    add_services(sup, names, common_args(args.config, args.set), options, restart_sim=False)
     return sup
 
 

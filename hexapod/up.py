@@ -7,6 +7,7 @@ import argparse
 import signal
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from hexapod.supervisor import HARDWARE_SERVICES, SERVICES, Supervisor
@@ -24,30 +25,51 @@ def choose_services(only: list[str] | None, without: list[str] | None, hardware:
     return [s for s in chosen if s not in (without or [])]
 
 
+@dataclass(frozen=True)
+class ServiceOptions:
+    """What a run passes on to its services (`service_args`)."""
+
+    scenario: str | None  # scenario name or file (sim, guidance, recorder)
+    record: str | None  # MCAP path for the recorder (None: runs/up.mcap)
+    duration: float  # s of sim time, 0 = until stopped
+    realtime: bool  # the sim paces itself to wall time
+    gui: bool  # the sim opens pybullet's window
+
+
 def service_args(
-    name: str,
-    common: list[str],
-    *,
-    scenario: str | None,
-    record: str | None,
-    duration: float,
-    realtime: bool,
-    gui: bool,
-    wait_for: list[str],
+    name: str, common: list[str], options: ServiceOptions, wait_for: list[str]
 ) -> list[str]:
     """Command-line arguments of one service."""
     extra = list(common)
+    o = options
     if name == "recorder":
-        extra += ["--out", record or "runs/up.mcap"]
-        extra += ["--scenario", scenario] if scenario else []
-    elif name == "guidance" and scenario:
-        extra += ["--scenario", scenario]
+        extra += ["--out", o.record or "runs/up.mcap"]
+        extra += ["--scenario", o.scenario] if o.scenario else []
+    elif name == "guidance" and o.scenario:
+        extra += ["--scenario", o.scenario]
     elif name == "sim":
-        extra += ["--scenario", scenario or DEFAULT_SCENARIO, "--duration", str(duration)]
+        extra += ["--scenario", o.scenario or DEFAULT_SCENARIO, "--duration", str(o.duration)]
         extra += ["--wait-for", ",".join(wait_for)] if wait_for else []
-        extra += ["--realtime"] if realtime else []
-        extra += ["--gui"] if gui else []
+        extra += ["--realtime"] if o.realtime else []
+        extra += ["--gui"] if o.gui else []
     return extra
+
+
+def add_services(
+    sup: Supervisor,
+    names: list[str],
+    common: list[str],
+    options: ServiceOptions,
+    *,
+    restart_sim: bool,
+) -> None:
+    """Add each service to `sup` with its arguments (`service_args`); the sim waits for the
+    controllers (every service but the sim and the hardware gateway) before its first tick.
+    `restart_sim` False: a sim that exits ends the run instead of being restarted."""
+    controllers = [n for n in names if n not in ("sim", "hw_gateway")]
+    for name in names:
+        argv = service_args(name, common, options, controllers)
+        sup.add(name, argv, restart=restart_sim or name != "sim")
 
 
 def common_args(config: str | None, sets: list[str]) -> list[str]:
@@ -74,22 +96,8 @@ def cmd_up(args: argparse.Namespace) -> int:
     sup = Supervisor()
     if not args.no_router:
         sup.add("router")
-    common = common_args(args.config, args.set)
-    controllers = [n for n in names if n not in ("sim", "hw_gateway")]
-    for name in names:
-        sup.add(
-            name,
-            service_args(
-                name,
-                common,
-                scenario=args.scenario,
-                record=args.record,
-                duration=0.0,
-                realtime=not args.fast,
-                gui=args.gui,
-                wait_for=controllers,
-            ),
-        )
+    options = ServiceOptions(args.scenario, args.record, 0.0, not args.fast, args.gui)
+    add_services(sup, names, common_args(args.config, args.set), options, restart_sim=True)
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
