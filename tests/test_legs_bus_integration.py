@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import running_nodes, wait_until
+from recorder_support import clock
 
 from shared import messages as m
 from shared.config import RobotConfig
@@ -105,15 +106,7 @@ class Bench:
         )
         self.lps.put(m.LpsFix(stamp=stamp, position=np.zeros(3), valid=True))
         # Like the sim: the clock lists the sensor samples of its tick.
-        self.clock.put(
-            m.Clock(
-                stamp=stamp,
-                tick=k,
-                period_s=DT,
-                lockstep=True,
-                sources={"sensors/imu": stamp, "sensors/lps": stamp},
-            )
-        )
+        self.clock.put(clock(k, DT, ("sensors/imu", "sensors/lps")))
         time.sleep(0.005)  # the planner answers the clock a little later: legs must wait for it
         self.feet_out.put(
             m.FootTargets(

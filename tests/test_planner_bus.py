@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import running_nodes, wait_until
+from recorder_support import clock
 
 from shared import messages as m
 from shared.config import RobotConfig
@@ -101,15 +102,7 @@ class Bench:
         )
         self.lps.put(m.LpsFix(stamp=stamp, position=np.array([0.0, 0.0, 0.1]), valid=True))
         # Like the sim: the clock lists the sensor samples of its tick.
-        self.clock.put(
-            m.Clock(
-                stamp=stamp,
-                tick=k,
-                period_s=DT,
-                lockstep=True,
-                sources={"sensors/imu": stamp, "sensors/lps": stamp},
-            )
-        )
+        self.clock.put(clock(k, DT, ("sensors/imu", "sensors/lps")))
         if speed is not None:  # guidance answers the clock; the planner reads it next tick
             time.sleep(0.002)
             self.motion.put(m.MotionCommand(stamp=stamp, speed=speed, crab=0.0, yaw_rate=0.0))

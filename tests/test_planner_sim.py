@@ -163,6 +163,19 @@ def simulate(
     return trace, core
 
 
+def landing_errors(trace: Trace) -> list[float]:
+    """Distance (m) of each landing from the foothold predicted for that step and leg."""
+    predicted = {
+        (r.step_index, int(leg)): xy
+        for r in trace.requests
+        for leg, xy in zip(r.legs, r.world_xy, strict=True)
+    }
+    return [
+        float(np.linalg.norm(world[:2] - predicted[(step, leg)]))
+        for step, leg, world in trace.landings
+    ]
+
+
 def constant(speed: float, crab_deg: float, yaw_dps: float = 0.0, until: float = math.inf):
     def command(t: float) -> MotionCommand:
         on = t < until
@@ -283,14 +296,7 @@ def test_halt_resumes_the_step_where_it_stopped() -> None:
     assert halted and states[halted[-1] + 1] is PlannerState.WALKING
     assert PlannerState.STOPPING not in states and PlannerState.STANDING not in states[1:]
     assert steps[halted[-1] + 1] == steps[halted[0]]  # the same step goes on
-    predicted = {
-        (r.step_index, int(leg)): xy
-        for r in trace.requests
-        for leg, xy in zip(r.legs, r.world_xy, strict=True)
-    }
-    errors = [
-        np.linalg.norm(world[:2] - predicted[(step, leg)]) for step, leg, world in trace.landings
-    ]
+    errors = landing_errors(trace)
     assert len(errors) > 10 and max(errors) < 1e-6
     assert speeds(trace)[-1] == pytest.approx(0.1, abs=1e-3)
 
@@ -315,14 +321,7 @@ def test_feet_land_on_the_predicted_footholds(
     odometry alone, so that the estimate's frame is the truth's (the LPS comes a tick late:
     the estimate then trails by about v dt, see the walking test)."""
     trace, _ = simulate(constant(speed, crab_deg, yaw_dps), 6.0, sensors=False)
-    predicted = {
-        (r.step_index, int(leg)): xy
-        for r in trace.requests
-        for leg, xy in zip(r.legs, r.world_xy, strict=True)
-    }
-    errors = [
-        np.linalg.norm(world[:2] - predicted[(step, leg)]) for step, leg, world in trace.landings
-    ]
+    errors = landing_errors(trace)
     assert len(errors) > 10
     assert max(errors) < 1e-6
 
