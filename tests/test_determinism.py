@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import ROOT
+from test_run_scenarios import run_scenario
 
 from hexapod.metrics import read_log
 
@@ -17,27 +18,9 @@ pytestmark = pytest.mark.integration
 
 
 def record(tmp_path: Path, name: str, seconds: float) -> Path:
-    path = tmp_path / f"{name}.mcap"
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "hexapod",
-            "run",
-            "flat-straight",
-            "--quiet",
-            "--duration",
-            str(seconds),
-            "--record",
-            str(path),
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return path
+    """A flat-straight run of `seconds` recorded under tmp_path/name (`run_scenario`)."""
+    (tmp_path / name).mkdir()
+    return run_scenario(tmp_path / name, "flat-straight", "--duration", str(seconds))["_record"]
 
 
 def test_two_runs_are_identical(tmp_path: Path) -> None:
