@@ -13,14 +13,26 @@ Metadata records (every file of a rotated set carries them all):
   `--set` overrides), `config_path` (what `--config` named, may be empty);
 - `scenario`: `name`, `yaml` (only when the run had a scenario);
 - `software`: `version`, `git`, `python`, `zenoh`, `mcap`;
-- `recorder`: `file_index`, `started_ns`.
+- `recorder`: `file_index` (the file's number in its set), `started_ns` (wall time the file was
+  opened), `session` (one id per recorder process: a new session in a set is a restart, the
+  same session a rotation);
+- `recorder_counters`: the recorder's counters (`recorded`, `dropped`, `bad_stamps`, ...) as
+  decimal strings, written at every flush and at the end (the last one in a file counts).
+
+A recording is a numbered set: `run.mcap`, `run.1.mcap`, `run.2.mcap`, ... (`numbered_path`);
+a recorder never opens an existing file for writing, so a restarted or rotating one writes
+the next free number. `Recording` reads a set in order from its first path.
 
 A recorder killed mid-run leaves a file without summary: `LogFile` reads it linearly up to its
-last complete chunk and says so in `complete`.
+last complete chunk and says so in `complete`. A chunk that does not decompress or fails its
+CRC in the middle of a file is skipped and counted (`corrupt_chunks`); every such finding is a
+one-line note in `problems`. A file that is not MCAP at all raises `LogError`.
 """
 
 from __future__ import annotations
 
+import os
+import re
 import struct
 from collections.abc import Collection, Iterable, Iterator
 from dataclasses import dataclass
@@ -30,8 +42,8 @@ from typing import IO, Any
 import zstandard
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.records import Channel, Message, Metadata, Schema, Statistics
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, Message, Metadata, Schema, Statistics
+from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.summary import Summary
 
 from shared import keys
@@ -46,10 +58,34 @@ META_RUN_CONFIG = "run_config"
 META_SCENARIO = "scenario"
 META_SOFTWARE = "software"
 META_RECORDER = "recorder"
+META_RECORDER_COUNTERS = "recorder_counters"
 CHANNEL_ZENOH_ENCODING = "zenoh_encoding"
 
-# What a file cut short by a crash raises at its incomplete tail.
-_TRUNCATION_ERRORS = (McapError, struct.error, zstandard.ZstdError, ValueError)
+# What a file cut short by a crash raises at its incomplete tail (or a corrupt chunk anywhere).
+_TRUNCATION_ERRORS = (McapError, struct.error, zstandard.ZstdError, ValueError, EOFError)
+
+
+class LogError(ValueError):
+    """A file that is no readable recording; the message is one line naming the file."""
+
+
+def numbered_path(first: str | Path, index: int) -> Path:
+    """File `index` of the set that starts at `first`: `run.mcap`, `run.1.mcap`, ..."""
+    first = Path(first)
+    return first if index == 0 else first.with_name(f"{first.stem}.{index}{first.suffix}")
+
+
+def set_paths(first: str | Path) -> list[Path]:
+    """The existing files of the set that starts at `first`, in number order."""
+    first = Path(first)
+    pattern = re.compile(rf"{re.escape(first.stem)}\.([1-9][0-9]{{0,8}}){re.escape(first.suffix)}")
+    numbered = []
+    if first.parent.is_dir():
+        for p in first.parent.iterdir():
+            match = pattern.fullmatch(p.name)
+            if match:
+                numbered.append((int(match.group(1)), p))
+    return ([first] if first.exists() else []) + [p for _, p in sorted(numbered)]
 
 
 def stamp_ns(stamp: float) -> int:
@@ -82,31 +118,76 @@ class Record:
 
 class LogFile:
     """Reads a log in file order (the recorder writes in order of reception), complete or cut
-    short by a crash; `complete` is False after reading a file that has no footer."""
+    short by a crash; `complete` is False after reading a file that has no footer; `problems`
+    and `corrupt_chunks` tell what the last pass found."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self.complete = False
+        self.corrupt_chunks = 0
+        self.problems: list[str] = []
+
+    def _open(self) -> IO[bytes]:
+        try:
+            return open(self.path, "rb")  # the callers close it
+        except OSError as exc:
+            raise LogError(f"{self.path}: {exc.strerror or exc}") from None
 
     def _records(self, emit_chunks: bool) -> Iterator[Any]:
-        with open(self.path, "rb") as f:
+        with self._open() as f:
             yield from self._records_of(f, emit_chunks)
 
     def _records_of(self, f: IO[bytes], emit_chunks: bool) -> Iterator[Any]:
         self.complete = False
-        records = StreamReader(f, emit_chunks=emit_chunks).records
+        self.corrupt_chunks = 0
+        self.problems = []
+        size = os.fstat(f.fileno()).st_size
+        records = StreamReader(f, emit_chunks=True).records
+        first = True
         while True:
             try:
                 record = next(records)
             except StopIteration:
                 self.complete = True  # the reader stops only after the footer and magic
                 return
-            except _TRUNCATION_ERRORS:
-                return  # the incomplete tail of a crashed recording
-            yield record
+            except _TRUNCATION_ERRORS as exc:
+                if first:
+                    what = "an empty file" if size == 0 else "not an MCAP file"
+                    raise LogError(f"{self.path}: {what} ({_one_line(exc)})") from None
+                self._note_bad_tail(f.tell(), size, exc)
+                return  # the incomplete tail of a crashed recording, or unreadable framing
+            first = False
+            if not isinstance(record, Chunk) or emit_chunks:
+                yield record
+                continue
+            try:
+                inner = breakup_chunk(record, validate_crc=True)
+            except _TRUNCATION_ERRORS as exc:
+                if f.tell() >= size:
+                    self._note_bad_tail(f.tell(), size, exc)
+                    return
+                self.corrupt_chunks += 1
+                self.problems.append(
+                    f"{self.path}: skipped a corrupt chunk before byte {f.tell()} "
+                    f"({_one_line(exc)})"
+                )
+                continue
+            yield from inner
+
+    def _note_bad_tail(self, position: int, size: int, exc: BaseException) -> None:
+        if position >= size:
+            self.problems.append(
+                f"{self.path}: ends early (a crashed recording); read up to its last chunk"
+            )
+        else:
+            self.corrupt_chunks += 1
+            self.problems.append(
+                f"{self.path}: unreadable from byte {position} of {size} "
+                f"({_one_line(exc)}); read up to there"
+            )
 
     def _summary(self) -> Summary | None:
-        with open(self.path, "rb") as f:
+        with self._open() as f:
             try:
                 return make_reader(f).get_summary()
             except _TRUNCATION_ERRORS:
@@ -170,6 +251,78 @@ class LogFile:
             msg = decode_record(rec)
             if msg is not None:
                 yield rec, msg
+
+
+class Recording:
+    """A numbered set of log files read as one, from the path of its first file (what the
+    user typed): messages in file order, the first file's metadata, the set's problems."""
+
+    def __init__(self, first: str | Path) -> None:
+        self.path = Path(first)
+        paths = set_paths(self.path)
+        if not paths or paths[0] != self.path:
+            raise LogError(f"{self.path}: no such file")
+        self.files = [LogFile(p) for p in paths]
+        numbers = [_number_of(self.path, p) for p in paths]
+        self._missing = sorted(set(range(max(numbers) + 1)) - set(numbers))
+
+    @property
+    def complete(self) -> bool:
+        """Every file of the set was finished (read them first)."""
+        return all(f.complete for f in self.files)
+
+    @property
+    def corrupt_chunks(self) -> int:
+        return sum(f.corrupt_chunks for f in self.files)
+
+    @property
+    def problems(self) -> list[str]:
+        gaps = [f"{numbered_path(self.path, i)}: missing from the set" for i in self._missing]
+        return gaps + [p for f in self.files for p in f.problems]
+
+    def messages(self, topics: Collection[str] | None = None) -> Iterator[Record]:
+        for f in self.files:
+            yield from f.messages(topics)
+
+    def decoded(self, suffixes: Collection[str] | None = None) -> Iterator[tuple[Record, Any]]:
+        for f in self.files:
+            yield from f.decoded(suffixes)
+
+    def metadata(self) -> dict[str, dict[str, str]]:
+        """The first file's metadata (the run's config, scenario and software)."""
+        return self.files[0].metadata()
+
+    def file_metadata(self) -> list[dict[str, dict[str, str]]]:
+        """Each file's metadata, in set order."""
+        return [f.metadata() for f in self.files]
+
+    def channels(self) -> dict[str, str]:
+        out: dict[str, str] = {}
+        for f in self.files:
+            out.update(f.channels())
+        return out
+
+    def span(self) -> tuple[int, int, int] | None:
+        """(messages, first and last log time in ns) from the files' summaries; None when a
+        file has none (a crashed recording)."""
+        stats = [f.statistics() for f in self.files]
+        if any(s is None for s in stats):
+            return None
+        count = sum(s.message_count for s in stats)  # type: ignore[union-attr]
+        counted = [s for s in stats if s is not None and s.message_count]
+        if not counted:
+            return (0, 0, 0)
+        start = min(s.message_start_time for s in counted)
+        return (count, start, max(s.message_end_time for s in counted))
+
+
+def _number_of(first: Path, path: Path) -> int:
+    return 0 if path == first else int(path.name[len(first.stem) + 1 : -len(first.suffix) or None])
+
+
+def _one_line(exc: BaseException, limit: int = 120) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def decode_record(rec: Record) -> BusMessage | None:

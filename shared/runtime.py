@@ -430,16 +430,25 @@ class Node:
             self.close()
 
     def close(self) -> None:
+        """Run the shutdown hooks once and close the session, even when a hook fails (the
+        first failure is raised after the session is closed)."""
         self._stop.set()
-        for fn in self._shutdown_hooks:
-            fn()
-        self._shutdown_hooks.clear()
+        hooks, self._shutdown_hooks = self._shutdown_hooks, []
+        failure: Exception | None = None
+        for fn in hooks:
+            try:
+                fn()
+            except Exception as exc:  # re-raised below, once the session is closed
+                failure = failure or exc
         try:
             if self._token is not None:
                 self._token.undeclare()
+                self._token = None
             self.session.close()
         except zenoh.ZError:
             pass
+        if failure is not None:
+            raise failure
 
 
 def install_signal_handlers(node: Node) -> None:
@@ -489,6 +498,15 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
     return out
 
 
+class ServiceFailure(RuntimeError):
+    """A failure a service reports in one line and exits with `code` (1 at run time, 2 for a
+    bad argument such as an output path it cannot create), without a traceback."""
+
+    def __init__(self, message: str, code: int = 1) -> None:
+        super().__init__(message)
+        self.code = code
+
+
 def service_main(
     name: str,
     description: str,
@@ -514,6 +532,10 @@ def service_main(
     try:
         step = build(node, args)
         node.run(step if callable(step) else None)
+    except ServiceFailure as exc:
+        node.close()
+        print(f"{name}: {exc}", file=sys.stderr)
+        return exc.code
     except Exception:
         node.log.exception("fatal error")
         node.close()

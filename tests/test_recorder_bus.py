@@ -4,13 +4,18 @@ from __future__ import annotations
 
 import itertools
 import json
+import os
+import resource
 import signal
+import subprocess
+import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import msgpack
 import yaml
-from recorder_support import StatusWatch, clock, depth, imu, start_service, wait_until
+from recorder_support import ROOT, StatusWatch, clock, depth, imu, start_service, wait_until
 
 from shared import mcaplog
 from shared.runtime import SEQUENCE, Node
@@ -141,8 +146,8 @@ def test_rotates_by_time_into_numbered_files(
     proc.send_signal(signal.SIGINT)
     assert proc.wait(10) == 0
 
-    files = sorted(tmp_path.glob("rot_*.mcap"))
-    assert len(files) >= 3 and not out.exists()
+    files = mcaplog.set_paths(out)
+    assert len(files) >= 3 and files[0] == out
     ticks = []
     for i, p in enumerate(files):
         log = mcaplog.LogFile(p)
@@ -159,10 +164,103 @@ def test_counts_samples_lost_on_the_bus(
     watch = StatusWatch(node)
     proc = start_recorder(bus_env, node, watch, "--out", str(tmp_path / "d.mcap"))
     pub = node.session.declare_publisher(f"hexapod/{node.robot}/clock")
-    for sn in (0, 1, 2, 5, 6, 10):
-        pub.put(clock(sn).encode(), attachment=SEQUENCE.pack(7, sn))
-    status = watch.wait("recorder", lambda s: s.counters.get("recorded", 0) >= 6)
+    for sn in (0, 1, 2, 5, 6, 10, 2**60, 11, 12):  # 2**60: forged, or a restart: no drops
+        pub.put(clock(sn % 100).encode(), attachment=SEQUENCE.pack(7, sn))
+    status = watch.wait("recorder", lambda s: s.counters.get("recorded", 0) >= 9)
     proc.terminate()
     assert proc.wait(10) == 0
     assert status.counters["dropped"] == status.counters["dropped_bus"] == 5
+    assert status.counters["sequence_epochs"] == 2
     assert status.details["dropped_by_key"] == {f"hexapod/{node.robot}/clock": 5}
+
+
+def test_a_restart_writes_the_next_file_of_the_set(
+    bus_env: dict[str, str], node: Node, tmp_path: Path
+) -> None:
+    """Defect 2: a restarted recorder opened `--out` with "wb" and erased the recording."""
+    out = tmp_path / "run.mcap"
+    watch = StatusWatch(node)
+    pub = node.publisher("clock")
+    sessions = []
+    for attempt in range(3):
+        watch.latest.clear()
+        proc = start_recorder(bus_env, node, watch, "--out", str(out), "--flush-s", "0.1")
+        for k in range(20 * attempt, 20 * attempt + 20):
+            pub.put(clock(k))
+        watch.wait("recorder", lambda s: s.counters.get("recorded", 0) >= 20)
+        time.sleep(0.3)  # two flushes
+        proc.send_signal(signal.SIGKILL if attempt < 2 else signal.SIGTERM)
+        proc.wait(10)
+        sessions.append(mcaplog.numbered_path(out, attempt))
+    rec = mcaplog.Recording(out)
+    assert [f.path for f in rec.files] == sessions
+    assert [msg.tick for _, msg in rec.decoded({"clock"})] == list(range(60))
+    assert [f.complete for f in rec.files] == [False, False, True]
+    meta = rec.file_metadata()
+    assert [m["recorder"]["file_index"] for m in meta] == ["0", "1", "2"]
+    assert len({m["recorder"]["session"] for m in meta}) == 3
+    assert int(meta[2]["recorder_counters"]["recorded"]) >= 20
+
+
+def test_a_bad_stamp_is_recorded_at_its_log_time_and_counted(
+    bus_env: dict[str, str], node: Node, tmp_path: Path
+) -> None:
+    """Defect 3: one message stamped 1e18 killed the recorder (MCAP's uint64 ns overflow)."""
+    out = tmp_path / "s.mcap"
+    watch = StatusWatch(node)
+    proc = start_recorder(bus_env, node, watch, "--out", str(out))
+    key = f"hexapod/{node.robot}/sensors/imu"
+    bad = [1e18, -1.0, float("nan"), "x"]
+    for stamp in [0.5, *bad, 1.0]:
+        node.session.put(key, msgpack.packb({"stamp": stamp}), encoding="application/msgpack;Imu")
+    status = watch.wait("recorder", lambda s: s.counters.get("recorded", 0) >= 6)
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(10) == 0
+    stderr = proc.stderr.read().decode()
+    assert status.counters["bad_stamps"] == 4
+    assert "bad stamp on " + key in stderr  # rate-limited: the first one at least
+    recs = list(mcaplog.LogFile(out).messages({key}))
+    assert [msgpack.unpackb(r.data)["stamp"] for r in recs][-1] == 1.0 and len(recs) == 6
+    assert recs[0].publish_time == 500_000_000 and recs[-1].publish_time == 10**9
+    assert all(r.publish_time == r.log_time for r in recs[1:5])
+
+
+def limit_file_size(max_bytes: int) -> Callable[[], None]:
+    """A preexec_fn: files the child writes may not grow beyond `max_bytes` (EFBIG, as a
+    full disk gives ENOSPC: a write error at an arbitrary point of the file)."""
+
+    def apply() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # an error, not a kill
+        resource.setrlimit(resource.RLIMIT_FSIZE, (max_bytes, max_bytes))
+
+    return apply
+
+
+def test_a_write_error_ends_the_recorder_in_one_line(
+    bus_env: dict[str, str], node: Node, tmp_path: Path
+) -> None:
+    """Defect 6: on a full disk the close hook raised again and the recorder hung."""
+    out = tmp_path / "full.mcap"
+    watch = StatusWatch(node)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "services.recorder", "--out", str(out), "--flush-s", "0.1"],
+        env=bus_env,
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        preexec_fn=limit_file_size(600_000),
+    )
+    watch.wait("recorder")
+    key = f"hexapod/{node.robot}/debug/blob"
+    for k in range(40):  # 100 kB each, incompressible
+        blob = msgpack.packb({"stamp": k * 0.1, "blob": os.urandom(100_000)})
+        node.session.put(key, blob, encoding="application/msgpack")
+        time.sleep(0.05)
+        if proc.poll() is not None:
+            break
+    assert proc.wait(10) == 1
+    lines = proc.stderr.read().decode().strip().splitlines()
+    assert "Traceback" not in "\n".join(lines)
+    assert lines[-1].startswith(f"recorder: writing {out} failed: [Errno 27] File too large")
+    got = list(mcaplog.LogFile(out).messages())  # what was flushed before the error
+    assert 0 < len(got) < 40

@@ -3,7 +3,9 @@
 The Zenoh callback only stamps, counts and queues a sample (it never blocks: a full queue
 drops and counts); the node's main loop writes the queue out and flushes a chunk to disk every
 `--flush-s`, so a SIGKILL loses at most that much. SIGTERM/SIGINT drain the queue and finish
-the file with its summary and index.
+the file with its summary and index. `--out` names the set's first file: a file that exists is
+never reopened, a (re)start writes the next free number of the set. A write error (disk full)
+ends the recorder with one line and exit 1, the file closed as far as it can be.
 """
 
 from __future__ import annotations
@@ -15,24 +17,31 @@ import platform
 import subprocess
 import threading
 import time
+import uuid
 from collections.abc import Callable
 from pathlib import Path
 
 import yaml
 import zenoh
 
-from services.recorder.core import BoundedQueue, DropTracker, Sample
+from services.recorder.core import BoundedQueue, DropTracker, Sample, Stamp
 from services.recorder.writer import LogSet
 from shared import keys, mcaplog
 from shared.config import as_dict
-from shared.runtime import Node, sequence_of, service_main
+from shared.runtime import Node, ServiceFailure, sequence_of, service_main
 from shared.scenario import load_scenario, scenario_path
 
 REPO = Path(__file__).resolve().parents[2]
+BAD_STAMP_LOG_S = 1.0  # at most one log line about bad stamps this often (s)
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", required=True, type=Path, help="MCAP file to write")
+    p.add_argument(
+        "--out",
+        required=True,
+        type=Path,
+        help="first MCAP file of the set; when it exists, the next free run.N.mcap is written",
+    )
     p.add_argument("--scenario", help="scenario name or file, stored in the log's metadata")
     p.add_argument("--max-bytes", type=int, help="rotate to a new numbered file at this size")
     p.add_argument("--max-seconds", type=float, help="rotate to a new numbered file this often")
@@ -95,23 +104,60 @@ def run_metadata(node: Node, args: argparse.Namespace) -> Callable[[int], Metada
             "name": load_scenario(args.scenario).name,
             "yaml": scenario_path(args.scenario).read_text(),
         }
+    session = uuid.uuid4().hex
     return lambda index: {
         **records,
-        mcaplog.META_RECORDER: {"file_index": str(index), "started_ns": str(time.time_ns())},
+        mcaplog.META_RECORDER: {
+            "file_index": str(index),
+            "started_ns": str(time.time_ns()),
+            "session": session,
+        },
     }
 
 
+def open_log(node: Node, args: argparse.Namespace) -> LogSet:
+    """The log set, its first new file open; a path it cannot create is a usage error."""
+    try:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        return LogSet(
+            args.out,
+            run_metadata(node, args),
+            flush_s=args.flush_s,
+            counters=node.counters.snapshot,
+            max_bytes=args.max_bytes,
+            max_seconds=args.max_seconds,
+        )
+    except OSError as exc:
+        raise ServiceFailure(f"cannot create a file of {args.out}: {exc}", code=2) from None
+
+
+class BadStampLog:
+    """Logs bad stamps (key and log time), at most one line every BAD_STAMP_LOG_S."""
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        self._next = 0.0
+        self._since = 0
+
+    def note(self, s: Sample) -> None:
+        self._since += 1
+        now = time.monotonic()
+        if now < self._next:
+            return
+        self.node.log.warning(
+            "bad stamp on %s at log time %.3f s (%d since the last note): recorded with its "
+            "log time as publish time",
+            s.key, s.log_time / 1e9, self._since,
+        )  # fmt: skip
+        self._next = now + BAD_STAMP_LOG_S
+        self._since = 0
+
+
 def build(node: Node, args: argparse.Namespace) -> Callable[[], None]:
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    log = LogSet(
-        args.out,
-        run_metadata(node, args),
-        flush_s=args.flush_s,
-        max_bytes=args.max_bytes,
-        max_seconds=args.max_seconds,
-    )
+    log = open_log(node, args)
     queue = BoundedQueue(int(args.queue_mb * 1024 * 1024))
     drops = DropTracker()
+    bad_stamps = BadStampLog(node)
     lock = threading.Lock()  # Zenoh may call back from several threads
 
     def on_sample(sample: zenoh.Sample) -> None:
@@ -123,10 +169,13 @@ def build(node: Node, args: argparse.Namespace) -> Callable[[], None]:
         seq = None if sample.attachment is None else sequence_of(sample.attachment.to_bytes())
         with lock:
             if seq is not None:
+                epochs = drops.epochs
                 lost = drops.see(key, str(seq[0]), seq[1])
                 if lost:
                     node.counters.add("dropped", lost)
                     node.counters.add("dropped_bus", lost)
+                if drops.epochs > epochs:
+                    node.counters.add("sequence_epochs")
             if not queue.put(item):
                 node.counters.add("dropped")
                 node.counters.add("dropped_queue")
@@ -135,26 +184,43 @@ def build(node: Node, args: argparse.Namespace) -> Callable[[], None]:
 
     def write(items: list[Sample]) -> None:
         for s in items:
-            if not log.write(s):
+            stamp = log.write(s)
+            if stamp is Stamp.MISSING:
                 node.counters.add("no_stamp")
+            elif stamp is Stamp.BAD:
+                node.counters.add("bad_stamps")
+                bad_stamps.note(s)
         node.counters.add("recorded", len(items))
         node.counters.add("bytes", sum(len(s.payload) for s in items))
 
+    failed: list[str] = []  # the write error that ended the recorder
+
     def step() -> None:
-        write(queue.take_all(timeout_s=args.flush_s / 5))
-        log.tick()
+        try:
+            write(queue.take_all(timeout_s=args.flush_s / 5))
+            log.tick()
+        except OSError as exc:
+            failed.append(f"writing {log.file.path} failed: {exc}")
+            raise ServiceFailure(failed[0]) from None
         with lock:
             node.details.update(
                 file=str(log.file.path),
-                files=log.index + 1,
+                files=log.files,
                 queue_peak_bytes=queue.peak_bytes,
                 dropped_by_key=dict(drops.lost),
             )
 
     def finish() -> None:
         sub.undeclare()
-        write(queue.take_all(timeout_s=0.0))
-        log.close()
+        if failed:
+            log.file.abandon()  # what was flushed before the error is the readable file
+            return
+        try:
+            write(queue.take_all(timeout_s=0.0))
+            log.close()
+        except OSError as exc:
+            log.file.abandon()
+            raise ServiceFailure(f"finishing {log.file.path} failed: {exc}") from None
         node.log.info("finished %s (%d messages)", log.file.path, node.counters["recorded"])
 
     node.on_shutdown(finish)

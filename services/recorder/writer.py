@@ -1,7 +1,9 @@
-"""MCAP files of the log set: channels on first use, chunked zstd, timed flushes, rotation."""
+"""MCAP files of the log set: channels on first use, chunked zstd, timed flushes, rotation.
+Never opens an existing file: each new file takes the next free number of the set."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from collections.abc import Callable
@@ -10,10 +12,11 @@ from pathlib import Path
 import foxglove.messages
 from mcap.writer import CompressionType, Writer
 
-from services.recorder.core import Sample, channel_encoding, numbered_path, read_stamp
+from services.recorder.core import Sample, Stamp, channel_encoding, publish_time_ns, read_stamp
 from shared import mcaplog
 
 CHUNK_SIZE = 1024 * 1024
+SEQUENCE_MODULUS = 2**32  # MCAP message sequence numbers are uint32
 
 
 class McapFile:
@@ -21,7 +24,7 @@ class McapFile:
 
     def __init__(self, path: Path, metadata: dict[str, dict[str, str]]) -> None:
         self.path = path
-        self._f = open(path, "wb")  # noqa: SIM115 (open for the life of the file)
+        self._f = open(path, "xb")  # noqa: SIM115 (open for the life of the file; never an old one)
         self._w = Writer(self._f, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         self._w.start(library="hexapod-recorder")
         for name, data in metadata.items():
@@ -55,15 +58,24 @@ class McapFile:
             self._schemas[name] = sid
         return sid
 
-    def write(self, s: Sample) -> bool:
-        """Add one message; False if its payload had no valid stamp (publish time = log time)."""
+    def write(self, s: Sample) -> Stamp:
+        """Add one message; its publish time is its stamp, else (no stamp, or one MCAP cannot
+        hold or no clock gives) its log time."""
         ch = self._channel(s.key, s.zenoh_encoding)
         msgpack = s.zenoh_encoding.startswith("application/msgpack")
         stamp = read_stamp(s.payload) if msgpack else None
-        publish_time = s.log_time if stamp is None else mcaplog.stamp_ns(stamp)
-        self._sequence[ch] += 1
-        self._w.add_message(ch, s.log_time, s.payload, publish_time, self._sequence[ch])
-        return stamp is not None
+        publish_time = None if stamp is None else publish_time_ns(stamp, s.log_time)
+        self._sequence[ch] = self._sequence[ch] % SEQUENCE_MODULUS + 1
+        publish = s.log_time if publish_time is None else publish_time
+        self._w.add_message(ch, s.log_time, s.payload, publish, self._sequence[ch])
+        if stamp is None:
+            return Stamp.MISSING
+        return Stamp.BAD if publish_time is None else Stamp.OK
+
+    def add_counters(self, counters: dict[str, int]) -> None:
+        self._w.add_metadata(
+            mcaplog.META_RECORDER_COUNTERS, {k: str(v) for k, v in counters.items()}
+        )
 
     def flush(self) -> None:
         self._w.flush()
@@ -73,15 +85,23 @@ class McapFile:
         return self._f.tell()
 
     def close(self) -> None:
-        self._w.finish()
-        self._f.flush()
-        os.fsync(self._f.fileno())
-        self._f.close()
+        try:
+            self._w.finish()
+            self._f.flush()
+            os.fsync(self._f.fileno())
+        finally:
+            self.abandon()
+
+    def abandon(self) -> None:
+        """Close the file whatever its state (after a write error: what was flushed stays)."""
+        with contextlib.suppress(OSError):  # an unwritable buffered tail is lost; it was reported
+            self._f.close()
 
 
 class LogSet:
-    """The log: one file, or numbered files rotated by size or age; flushed every `flush_s`
-    so a killed recorder loses at most that much."""
+    """The log: numbered files of one set (`mcaplog.numbered_path`), a new one at each start
+    and when rotating by size or age; flushed every `flush_s` so a killed recorder loses at
+    most that much. `counters` (the recorder's) go into each file at every flush."""
 
     def __init__(
         self,
@@ -89,6 +109,7 @@ class LogSet:
         metadata: Callable[[int], dict[str, dict[str, str]]],
         *,
         flush_s: float,
+        counters: Callable[[], dict[str, int]] = dict,
         max_bytes: int | None = None,
         max_seconds: float | None = None,
     ) -> None:
@@ -97,17 +118,23 @@ class LogSet:
         self._flush_s = flush_s
         self._max_bytes = max_bytes
         self._max_seconds = max_seconds
+        self._counters = counters
         self.index = 0
+        self.files = 0
         self.file = self._open()
         self._last_flush = time.monotonic()
 
-    @property
-    def rotating(self) -> bool:
-        return self._max_bytes is not None or self._max_seconds is not None
-
     def _open(self) -> McapFile:
-        path = numbered_path(self.out, self.index) if self.rotating else self.out
-        return McapFile(path, self._metadata(self.index))
+        """The next free file of the set (another recorder may have taken a number)."""
+        while True:
+            try:
+                path = mcaplog.numbered_path(self.out, self.index)
+                file = McapFile(path, self._metadata(self.index))
+            except FileExistsError:
+                self.index += 1
+                continue
+            self.files += 1
+            return file
 
     def write(self, s: Sample) -> bool:
         return self.file.write(s)
@@ -118,6 +145,7 @@ class LogSet:
         now = time.monotonic()
         if now - self._last_flush < self._flush_s:
             return
+        self.file.add_counters(self._counters())
         self.file.flush()
         self._last_flush = now
         full = self._max_bytes is not None and self.file.size() >= self._max_bytes
@@ -128,4 +156,5 @@ class LogSet:
             self.file = self._open()
 
     def close(self) -> None:
+        self.file.add_counters(self._counters())
         self.file.close()
