@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 setup: $(STAMP) ## virtual environment with the pinned dependencies
 
 run: $(STAMP) ## walk the default scenario in physics, every service its own process
-	$(BIN)/hexapod run flat-straight --summary runs/flat-straight.json --record runs/flat-straight.mcap
+	$(BIN)/hexapod run flat-straight --summary runs/flat-straight.json --record runs/flat-straight.mcap --overwrite
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -20,13 +20,14 @@ from typing import Any
 
 import numpy as np
 
+from hexapod.recording import recording_summary
 from services.planner.heights import body_height_target
 from services.planner.reach import ReachCeiling
 from shared import keys
 from shared import messages as m
 from shared.config import RobotConfig
 from shared.geometry import body_fk, body_to_world, neutral_feet
-from shared.mcaplog import MSGPACK, LogFile, decode_record
+from shared.mcaplog import MSGPACK, Recording, decode_record
 
 SETTLE_S = 1.0
 FALL_TILT_DEG = 45.0
@@ -36,7 +37,7 @@ STANDSTILL_S = 0.2  # long enough to tell a stop from a slow moment of the strid
 
 @dataclass
 class Log:
-    """The decoded messages of one recording, by key suffix, in log order."""
+    """The decoded messages of one recording (a set of files), by key suffix, in log order."""
 
     robot: str = ""
     by_key: dict[str, list[m.Message]] = field(default_factory=lambda: defaultdict(list))
@@ -47,10 +48,12 @@ class Log:
         return self.by_key.get(suffix, [])
 
 
-def read_log(path: str | Path) -> Log:
-    """Decode every bus message of a recording (a crashed one up to its last chunk)."""
+def read_log(source: str | Path | Recording) -> Log:
+    """Decode every bus message of a recording set, given as its first file (a crashed file
+    is read up to its last chunk); raises mcaplog.LogError for a file that is no recording."""
+    recording = source if isinstance(source, Recording) else Recording(source)
     log = Log()
-    for rec in LogFile(path).messages():
+    for rec in recording.messages():
         if rec.message_encoding != MSGPACK or not rec.topic.startswith(keys.PREFIX + "/"):
             continue
         msg = decode_record(rec)
@@ -300,10 +303,15 @@ def _stale_stops(log: Log, cfg: RobotConfig) -> dict[str, Any]:
     }
 
 
-def summarize(path: str | Path, cfg: RobotConfig) -> dict[str, Any]:
-    """The run summary of one recording (see the module docstring for the conventions)."""
-    log = read_log(path)
+def summarize(
+    path: str | Path, cfg: RobotConfig, duration_s: float | None = None
+) -> dict[str, Any]:
+    """The run summary of one recording set (see the module docstring for the conventions);
+    `duration_s`: the run's, when known (else the sim's announcement in the log)."""
+    recording = Recording(path)
+    log = read_log(recording)
     out = _core(log, cfg)
+    out.update(recording_summary(recording, log.get("clock"), log.get("run"), duration_s))
     out.update(_truth(log, cfg))
     out.update(_footholds(log, cfg))
     out.update(_guidance(log, cfg))

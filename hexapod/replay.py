@@ -23,7 +23,7 @@ import zenoh
 
 from shared import keys
 from shared.config import ConfigError, load_config
-from shared.mcaplog import LogFile, Record, suffix_of
+from shared.mcaplog import LogError, Record, Recording, suffix_of
 from shared.runtime import REPLAY_ATTACHMENT, zenoh_config
 
 DEFAULT_EXCLUDED = ("status/*", "viz/**")
@@ -111,10 +111,15 @@ def robot_id(arg: str | None) -> str:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    log = LogFile(args.file)
-    if not log.path.exists():
-        print(f"hexapod replay: no file {log.path}", file=sys.stderr)
+    try:
+        return replay(args)
+    except LogError as exc:
+        print(f"\nhexapod replay: {exc}", file=sys.stderr)
         return 2
+
+
+def replay(args: argparse.Namespace) -> int:
+    log = Recording(args.file)
     if args.verify:
         from hexapod.replay_verify import verify
 
@@ -130,17 +135,18 @@ def cmd_replay(args: argparse.Namespace) -> int:
         print(f"hexapod replay: {exc}", file=sys.stderr)
         return 2
     wanted = key_filter(args.keys)
-    stats = log.statistics()
-    total_s = (stats.message_end_time - stats.message_start_time) / 1e9 if stats else None
-    of = f"/{stats.message_count}" if stats else ""
+    span = log.span()
+    total_s = (span[2] - span[1]) / 1e9 if span else None
+    of = f"/{span[0]}" if span else ""
     progress = Progress()
 
     def report(log_s: float, n: int, final: bool) -> None:
         text = f"{log_s:.1f}" + (f"/{total_s:.1f}" if total_s else "") + f" s  {n}{of} messages"
         progress.draw(log_s, total_s, text, final)
 
+    channels = log.channels()
     session = zenoh.open(zenoh_config("peer"))
-    publishers = declare_publishers(session, robot, log.channels(), wanted)
+    publishers = declare_publishers(session, robot, channels, wanted)
 
     def put(rec: Record) -> None:
         publishers[rec.topic].put(rec.data, attachment=REPLAY_ATTACHMENT)
@@ -153,8 +159,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
         return 130
     finally:
         session.close()
-    if not log.complete:
-        print(f"hexapod replay: {log.path} ends early (a crashed recording)", file=sys.stderr)
+    for note in log.notes():
+        print(f"hexapod replay: {note}", file=sys.stderr)
     return 0
 
 
@@ -172,7 +178,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("file", help="the MCAP recording")
+    p.add_argument(
+        "file", help="the MCAP recording (its first file: FILE.1.mcap, ... are read with it)"
+    )
     pace = p.add_mutually_exclusive_group()
     pace.add_argument("--rate", type=_positive, default=1.0, help="speed factor (default 1)")
     pace.add_argument("--fast", action="store_true", help="as fast as possible")

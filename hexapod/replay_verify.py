@@ -46,8 +46,8 @@ from shared import keys
 from shared.mcaplog import (
     META_RUN_CONFIG,
     META_SCENARIO,
-    LogFile,
     Record,
+    Recording,
     decode_record,
     suffix_of,
 )
@@ -302,7 +302,7 @@ def check_services(names: list[str]) -> str | None:
 
 
 def verify(
-    log: LogFile, names: list[str], tolerance: float, on_tick: Callable[[int, int], None]
+    log: Recording, names: list[str], tolerance: float, on_tick: Callable[[int, int], None]
 ) -> int:
     """Run the comparison; print the table; 0 if every output matched, 1 if not, 2 if the
     verification could not run."""
@@ -320,6 +320,8 @@ def verify(
             yield r
 
     ticks = plan_ticks(note_services(log.messages()), inputs, wanted)
+    for note in log.notes():
+        print(f"hexapod replay --verify: {note}", file=sys.stderr)
     # Stand in for the input publishers that were alive, so lockstep waits are as recorded.
     stand_ins = {p for s in inputs for p in keys.KEYS[s].publishers if p in ran}
     if not ticks:

@@ -13,7 +13,8 @@ PNG figures (each titled, with axes and units), drawn when the log has their dat
 - `gait.png`: support and swing of each leg against time (control/feet swing flags).
 
 Ground-truth figures need `truth/` keys, so a real robot's log gets the others. `summary.json`
-holds `hexapod.metrics.summarize` of the log.
+holds `hexapod.metrics.summarize` of the log. FILE is the first file of a recording set: the
+numbered files a restarted or rotating recorder added (`FILE.1.mcap`, ...) are read with it.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ import yaml
 from hexapod.plot import BLACK, GREY, PALETTE, Figure, save_stacked
 from shared.config import ConfigError, RobotConfig, from_dict, load_config
 from shared.geometry import TRIPOD_A, TRIPOD_B
-from shared.mcaplog import META_RUN_CONFIG, META_SCENARIO, LogFile
+from shared.mcaplog import META_RUN_CONFIG, META_SCENARIO, LogError, Recording
 
 KEYS = (
     "clock",
@@ -55,7 +56,7 @@ class RunLog:
 
     by_key: dict[str, list[Any]]
     metadata: dict[str, dict[str, str]]
-    complete: bool
+    recording: Recording
 
     def get(self, suffix: str) -> list[Any]:
         return self.by_key.get(suffix, [])
@@ -75,11 +76,12 @@ class RunLog:
 
 
 def load(path: Path) -> RunLog:
-    log = LogFile(path)
+    """The messages of the recording set that starts at `path`; LogError if it is none."""
+    recording = Recording(path)
     by_key: dict[str, list[Any]] = defaultdict(list)
-    for rec, msg in log.decoded(KEYS):
+    for rec, msg in recording.decoded(KEYS):
         by_key[rec.suffix].append(msg)
-    return RunLog(dict(by_key), log.metadata(), log.complete)
+    return RunLog(dict(by_key), recording.metadata(), recording)
 
 
 def match_touchdowns(log: RunLog) -> list[tuple[int, np.ndarray, np.ndarray]]:
@@ -283,8 +285,12 @@ def summary(path: Path, cfg: RobotConfig) -> dict[str, Any] | None:
 
 
 def write_report(path: Path, out: Path) -> list[Path]:
-    out.mkdir(parents=True, exist_ok=True)
     log = load(path)
+    for note in log.recording.notes():
+        print(f"hexapod report: {note}", file=sys.stderr)
+    if not log.by_key:
+        raise LogError(f"{path}: no messages to report on")
+    out.mkdir(parents=True, exist_ok=True)
     written = []
     for name, fig in (
         ("footholds", fig_footholds(log)),
@@ -307,11 +313,13 @@ def write_report(path: Path, out: Path) -> list[Path]:
 
 def cmd_report(args: argparse.Namespace) -> int:
     path = Path(args.file)
-    if not path.exists():
-        print(f"hexapod report: no file {path}", file=sys.stderr)
-        return 2
     out = Path(args.out) if args.out else path.with_name(f"{path.stem}-report")
-    for p in write_report(path, out):
+    try:
+        written = write_report(path, out)
+    except LogError as exc:
+        print(f"hexapod report: {exc}", file=sys.stderr)
+        return 2
+    for p in written:
         print(p)
     return 0
 
@@ -323,6 +331,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("file", help="the MCAP recording")
+    p.add_argument(
+        "file", help="the MCAP recording (its first file: FILE.1.mcap, ... are read with it)"
+    )
     p.add_argument("--out", metavar="DIR", help="output directory (default: FILE-report/)")
     p.set_defaults(func=cmd_report)

@@ -1,5 +1,9 @@
 """`hexapod run SCENARIO`: a headless lockstep run of a scenario, every service its own process
-on a private bus, recorded to MCAP; the summary is computed from the recording alone."""
+on a private bus, recorded to MCAP; the summary is computed from the recording alone.
+
+The run fails (exit 1, one line per reason, the summary still written) when the recorder
+restarted or failed, the recording misses more than one tick of the duration, or messages
+were dropped. An existing `--record` set is kept unless `--overwrite` (exit 2)."""
 
 from __future__ import annotations
 
@@ -18,7 +22,7 @@ from typing import Any
 import zenoh
 
 from hexapod import metrics
-from hexapod.supervisor import ChildState, Supervisor
+from hexapod.supervisor import Child, ChildState, Supervisor
 from hexapod.up import (
     ServiceOptions,
     add_config_args,
@@ -28,6 +32,7 @@ from hexapod.up import (
 )
 from shared import keys
 from shared.config import ConfigError, load_config
+from shared.mcaplog import LogError, set_paths
 from shared.messages import Clock, DecodeError, decode
 from shared.runtime import zenoh_config
 from shared.scenario import ScenarioError, load_scenario
@@ -104,11 +109,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     except (ScenarioError, ConfigError) as exc:
         print(f"hexapod run: {exc}", file=sys.stderr)
         return 2
+    if args.record and not clear_record(args.record, args.overwrite):
+        return 2
     args.set = [f"{k}={json.dumps(v)}" for k, v in overrides.items()] + list(args.set)
     duration = args.duration if args.duration is not None else scenario.duration_s
     workdir = Path(tempfile.mkdtemp(prefix=f"hexapod-run-{scenario.name}-"))
     record = args.record or str(workdir / "run.mcap")
-    Path(record).parent.mkdir(parents=True, exist_ok=True)
     port = os.environ.get("HEXAPOD_ZENOH_PORT") or str(free_port())
     env = dict(
         os.environ, HEXAPOD_ZENOH_PORT=port, HEXAPOD_ROBOT=os.environ.get("HEXAPOD_ROBOT", cfg.name)
@@ -156,12 +162,71 @@ def cmd_run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
         return 1
-    summary = metrics.summarize(record, cfg)
+    try:
+        summary = metrics.summarize(record, cfg, duration)
+    except LogError as exc:
+        print(f"hexapod run: the recording is unreadable: {exc}", file=sys.stderr)
+        return 1
     summary["processes"] = sup.processes()
     summary["run_wall_time_s"] = round(wall, 3)
     summary["record"] = record
     write_summary(summary, args.summary, args.json)
-    return 0
+    for note in summary["recording"]["problems"]:
+        print(f"hexapod run: {note}", file=sys.stderr)
+    recorder = next((c for c in sup.children if c.name == "recorder"), None)
+    failures = run_failures(summary, recorder)
+    for why in failures:
+        print(f"hexapod run: {why}", file=sys.stderr)
+    return 1 if failures else 0
+
+
+def clear_record(record: str, overwrite: bool) -> bool:
+    """Make way for a new recording at `record`: False (and one line) if its set exists and
+    may not be overwritten; with `overwrite`, the old set is removed."""
+    old = set_paths(record)
+    if old and not overwrite:
+        files = f" and {len(old) - 1} more file(s) of its set" if len(old) > 1 else ""
+        print(
+            f"hexapod run: {record}{files} exists; pass --overwrite to replace it",
+            file=sys.stderr,
+        )
+        return False
+    try:
+        for path in old:
+            path.unlink()
+        Path(record).parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"hexapod run: cannot write {record}: {exc}", file=sys.stderr)
+        return False
+    return True
+
+
+def run_failures(summary: dict[str, Any], recorder: Child | None) -> list[str]:
+    """Why a completed run does not count, one line each (none: it counts)."""
+    out = []
+    recording = summary["recording"]
+    if recorder is not None:
+        if recorder.restarts:
+            out.append(
+                f"the recorder restarted {recorder.restarts} time(s); "
+                f"the recording is {len(recording['files'])} files"
+            )
+        code = recorder.proc.returncode if recorder.proc is not None else None
+        if code not in (0, None):
+            out.append(f"the recording failed (recorder exit code {code}; see its log)")
+    if not recording["complete"]:
+        out.append(
+            f"the recording is incomplete: it misses {recording['missing_s']:g} s of sim time"
+            + (f" (gaps {recording['gaps_s']} s)" if recording["gaps_s"] else "")
+            + (
+                f", {recording['corrupt_chunks']} corrupt chunk(s)"
+                if recording["corrupt_chunks"]
+                else ""
+            )
+        )
+    if summary["dropped_messages"]:
+        out.append(f"{summary['dropped_messages']} messages were dropped (recorder counters)")
+    return out
 
 
 # What a person reads first; the whole summary goes to --summary (or stdout with --json).
@@ -169,13 +234,23 @@ HEADLINE = ("scenario", "sim_time_s", "real_time_factor", "control_rate_hz", "mi
             "distance_m", "travel_direction_deg", "max_abs_roll_deg", "max_abs_pitch_deg",
             "body_height_error_mm", "fell", "foothold_error_mm", "terrain_height_error_mm",
             "unknown_heights", "swing_collisions", "waypoints_reached", "waypoints_total",
-            "cross_track_error_m", "stopped_on_stale_s", "record")  # fmt: skip
+            "cross_track_error_m", "stopped_on_stale_s", "dropped_messages", "restarts",
+            "recording", "record")  # fmt: skip
 
 
 def _short(value: Any) -> str:
     if isinstance(value, dict) and {"rms", "max"} <= value.keys():
         return f"rms {value['rms']}, max {value['max']}"
+    if isinstance(value, dict) and {"files", "complete", "missing_s"} <= value.keys():
+        state = "complete" if value["complete"] else f"incomplete, {value['missing_s']:g} s missing"
+        return f"{len(value['files'])} file(s), {state}"
     return str(value)
+
+
+def _restarts(summary: dict[str, Any]) -> dict[str, Any]:
+    """The services that restarted during the run, with how often (for the headline)."""
+    processes = summary.get("processes", {})
+    return {name: p["restarts"] for name, p in processes.items() if p.get("restarts")}
 
 
 def write_summary(summary: dict[str, Any], path: str | None, as_json: bool) -> None:
@@ -186,9 +261,10 @@ def write_summary(summary: dict[str, Any], path: str | None, as_json: bool) -> N
     if as_json:
         print(text)
         return
+    shown = {**summary, "restarts": _restarts(summary) or "none"}
     for key in HEADLINE:
-        if key in summary:
-            print(f"  {key:<24} {_short(summary[key])}")
+        if key in shown:
+            print(f"  {key:<24} {_short(shown[key])}")
     if path:
         print(f"  {'summary':<24} {path}")
 
@@ -199,7 +275,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("scenario", help="scenario name in scenarios/ (or a YAML path)")
     p.add_argument("--duration", type=float, help="sim seconds (default: the scenario's)")
-    p.add_argument("--record", metavar="FILE.mcap", help="keep the recording here")
+    p.add_argument(
+        "--record",
+        metavar="FILE.mcap",
+        help="keep the recording here (a restarted recorder adds FILE.1.mcap, ...)",
+    )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing --record set (removed once the scenario and config are valid)",
+    )
     p.add_argument("--summary", metavar="FILE.json", help="write the summary JSON here")
     p.add_argument(
         "--without",

@@ -30,7 +30,7 @@ class ServiceOptions:
     """What a run passes on to its services (`service_args`)."""
 
     scenario: str | None  # scenario name or file (sim, guidance, recorder)
-    record: str | None  # MCAP path for the recorder (None: runs/up.mcap)
+    record: str | None  # MCAP path for the recorder (None: runs/up-<start time>.mcap)
     duration: float  # s of sim time, 0 = until stopped
     realtime: bool  # the sim paces itself to wall time
     gui: bool  # the sim opens pybullet's window
@@ -43,7 +43,7 @@ def service_args(
     extra = list(common)
     o = options
     if name == "recorder":
-        extra += ["--out", o.record or "runs/up.mcap"]
+        extra += ["--out", o.record or time.strftime("runs/up-%Y%m%d-%H%M%S.mcap")]
         extra += ["--scenario", o.scenario] if o.scenario else []
     elif name == "guidance" and o.scenario:
         extra += ["--scenario", o.scenario]
@@ -126,7 +126,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=DEFAULT_SCENARIO,
         help=f"scenario for the sim and guidance (default {DEFAULT_SCENARIO})",
     )
-    p.add_argument("--record", metavar="FILE.mcap", help="recorder output (default runs/up.mcap)")
+    p.add_argument(
+        "--record",
+        metavar="FILE.mcap",
+        help="recorder output, the first file of its set "
+        "(default runs/up-<date>-<time>.mcap: one set per session)",
+    )
     p.add_argument(
         "--fast",
         action="store_true",

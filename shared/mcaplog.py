@@ -35,7 +35,7 @@ import os
 import re
 import struct
 from collections.abc import Collection, Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
@@ -116,16 +116,35 @@ class Record:
         return suffix_of(self.topic)
 
 
+@dataclass
+class Findings:
+    """What a pass over a file's messages found."""
+
+    complete: bool = False  # the footer was read: the recorder finished the file
+    corrupt_chunks: int = 0
+    problems: list[str] = field(default_factory=list)  # one line each, naming the file
+
+
 class LogFile:
     """Reads a log in file order (the recorder writes in order of reception), complete or cut
-    short by a crash; `complete` is False after reading a file that has no footer; `problems`
-    and `corrupt_chunks` tell what the last pass found."""
+    short by a crash; `complete`, `corrupt_chunks` and `problems` tell what the last pass
+    over the messages found (`complete` is False for a file that has no footer)."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        self.complete = False
-        self.corrupt_chunks = 0
-        self.problems: list[str] = []
+        self.findings = Findings()
+
+    @property
+    def complete(self) -> bool:
+        return self.findings.complete
+
+    @property
+    def corrupt_chunks(self) -> int:
+        return self.findings.corrupt_chunks
+
+    @property
+    def problems(self) -> list[str]:
+        return self.findings.problems
 
     def _open(self) -> IO[bytes]:
         try:
@@ -138,9 +157,11 @@ class LogFile:
             yield from self._records_of(f, emit_chunks)
 
     def _records_of(self, f: IO[bytes], emit_chunks: bool) -> Iterator[Any]:
-        self.complete = False
-        self.corrupt_chunks = 0
-        self.problems = []
+        """Records in file order; a pass that opens the chunks (`emit_chunks` False) updates
+        the findings."""
+        found = Findings()
+        if not emit_chunks:
+            self.findings = found
         size = os.fstat(f.fileno()).st_size
         records = StreamReader(f, emit_chunks=True).records
         first = True
@@ -148,13 +169,13 @@ class LogFile:
             try:
                 record = next(records)
             except StopIteration:
-                self.complete = True  # the reader stops only after the footer and magic
+                found.complete = True  # the reader stops only after the footer and magic
                 return
             except _TRUNCATION_ERRORS as exc:
                 if first:
                     what = "an empty file" if size == 0 else "not an MCAP file"
                     raise LogError(f"{self.path}: {what} ({_one_line(exc)})") from None
-                self._note_bad_tail(f.tell(), size, exc)
+                self._note_bad_tail(found, f.tell(), size, exc)
                 return  # the incomplete tail of a crashed recording, or unreadable framing
             first = False
             if not isinstance(record, Chunk) or emit_chunks:
@@ -164,24 +185,24 @@ class LogFile:
                 inner = breakup_chunk(record, validate_crc=True)
             except _TRUNCATION_ERRORS as exc:
                 if f.tell() >= size:
-                    self._note_bad_tail(f.tell(), size, exc)
+                    self._note_bad_tail(found, f.tell(), size, exc)
                     return
-                self.corrupt_chunks += 1
-                self.problems.append(
+                found.corrupt_chunks += 1
+                found.problems.append(
                     f"{self.path}: skipped a corrupt chunk before byte {f.tell()} "
                     f"({_one_line(exc)})"
                 )
                 continue
             yield from inner
 
-    def _note_bad_tail(self, position: int, size: int, exc: BaseException) -> None:
+    def _note_bad_tail(self, found: Findings, position: int, size: int, exc: Exception) -> None:
         if position >= size:
-            self.problems.append(
+            found.problems.append(
                 f"{self.path}: ends early (a crashed recording); read up to its last chunk"
             )
         else:
-            self.corrupt_chunks += 1
-            self.problems.append(
+            found.corrupt_chunks += 1
+            found.problems.append(
                 f"{self.path}: unreadable from byte {position} of {size} "
                 f"({_one_line(exc)}); read up to there"
             )
@@ -190,7 +211,7 @@ class LogFile:
         with self._open() as f:
             try:
                 return make_reader(f).get_summary()
-            except _TRUNCATION_ERRORS:
+            except (*_TRUNCATION_ERRORS, OSError):  # OSError: a seek before a short file's start
                 return None  # a crashed recording has none
 
     def statistics(self) -> Statistics | None:
@@ -279,6 +300,14 @@ class Recording:
     def problems(self) -> list[str]:
         gaps = [f"{numbered_path(self.path, i)}: missing from the set" for i in self._missing]
         return gaps + [p for f in self.files for p in f.problems]
+
+    def notes(self) -> list[str]:
+        """What a reader tells the user after reading the messages: the files of a set of
+        more than one, and the problems found."""
+        names = ", ".join(f.path.name for f in self.files)
+        return ([f"read {len(self.files)} files: {names}"] if len(self.files) > 1 else []) + (
+            self.problems
+        )
 
     def messages(self, topics: Collection[str] | None = None) -> Iterator[Record]:
         for f in self.files:
