@@ -232,14 +232,16 @@ class LogFile:
         """Every message (of `topics`, full keys, if given) in file order."""
         schemas: dict[int, str] = {}
         channels: dict[int, Channel] = {}
+        orphans = 0  # messages whose channel was lost (in a corrupt chunk)
         for record in self._records(emit_chunks=False):
             if isinstance(record, Schema):
                 schemas[record.id] = record.name
             elif isinstance(record, Channel):
                 channels[record.id] = record
             elif isinstance(record, Message):
-                ch = channels[record.channel_id]
-                if topics is not None and ch.topic not in topics:
+                ch = channels.get(record.channel_id)
+                orphans += ch is None
+                if ch is None or (topics is not None and ch.topic not in topics):
                     continue
                 yield Record(
                     topic=ch.topic,
@@ -251,6 +253,10 @@ class LogFile:
                     sequence=record.sequence,
                     data=record.data,
                 )
+        if orphans:
+            self.findings.problems.append(
+                f"{self.path}: skipped {orphans} messages of channels it does not declare"
+            )
 
     def metadata(self) -> dict[str, dict[str, str]]:
         """The metadata records by name (chunks are skipped, not decompressed)."""

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from mcap.reader import make_reader
 from recorder_support import clock
 
@@ -79,3 +81,44 @@ def test_report_reads_the_set_and_tells_of_a_corrupt_chunk(
     assert err[1].startswith(f"hexapod report: {first}: skipped a corrupt chunk before byte")
     summary = (tmp_path / "r" / "summary.json").read_text()
     assert '"corrupt_chunks": 1' in summary and '"ticks": 350' in summary
+
+
+def read_all(path: Path) -> None:
+    """Everything a reader asks of a file; only LogError may come out."""
+    log = mcaplog.LogFile(path)
+    try:
+        list(log.messages())
+        log.metadata()
+        log.channels()
+        log.statistics()
+    except mcaplog.LogError as exc:
+        assert str(exc).startswith(f"{path}: ") and "\n" not in str(exc)
+
+
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(data=st.binary(max_size=4096))
+def test_arbitrary_bytes_read_or_raise_log_error(tmp_path: Path, data: bytes) -> None:
+    path = tmp_path / "fuzz.mcap"
+    path.write_bytes(data)
+    read_all(path)
+
+
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(flips=st.lists(st.tuples(st.floats(0.0, 1.0), st.integers(0, 255)), min_size=1, max_size=8),
+       cut=st.floats(0.0, 1.0))  # fmt: skip
+def test_damaged_recordings_read_or_raise_log_error(
+    tmp_path: Path, flips: list[tuple[float, int]], cut: float
+) -> None:
+    path = tmp_path / "good.mcap"
+    if not path.exists():
+        clock_log(path, range(120), every=20)
+    data = bytearray(path.read_bytes())
+    for where, value in flips:
+        data[int(where * (len(data) - 1))] = value
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(bytes(data[: max(1, int(cut * len(data)))]))
+    read_all(damaged)

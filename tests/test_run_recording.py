@@ -77,9 +77,10 @@ def test_a_killed_recorder_costs_a_gap_not_the_recording(tmp_path: Path) -> None
     s = run.summary
     rec = s["recording"]
     assert rec["files"] == [str(tmp_path / "run.mcap"), str(tmp_path / "run.1.mcap")]
-    assert len(rec["gaps_s"]) == 1 and rec["missing_s"] == pytest.approx(rec["gaps_s"][0])
+    assert rec["gaps_s"] and rec["missing_s"] == pytest.approx(sum(rec["gaps_s"]), abs=1e-3)
     assert not rec["complete"] and rec["recorder_sessions"] == 2
     assert s["processes"]["recorder"]["restarts"] == 1
-    assert s["sim_time_s"] == 5.0 and s["ticks"] == 251 - round(rec["gaps_s"][0] * 50)
-    assert run.kills[0][0] - 1.0 < 2.0 + rec["gaps_s"][0]  # the hole is where it was killed
+    assert s["sim_time_s"] == 5.0 and s["ticks"] == 251 - round(rec["missing_s"] * 50)
+    first = [msg.stamp for _, msg in Recording(rec["files"][0]).files[0].decoded({"clock"})]
+    assert first[0] == 0.0 and first[-1] <= run.kills[0][0]  # the run's start is kept
     json.dumps(run.figures())

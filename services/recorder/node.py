@@ -154,7 +154,6 @@ class BadStampLog:
 
 
 def build(node: Node, args: argparse.Namespace) -> Callable[[], None]:
-    log = open_log(node, args)
     queue = BoundedQueue(int(args.queue_mb * 1024 * 1024))
     drops = DropTracker()
     bad_stamps = BadStampLog(node)
@@ -181,6 +180,8 @@ def build(node: Node, args: argparse.Namespace) -> Callable[[], None]:
                 node.counters.add("dropped_queue")
 
     sub = node.session.declare_subscriber(f"{keys.PREFIX}/{node.robot}/**", on_sample)
+    # Subscribed first: what arrives while the file is set up (a restart's gap) is queued.
+    log = open_log(node, args)
 
     def write(items: list[Sample]) -> None:
         for s in items:
