@@ -174,7 +174,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     for note in summary["recording"]["problems"]:
         print(f"hexapod run: {note}", file=sys.stderr)
     recorder = next((c for c in sup.children if c.name == "recorder"), None)
-    failures = run_failures(summary, recorder)
+    failures = run_failures(summary, recorder, workdir / "logs")
     for why in failures:
         print(f"hexapod run: {why}", file=sys.stderr)
     return 1 if failures else 0
@@ -201,19 +201,29 @@ def clear_record(record: str, overwrite: bool) -> bool:
     return True
 
 
-def run_failures(summary: dict[str, Any], recorder: Child | None) -> list[str]:
+def exit_text(code: int | None) -> str:
+    if code is not None and code < 0:
+        return f"signal {signal.Signals(-code).name}"
+    return f"exit code {code}"
+
+
+def run_failures(summary: dict[str, Any], recorder: Child | None, log_dir: Path) -> list[str]:
     """Why a completed run does not count, one line each (none: it counts)."""
     out = []
     recording = summary["recording"]
     if recorder is not None:
         if recorder.restarts:
             out.append(
-                f"the recorder restarted {recorder.restarts} time(s); "
-                f"the recording is {len(recording['files'])} files"
+                f"the recorder died {recorder.restarts} time(s), last with "
+                f"{exit_text(recorder.exit_code)}; the recording is "
+                f"{len(recording['files'])} file(s); see {log_dir / 'recorder.log'}"
             )
         code = recorder.proc.returncode if recorder.proc is not None else None
-        if code not in (0, None):
-            out.append(f"the recording failed (recorder exit code {code}; see its log)")
+        if code not in (0, None, -signal.SIGTERM):  # SIGTERM: stopped by us as it started
+            out.append(
+                f"the recording failed at the end ({exit_text(code)}); "
+                f"see {log_dir / 'recorder.log'}"
+            )
     if not recording["complete"]:
         out.append(
             f"the recording is incomplete: it misses {recording['missing_s']:g} s of sim time"

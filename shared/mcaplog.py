@@ -289,7 +289,9 @@ class Recording:
         paths = set_paths(self.path)
         if not paths or paths[0] != self.path:
             raise LogError(f"{self.path}: no such file")
-        self.files = [LogFile(p) for p in paths]
+        # A later file left empty by a recorder that died as it started holds nothing.
+        self._empty = [p for p in paths[1:] if _size(p) == 0]
+        self.files = [LogFile(p) for p in paths if p not in self._empty]
         numbers = [_number_of(self.path, p) for p in paths]
         self._missing = sorted(set(range(max(numbers) + 1)) - set(numbers))
 
@@ -305,7 +307,10 @@ class Recording:
     @property
     def problems(self) -> list[str]:
         gaps = [f"{numbered_path(self.path, i)}: missing from the set" for i in self._missing]
-        return gaps + [p for f in self.files for p in f.problems]
+        empty = [
+            f"{p}: an empty file (its recorder died as it started); skipped" for p in self._empty
+        ]
+        return gaps + empty + [p for f in self.files for p in f.problems]
 
     def notes(self) -> list[str]:
         """What a reader tells the user after reading the messages: the files of a set of
@@ -349,6 +354,13 @@ class Recording:
             return (0, 0, 0)
         start = min(s.message_start_time for s in counted)
         return (count, start, max(s.message_end_time for s in counted))
+
+
+def _size(path: Path) -> int | None:
+    try:
+        return path.stat().st_size
+    except OSError:
+        return None
 
 
 def _number_of(first: Path, path: Path) -> int:

@@ -279,6 +279,7 @@ def test_a_recording_reads_its_numbered_set_in_order(tmp_path: Path) -> None:
     parts = [clock_file(mcaplog.numbered_path(first, i), 20, 10, 20 * i) for i in (0, 1, 2, 10)]
     (tmp_path / "run.x.mcap").write_bytes(b"not of the set")
     (tmp_path / "other.1.mcap").write_bytes(b"not of the set")
+    (tmp_path / "run.11.mcap").write_bytes(b"")  # its recorder died as it started
     rec = mcaplog.Recording(first)
     assert [f.path.name for f in rec.files] == [
         "run.mcap",
@@ -289,6 +290,10 @@ def test_a_recording_reads_its_numbered_set_in_order(tmp_path: Path) -> None:
     assert [r.data for r in rec.messages()] == [p for part in parts for p in part]
     assert rec.complete and rec.span() == (80, 0, 219)
     assert rec.problems[0] == f"{tmp_path / 'run.3.mcap'}: missing from the set"
-    assert len(rec.problems) == 7  # 3 .. 9
+    assert len(rec.problems) == 8  # 3 .. 9 missing, 11 empty
+    assert (
+        rec.problems[-1]
+        == f"{tmp_path / 'run.11.mcap'}: an empty file (its recorder died as it started); skipped"
+    )
     with pytest.raises(mcaplog.LogError, match="no such file"):
         mcaplog.Recording(tmp_path / "none.mcap")

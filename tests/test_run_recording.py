@@ -4,9 +4,12 @@ gap and not the recording, and the run then says it does not count (exit 1)."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
+from conftest import ROOT
 from recorder_kills import run_killing_recorder
 
 from hexapod.cli import main
@@ -72,7 +75,10 @@ def test_a_killed_recorder_costs_a_gap_not_the_recording(tmp_path: Path) -> None
     the run exited 0 with a summary of the tail."""
     run = run_killing_recorder(tmp_path, "flat-straight", 5.0, [2.0])
     assert run.returncode == 1, run.stderr[-3000:]
-    assert "hexapod run: the recorder restarted 1 time(s); the recording is 2 files" in run.stderr
+    assert (
+        "hexapod run: the recorder died 1 time(s), last with signal SIGKILL; "
+        "the recording is 2 file(s); see "
+    ) in run.stderr
     assert "hexapod run: the recording is incomplete: it misses" in run.stderr
     s = run.summary
     rec = s["recording"]
@@ -84,3 +90,26 @@ def test_a_killed_recorder_costs_a_gap_not_the_recording(tmp_path: Path) -> None
     first = [msg.stamp for _, msg in Recording(rec["files"][0]).files[0].decoded({"clock"})]
     assert first[0] == 0.0 and first[-1] <= run.kills[0][0]  # the run's start is kept
     json.dumps(run.figures())
+
+
+@pytest.mark.integration
+def test_a_write_error_fails_the_run(tmp_path: Path) -> None:
+    """Defect 6: on a full disk the recorder hung without recording and the run exited 0.
+    Here every file of the run may grow to 300 kB (EFBIG, as ENOSPC; a file, not the disk,
+    is full): only the recording reaches that."""
+    from test_recorder_bus import limit_file_size
+
+    record, summary = tmp_path / "run.mcap", tmp_path / "summary.json"
+    done = subprocess.run(
+        [sys.executable, "-m", "hexapod", "run", "flat-straight", "--duration", "8", "--quiet",
+         "--record", str(record), "--summary", str(summary)],
+        cwd=ROOT, capture_output=True, text=True, timeout=300,
+        preexec_fn=limit_file_size(300_000),
+    )  # fmt: skip
+    assert done.returncode == 1, done.stderr[-3000:]
+    assert "hexapod run: the recorder died" in done.stderr and "exit code 1" in done.stderr
+    assert "hexapod run: the recording is incomplete" in done.stderr
+    rec = json.loads(summary.read_text())["recording"]
+    assert rec["files"][0] == str(record) and rec["missing_s"] > 0  # a restart writes run.1
+    logs = Path(done.stderr.split("services and logs in ")[1].split()[0]) / "logs"
+    assert "File too large" in (logs / "recorder.log").read_text()

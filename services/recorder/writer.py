@@ -26,14 +26,19 @@ class McapFile:
         self.path = path
         self._f = open(path, "xb")  # noqa: SIM115 (open for the life of the file; never an old one)
         self._w = Writer(self._f, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
-        self._w.start(library="hexapod-recorder")
-        for name, data in metadata.items():
-            self._w.add_metadata(name, data)
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._sequence: dict[int, int] = {}
         self.started = time.monotonic()
-        self.flush()  # the header and metadata survive even a crash in the first second
+        try:
+            self._w.start(library="hexapod-recorder")
+            for name, data in metadata.items():
+                self._w.add_metadata(name, data)
+            self.flush()  # the header and metadata survive even a crash in the first second
+        except OSError:
+            self.abandon()
+            path.unlink(missing_ok=True)  # ours and without a header: no file of the set
+            raise
 
     def _channel(self, key: str, zenoh_encoding: str) -> int:
         ch = self._channels.get(key)
