@@ -1,11 +1,14 @@
 """What a recording set holds, for the run summary: its files, the recorder's sessions (a new
 one per restart), the sim time it misses and the messages the recorder counted as dropped.
 
-`gaps_s` are the holes between consecutive recorded clock ticks (sim s beyond one period);
-`missing_s` adds what is missing before the first tick and after the last one (against the
-run's duration); `complete` means every file was finished, no chunk was corrupt and no more
-than one tick is missing. The recorder's counters come from its `recorder_counters` metadata
-(the last one of each session: a killed recorder's last flush), never from bus messages.
+`recording`: `files` (in set order); `gaps_s`, the holes between consecutive recorded clock
+ticks (sim s beyond one period); `missing_s`, those plus what is missing before the first
+tick and after the last one (against the run's duration); `complete`: every file finished, no
+chunk corrupt, no more than one tick missing; `recorder_sessions` (1 + restarts),
+`unfinished_files` (no footer: a killed recorder's), `corrupt_chunks`, `bad_stamps`, and
+`problems` (one line each). `dropped_messages`: the recorder's `dropped` over its sessions.
+The recorder's counters come from its `recorder_counters` metadata (the last one of each
+session: a killed recorder's last flush), never from bus messages.
 """
 
 from __future__ import annotations
@@ -77,6 +80,7 @@ def recording_summary(
             "gaps_s": gaps,
             "missing_s": round(missing, 3),
             "recorder_sessions": len(counters),
+            "unfinished_files": sum(not f.complete for f in rec.files),
             "corrupt_chunks": rec.corrupt_chunks,
             "bad_stamps": sum(counter(c.get("bad_stamps")) for c in counters),
             "problems": rec.problems,

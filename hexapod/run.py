@@ -228,11 +228,8 @@ def run_failures(summary: dict[str, Any], recorder: Child | None, log_dir: Path)
         out.append(
             f"the recording is incomplete: it misses {recording['missing_s']:g} s of sim time"
             + (f" (gaps {recording['gaps_s']} s)" if recording["gaps_s"] else "")
-            + (
-                f", {recording['corrupt_chunks']} corrupt chunk(s)"
-                if recording["corrupt_chunks"]
-                else ""
-            )
+            + f", {recording['unfinished_files']} unfinished file(s)"
+            + f", {recording['corrupt_chunks']} corrupt chunk(s)"
         )
     if summary["dropped_messages"]:
         out.append(f"{summary['dropped_messages']} messages were dropped (recorder counters)")

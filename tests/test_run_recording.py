@@ -14,6 +14,8 @@ from recorder_kills import run_killing_recorder
 
 from hexapod.cli import main
 from hexapod.recording import counter, recording_summary, sim_gaps
+from services.recorder.core import Sample
+from services.recorder.writer import LogSet
 from shared import messages as m
 from shared.mcaplog import Recording, set_paths
 
@@ -113,3 +115,22 @@ def test_a_write_error_fails_the_run(tmp_path: Path) -> None:
     assert rec["files"][0] == str(record) and rec["missing_s"] > 0  # a restart writes run.1
     logs = Path(done.stderr.split("services and logs in ")[1].split()[0]) / "logs"
     assert "File too large" in (logs / "recorder.log").read_text()
+
+
+def test_dropped_messages_sum_the_last_counters_of_each_session(tmp_path: Path) -> None:
+    first = tmp_path / "run.mcap"
+    counts = {"dropped": 0, "bad_stamps": 0}
+    for session, (dropped, rotations) in enumerate([(3, 2), (4, 0)]):
+        meta = {"recorder": {"session": str(session)}}
+        log = LogSet(first, lambda _i, m=meta: m, flush_s=0.0, counters=lambda: dict(counts),
+                     max_bytes=1 if rotations else None)  # fmt: skip
+        for tick in range(3):
+            counts["dropped"] += dropped if tick == 2 else 0
+            log.write(Sample("hexapod/r/clock", "application/msgpack;Clock", b"\x80", tick))
+            log.tick()
+        log.close()
+        counts["dropped"] = 0  # a restarted recorder counts from 0
+    rec = Recording(first)
+    assert len(rec.files) == 5  # session 0 rotated into 4 files
+    out = recording_summary(rec, [], [], None)
+    assert out["dropped_messages"] == 7 and out["recording"]["recorder_sessions"] == 2

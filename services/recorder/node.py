@@ -48,8 +48,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--flush-s",
         type=float,
-        default=0.5,
-        help="write the current chunk to disk this often: what a crash may lose (default 0.5)",
+        default=0.2,
+        help="write the current chunk to disk this often (s): what a crash may lose; shorter "
+        "costs file size (0.2: +2%% over 0.5, 0.1: +6%%) and fsyncs (default 0.2)",
     )
     p.add_argument(
         "--queue-mb",
