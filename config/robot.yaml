@@ -1,7 +1,7 @@
 # Robot config: the single source of truth (shared/config.py defines the schema).
 # Every key states its unit; `hexapod config --check FILE` validates a file.
 
-name: hx1  # -: robot id in the key space
+name: hx1  # -: robot id in the key space (1-32 of A-Z a-z 0-9 _ -)
 leg:  # Link lengths of one leg (all six legs are alike).
   coxa_m: 0.052  # m [0.005, 0.5]: coxa length, hip yaw axis to femur pitch axis
   coxa_drop_m: 0.0  # m [-0.2, 0.2]: femur axis height above the hip (L1z)

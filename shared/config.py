@@ -21,8 +21,11 @@ Frames (used everywhere in the project):
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
+import os
+import re
 import types
 import typing
 from dataclasses import dataclass, field
@@ -30,6 +33,9 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+
+from shared.keys import ROBOT_ID_PATTERN
+from shared.safeyaml import YamlError, load_yaml_file, short_repr
 
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent.parent / "config" / "robot.yaml"
 
@@ -281,7 +287,14 @@ class Hardware:
 class RobotConfig:
     """The whole robot config file."""
 
-    name: str = field(default="hx1", metadata={"unit": "-", "doc": "robot id in the key space"})
+    name: str = field(
+        default="hx1",
+        metadata={
+            "unit": "-",
+            "pattern": ROBOT_ID_PATTERN,
+            "doc": "robot id in the key space (1-32 of A-Z a-z 0-9 _ -)",
+        },
+    )
     leg: LegGeometry = field(default_factory=LegGeometry)
     body: BodyGeometry = field(default_factory=BodyGeometry)
     joints: JointLimits = field(default_factory=JointLimits)
@@ -312,38 +325,50 @@ def _check_value(path: str, value: Any, tp: Any, meta: typing.Mapping[str, Any])
     if origin in (list, types.GenericAlias) or tp is list or origin is list:
         n = meta["len"]
         if not isinstance(value, list) or len(value) != n:
-            raise ConfigError(f"{path}: expected a list of {n} numbers in {rng}, got {value!r}")
+            raise ConfigError(
+                f"{path}: expected a list of {n} numbers in {rng}, got {short_repr(value)}"
+            )
         return [_check_value(f"{path}[{i}]", v, float, meta) for i, v in enumerate(value)]
     if tp is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"{path}: expected true or false, got {value!r}")
+            raise ConfigError(f"{path}: expected true or false, got {short_repr(value)}")
         return value
     if tp is str:
-        choices = meta.get("choices")
-        if not isinstance(value, str) or (choices and value not in choices):
+        choices, pattern = meta.get("choices"), meta.get("pattern")
+        if (
+            not isinstance(value, str)
+            or (choices and value not in choices)
+            or (pattern and not re.fullmatch(pattern, value))
+        ):
             want = f"one of {list(choices)}" if choices else "a string"
-            raise ConfigError(f"{path}: expected {want}, got {value!r}")
+            want += f" matching {pattern}" if pattern else ""
+            raise ConfigError(f"{path}: expected {want}, got {short_repr(value)}")
         return value
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{path}: expected an integer in {rng}, got {value!r}")
+            raise ConfigError(f"{path}: expected an integer in {rng}, got {short_repr(value)}")
     elif isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(f"{path}: expected a number in {rng}, got {value!r}")
+        raise ConfigError(f"{path}: expected a number in {rng}, got {short_repr(value)}")
     if (
         not math.isfinite(value)
         or (lo is not None and value < lo)
         or (hi is not None and value > hi)
     ):
-        raise ConfigError(f"{path}: {value!r} is out of range, expected {rng}")
+        raise ConfigError(f"{path}: {short_repr(value)} is out of range, expected {rng}")
     return tp(value)
+
+
+def _key_name(key: Any) -> str:
+    """A mapping key as an error message shows it: plain if a short string."""
+    return key if isinstance(key, str) and len(key) <= 40 else short_repr(key, 40)
 
 
 def _build(cls: type, data: Any, path: str) -> Any:
     if not isinstance(data, dict):
-        raise ConfigError(f"{path or 'config'}: expected a mapping, got {data!r}")
+        raise ConfigError(f"{path or 'config'}: expected a mapping, got {short_repr(data)}")
     hints = typing.get_type_hints(cls)
     known = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - set(known))
+    unknown = sorted(_key_name(k) for k in data if k not in known)
     if unknown:
         where = f"{path}." if path else ""
         raise ConfigError(f"unknown key {where}{unknown[0]} (known: {', '.join(sorted(known))})")
@@ -394,16 +419,21 @@ def from_dict(data: dict[str, Any]) -> RobotConfig:
 
 def apply_overrides(data: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     """Return a copy of `data` with dotted-key overrides (`{"gait.step_size_m": 0.08}`) set."""
-    out = yaml.safe_load(yaml.safe_dump(data))
+    if not isinstance(data, dict):
+        raise ConfigError(f"config: expected a mapping, got {short_repr(data)}")
+    out = copy.deepcopy(data)
     for dotted, value in overrides.items():
+        if not isinstance(dotted, str):
+            raise ConfigError(f"override {short_repr(dotted)}: expected a dotted key")
+        name = short_repr(dotted, 60)
         node = out
         parts = dotted.split(".")
         for part in parts[:-1]:
             if not isinstance(node.get(part), dict):
-                raise ConfigError(f"override {dotted}: no section {part}")
+                raise ConfigError(f"override {name}: no section {short_repr(part, 40)}")
             node = node[part]
         if parts[-1] not in node:
-            raise ConfigError(f"override {dotted}: unknown key")
+            raise ConfigError(f"override {name}: unknown key")
         node[parts[-1]] = value
     return out
 
@@ -411,19 +441,19 @@ def apply_overrides(data: dict[str, Any], overrides: dict[str, Any]) -> dict[str
 def load_config(
     path: str | Path | None = None, overrides: dict[str, Any] | None = None
 ) -> RobotConfig:
-    """Load and check the robot config (default `config/robot.yaml`, or `$HEXAPOD_CONFIG`)."""
-    import os
-
+    """Load and check the robot config (default `config/robot.yaml`, or `$HEXAPOD_CONFIG`);
+    a ConfigError (one line naming the file) for any problem of the file or the overrides."""
     path = Path(path or os.environ.get("HEXAPOD_CONFIG") or DEFAULT_CONFIG_PATH)
     try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"config file {path} not found") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"config file {path} is not valid YAML: {exc}") from None
-    if overrides:
-        data = apply_overrides(data, overrides)
-    return from_dict(data)
+        data = load_yaml_file(path)
+    except YamlError as exc:
+        raise ConfigError(f"config {exc}") from None
+    try:
+        if overrides:
+            data = apply_overrides(data, overrides)
+        return from_dict(data)
+    except ConfigError as exc:
+        raise ConfigError(f"config {path}: {exc}") from None
 
 
 def describe(cls: type = RobotConfig, prefix: str = "") -> list[tuple[str, str, str, str, str]]:

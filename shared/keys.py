@@ -7,11 +7,32 @@ Ground truth lives under `truth/`, which no controller subscribes to (design poi
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 from shared import messages as m
 
 PREFIX = "hexapod"
+# A robot id is one segment of the key space: no '/', no wildcard ('*', '$*'), not empty.
+ROBOT_ID_PATTERN = r"[A-Za-z0-9_-]{1,32}"
+_ROBOT_ID = re.compile(ROBOT_ID_PATTERN)
+
+
+class RobotIdError(ValueError):
+    """A robot id that is not one plain segment of the key space."""
+
+
+def robot_id(robot: object) -> str:
+    """`robot` if it is a valid robot id (`ROBOT_ID_PATTERN`), else a RobotIdError."""
+    if not isinstance(robot, str) or not _ROBOT_ID.fullmatch(robot):
+        text = repr(robot)
+        text = text if len(text) <= 40 else text[:37] + "..."
+        raise RobotIdError(f"robot id {text}: expected 1-32 of A-Z a-z 0-9 _ -")
+    return robot
+
+
+def _robot_prefix(robot: str) -> str:
+    return f"{PREFIX}/{robot_id(robot)}"
 
 
 @dataclass(frozen=True)
@@ -23,7 +44,7 @@ class KeySpec:
     rate: str
 
     def expr(self, robot: str) -> str:
-        return f"{PREFIX}/{robot}/{self.suffix}"
+        return f"{_robot_prefix(robot)}/{self.suffix}"
 
 
 _SENSOR_SOURCES = ("sim", "hw_gateway")
@@ -87,20 +108,20 @@ def key(suffix: str, robot: str) -> str:
 
 
 def status_key(service: str, robot: str) -> str:
-    return f"{PREFIX}/{robot}/status/{service}"
+    return f"{_robot_prefix(robot)}/status/{service}"
 
 
 def alive_key(service: str, robot: str) -> str:
-    return f"{PREFIX}/{robot}/{ALIVE}/{service}"
+    return f"{_robot_prefix(robot)}/{ALIVE}/{service}"
 
 
 def viz_key(topic: str, robot: str) -> str:
-    return f"{PREFIX}/{robot}/{VIZ}/{topic}"
+    return f"{_robot_prefix(robot)}/{VIZ}/{topic}"
 
 
 def spec_for(full_key: str, robot: str) -> KeySpec | None:
     """The spec of a full key expression (status keys match `status/*`)."""
-    suffix = full_key.removeprefix(f"{PREFIX}/{robot}/")
+    suffix = full_key.removeprefix(f"{_robot_prefix(robot)}/")
     if suffix.startswith("status/"):
         suffix = "status/*"
     return KEYS.get(suffix)

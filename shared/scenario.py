@@ -23,15 +23,27 @@ Exactly one of `commands` and `waypoints` is given.
 
 from __future__ import annotations
 
+import math
+import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
+from shared.safeyaml import YamlError, load_yaml_file, short_repr
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 TERRAIN_TYPES = ("box", "ramp", "rubble", "heightfield")
 EVENT_TYPES = ("lps_dropout", "imu_dropout", "depth_dropout")
+RAMP_AXES = ("x", "y", "-x", "-y")
+# A scenario name is a plain file-name stem: it names temp dirs and log metadata.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+POSITION_LIMIT_M = 1000.0  # m: any world coordinate of a scenario
+SIZE_LIMIT_M = 100.0  # m: any terrain dimension
+MAX_DURATION_S = 86400.0  # s: one day of sim time
+MAX_RUBBLE_COUNT = 10000  # boxes of one rubble entry
+MAX_SPEED_MPS = 10.0  # m/s: a scripted speed (the planner clamps to gait.max_speed_mps)
+MAX_YAW_RATE_DPS = 3600.0  # deg/s: a scripted yaw rate (clamped likewise)
 
 
 class ScenarioError(ValueError):
@@ -67,70 +79,254 @@ class Scenario:
         return current
 
 
-def _need(d: dict[str, Any], key: str, where: str, kind: type | tuple[type, ...]) -> Any:
-    if key not in d:
-        raise ScenarioError(f"{where}: missing key {key}")
-    if not isinstance(d[key], kind):
-        raise ScenarioError(f"{where}.{key}: expected {kind}, got {d[key]!r}")
-    return d[key]
+# --- value checks: each takes (value, where) and returns the value normalised --------------
+
+Check = Callable[[Any, str], Any]
 
 
-def parse(data: dict[str, Any], where: str = "scenario") -> Scenario:
+def number(lo: float, hi: float, *, above: bool = False) -> Check:
+    """A finite number in [lo, hi] (in (lo, hi] with `above`), as a float."""
+    rng = f"{'(' if above else '['}{lo:g}, {hi:g}]"
+
+    def check(v: Any, where: str) -> float:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ScenarioError(f"{where}: expected a number in {rng}, got {short_repr(v)}")
+        if not (math.isfinite(v) and (v > lo if above else v >= lo) and v <= hi):
+            raise ScenarioError(f"{where}: {short_repr(v)} is out of range {rng}")
+        return float(v)
+
+    return check
+
+
+def integer(lo: int, hi: int) -> Check:
+    def check(v: Any, where: str) -> int:
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            raise ScenarioError(
+                f"{where}: expected an integer in [{lo}, {hi}], got {short_repr(v)}"
+            )
+        return v
+
+    return check
+
+
+def vector(n: int, item: Check) -> Check:
+    """A list of `n` values, each checked by `item`."""
+
+    def check(v: Any, where: str) -> list[Any]:
+        if not isinstance(v, list) or len(v) != n:
+            raise ScenarioError(f"{where}: expected a list of {n}, got {short_repr(v)}")
+        return [item(x, f"{where}[{i}]") for i, x in enumerate(v)]
+
+    return check
+
+
+def choice(options: tuple[str, ...]) -> Check:
+    def check(v: Any, where: str) -> str:
+        if v not in options or not isinstance(v, str):
+            raise ScenarioError(f"{where}: expected one of {list(options)}, got {short_repr(v)}")
+        return v
+
+    return check
+
+
+def text(v: Any, where: str) -> str:
+    if not isinstance(v, str):
+        raise ScenarioError(f"{where}: expected a string, got {short_repr(v)}")
+    return v
+
+
+def ordered(item: Check) -> Check:
+    """A [lo, hi] pair with lo <= hi."""
+    pair = vector(2, item)
+
+    def check(v: Any, where: str) -> list[Any]:
+        lo, hi = pair(v, where)
+        if lo > hi:
+            raise ScenarioError(f"{where}: expected [low, high], got {short_repr(v)}")
+        return [lo, hi]
+
+    return check
+
+
+POSITION = number(-POSITION_LIMIT_M, POSITION_LIMIT_M)
+SIZE = number(0.0, SIZE_LIMIT_M, above=True)
+ANGLE = number(-360.0, 360.0)
+
+
+def _heights(v: Any, where: str) -> list[list[float]]:
+    """A heightfield: at least 2 x 2 samples, rows of equal length."""
+    if not isinstance(v, list) or len(v) < 2 or not isinstance(v[0], list) or len(v[0]) < 2:
+        raise ScenarioError(f"{where}: expected at least 2 rows of 2 heights")
+    return [vector(len(v[0]), POSITION)(row, f"{where}[{j}]") for j, row in enumerate(v)]
+
+
+def _area(v: Any, where: str) -> list[list[float]]:
+    """A rectangle [[x0, y0], [x1, y1]] with x0 <= x1 and y0 <= y1."""
+    (x0, y0), (x1, y1) = vector(2, vector(2, POSITION))(v, where)
+    if x0 > x1 or y0 > y1:
+        raise ScenarioError(f"{where}: expected [[x0, y0], [x1, y1]] with x0 <= x1, y0 <= y1")
+    return [[x0, y0], [x1, y1]]
+
+
+REQUIRED = object()  # a field without a default
+
+# Per terrain type: field -> (check, default or REQUIRED); `services/sim/terrain.py` reads them.
+TERRAIN_FIELDS: dict[str, dict[str, tuple[Check, Any]]] = {
+    "box": {
+        "center_m": (vector(3, POSITION), REQUIRED),
+        "size_m": (vector(3, SIZE), REQUIRED),
+        "yaw_deg": (ANGLE, 0.0),
+    },
+    "ramp": {
+        "axis": (choice(RAMP_AXES), "x"),
+        "start_x_m": (POSITION, None),  # the start along the axis: start_x_m for x and -x
+        "start_y_m": (POSITION, None),
+        "x_m": (POSITION, None),  # the lateral centre: y_m for axis x, x_m for axis y
+        "y_m": (POSITION, None),
+        "length_m": (SIZE, REQUIRED),
+        "width_m": (SIZE, REQUIRED),
+        "angle_deg": (number(0.0, 89.0, above=True), REQUIRED),
+        "top_m": (SIZE, REQUIRED),
+    },
+    "rubble": {
+        "seed": (integer(0, 2**32 - 1), REQUIRED),
+        "count": (integer(0, MAX_RUBBLE_COUNT), REQUIRED),
+        "area_m": (_area, REQUIRED),
+        "size_m": (ordered(SIZE), REQUIRED),
+        "height_m": (ordered(SIZE), REQUIRED),
+    },
+    "heightfield": {
+        "origin_m": (vector(2, POSITION), REQUIRED),
+        "cell_m": (SIZE, REQUIRED),
+        "heights_m": (_heights, REQUIRED),
+    },
+}
+START_FIELDS: dict[str, tuple[Check, Any]] = {
+    "x_m": (POSITION, 0.0),
+    "y_m": (POSITION, 0.0),
+    "yaw_deg": (ANGLE, 0.0),
+}
+COMMAND_FIELDS: dict[str, tuple[Check, Any]] = {
+    "t_s": (number(0.0, MAX_DURATION_S), REQUIRED),
+    "speed_mps": (number(-MAX_SPEED_MPS, MAX_SPEED_MPS), 0.0),
+    "crab_deg": (ANGLE, 0.0),
+    "yaw_rate_dps": (number(-MAX_YAW_RATE_DPS, MAX_YAW_RATE_DPS), 0.0),
+}
+EVENT_FIELDS: dict[str, tuple[Check, Any]] = {
+    "t_s": (number(0.0, MAX_DURATION_S), REQUIRED),
+    "type": (choice(EVENT_TYPES), REQUIRED),
+    "duration_s": (number(0.0, MAX_DURATION_S), 0.0),
+}
+
+
+def _key_name(key: Any) -> str:
+    return key if isinstance(key, str) and len(key) <= 40 else short_repr(key, 40)
+
+
+def record(v: Any, where: str, fields: dict[str, tuple[Check, Any]]) -> dict[str, Any]:
+    """A mapping of exactly `fields` (defaults filled in, None defaults left out), checked."""
+    if not isinstance(v, dict):
+        raise ScenarioError(f"{where}: expected a mapping, got {short_repr(v)}")
+    unknown = sorted(_key_name(k) for k in v if k not in fields)
+    if unknown:
+        raise ScenarioError(f"{where}: unknown key {unknown[0]} (known: {', '.join(fields)})")
+    out = {}
+    for name, (check, default) in fields.items():
+        if name in v:
+            out[name] = check(v[name], f"{where}.{name}")
+        elif default is REQUIRED:
+            raise ScenarioError(f"{where}: missing key {name}")
+        elif default is not None:
+            out[name] = default
+    return out
+
+
+def _ramp_keys(t: dict[str, Any], where: str) -> None:
+    """The start key along the ramp's axis is given; the keys of the other axis are not."""
+    along = t["axis"].lstrip("-")
+    cross = "y" if along == "x" else "x"
+    if f"start_{along}_m" not in t:
+        raise ScenarioError(f"{where}: missing key start_{along}_m (axis {t['axis']})")
+    for k in (f"start_{cross}_m", f"{along}_m"):
+        if k in t:
+            raise ScenarioError(f"{where}.{k}: not a key of a ramp along {t['axis']}")
+
+
+def terrain_entry(v: Any, where: str) -> dict[str, Any]:
+    """One checked terrain entry, its type first, defaults filled in."""
+    if not isinstance(v, dict) or v.get("type") not in TERRAIN_TYPES:
+        got = short_repr(v.get("type") if isinstance(v, dict) else v)
+        raise ScenarioError(f"{where}.type: expected one of {list(TERRAIN_TYPES)}, got {got}")
+    kind = v["type"]
+    body = record({k: x for k, x in v.items() if k != "type"}, where, TERRAIN_FIELDS[kind])
+    if kind == "ramp":
+        _ramp_keys(body, where)
+    return {"type": kind, **body}
+
+
+def items(v: Any, where: str, item: Check) -> list[Any]:
+    """An optional list (None or missing: empty), each entry checked by `item`."""
+    if v is None:
+        return []
+    if not isinstance(v, list):
+        raise ScenarioError(f"{where}: expected a list, got {short_repr(v)}")
+    return [item(x, f"{where}[{i}]") for i, x in enumerate(v)]
+
+
+def config_overrides(v: Any, where: str) -> dict[str, Any]:
+    """Dotted robot config keys -> values; the robot config checks them when applied."""
+    if v is None:
+        return {}
+    if not isinstance(v, dict) or not all(isinstance(k, str) for k in v):
+        raise ScenarioError(f"{where}: expected a mapping of dotted config keys")
+    return dict(v)
+
+
+SCENARIO_KEYS = ("name", "description", "duration_s", "start", "config", "terrain", "commands",
+                 "waypoints", "events")  # fmt: skip
+
+
+def parse(data: Any, where: str = "scenario") -> Scenario:
+    """A checked Scenario from plain data; a one-line ScenarioError for anything else."""
     if not isinstance(data, dict):
-        raise ScenarioError(f"{where}: expected a mapping")
-    known = {
-        "name",
-        "description",
-        "duration_s",
-        "start",
-        "config",
-        "terrain",
-        "commands",
-        "waypoints",
-        "events",
-    }
-    unknown = sorted(set(data) - known)
+        raise ScenarioError(f"{where}: expected a mapping, got {short_repr(data)}")
+    unknown = sorted(_key_name(k) for k in data if k not in SCENARIO_KEYS)
     if unknown:
         raise ScenarioError(
-            f"{where}: unknown key {unknown[0]} (known: {', '.join(sorted(known))})"
+            f"{where}: unknown key {unknown[0]} (known: {', '.join(sorted(SCENARIO_KEYS))})"
         )
-    name = _need(data, "name", where, str)
-    duration = float(_need(data, "duration_s", where, (int, float)))
-    if duration <= 0:
-        raise ScenarioError(f"{where}.duration_s: must be positive")
-    terrain = data.get("terrain") or []
-    for i, t in enumerate(terrain):
-        if not isinstance(t, dict) or t.get("type") not in TERRAIN_TYPES:
-            raise ScenarioError(f"{where}.terrain[{i}]: type must be one of {TERRAIN_TYPES}")
+    if "name" not in data or "duration_s" not in data:
+        raise ScenarioError(
+            f"{where}: missing key {'name' if 'name' not in data else 'duration_s'}"
+        )
+    name = text(data["name"], f"{where}.name")
+    if not NAME_PATTERN.fullmatch(name):
+        raise ScenarioError(
+            f"{where}.name: {short_repr(name)} is not a plain name ({NAME_PATTERN.pattern})"
+        )
+    duration = number(0.0, MAX_DURATION_S, above=True)(data["duration_s"], f"{where}.duration_s")
     commands = [
-        Command(
-            float(c["t_s"]),
-            float(c.get("speed_mps", 0.0)),
-            float(c.get("crab_deg", 0.0)),
-            float(c.get("yaw_rate_dps", 0.0)),
+        Command(**c)
+        for c in items(
+            data.get("commands"), f"{where}.commands", lambda v, w: record(v, w, COMMAND_FIELDS)
         )
-        for c in (data.get("commands") or [])
     ]
-    waypoints = data.get("waypoints") or []
+    waypoints = items(data.get("waypoints"), f"{where}.waypoints", vector(2, POSITION))
     if bool(commands) == bool(waypoints):
         raise ScenarioError(f"{where}: give exactly one of commands and waypoints")
-    if any(not isinstance(w, list) or len(w) != 2 for w in waypoints):
-        raise ScenarioError(f"{where}.waypoints: expected a list of [x, y] pairs")
-    events = data.get("events") or []
-    for i, e in enumerate(events):
-        if not isinstance(e, dict) or e.get("type") not in EVENT_TYPES:
-            raise ScenarioError(f"{where}.events[{i}]: type must be one of {EVENT_TYPES}")
-    start = {"x_m": 0.0, "y_m": 0.0, "yaw_deg": 0.0, **(data.get("start") or {})}
+    start = data.get("start")
     return Scenario(
         name=name,
-        description=str(data.get("description", "")),
+        description=text(data.get("description", ""), f"{where}.description"),
         duration_s=duration,
-        start=start,
-        config=dict(data.get("config") or {}),
-        terrain=list(terrain),
+        start=record({} if start is None else start, f"{where}.start", START_FIELDS),
+        config=config_overrides(data.get("config"), f"{where}.config"),
+        terrain=items(data.get("terrain"), f"{where}.terrain", terrain_entry),
         commands=sorted(commands, key=lambda c: c.t_s),
-        waypoints=[[float(a), float(b)] for a, b in waypoints],
-        events=list(events),
+        waypoints=waypoints,
+        events=items(
+            data.get("events"), f"{where}.events", lambda v, w: record(v, w, EVENT_FIELDS)
+        ),
     )
 
 
@@ -141,7 +337,7 @@ def scenario_path(name_or_path: str) -> Path:
     p = SCENARIO_DIR / f"{name_or_path}.yaml"
     if not p.exists():
         names = ", ".join(sorted(x.stem for x in SCENARIO_DIR.glob("*.yaml")))
-        raise ScenarioError(f"no scenario {name_or_path!r} (available: {names})")
+        raise ScenarioError(f"no scenario {short_repr(name_or_path)} (available: {names})")
     return p
 
 
@@ -149,7 +345,7 @@ def load_scenario(name_or_path: str) -> Scenario:
     """Load `scenarios/<name>.yaml` (or a path)."""
     path = scenario_path(name_or_path)
     try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"{path}: not valid YAML: {exc}") from None
-    return parse(data, str(path.name))
+        data = load_yaml_file(path)
+    except YamlError as exc:
+        raise ScenarioError(f"scenario {exc}") from None
+    return parse(data, str(path))
