@@ -1,5 +1,9 @@
 """The `hexapod` command. Each subcommand lives in its own module `hexapod/<name>.py` with a
-`register(subparsers)` function that adds its parser and sets `func` (returns an exit code)."""
+`register(subparsers)` function that adds its parser and sets `func` (returns an exit code).
+
+Errors in what a user gives it (config, scenario and YAML files, robot ids, a named file that
+cannot be read) are one line on stderr and exit 2; Ctrl-C is one line and exit 130. `--debug`
+shows the traceback instead."""
 
 from __future__ import annotations
 
@@ -7,7 +11,15 @@ import argparse
 import importlib
 import sys
 
+from shared.config import ConfigError
+from shared.keys import RobotIdError
+from shared.runtime import EXIT_INPUT_ERROR
+from shared.safeyaml import YamlError
+from shared.scenario import ScenarioError
+
 SUBCOMMANDS = ("up", "run", "router", "config", "bench", "replay", "report")
+INPUT_ERRORS = (ConfigError, ScenarioError, YamlError, RobotIdError)
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports it
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -15,6 +27,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="hexapod",
         description="Hexapod guidance and control stack: every control layer its own process "
         "on Zenoh, the same software in pybullet and on the robot.",
+    )
+    p.add_argument(
+        "--debug", action="store_true", help="show the traceback of an error instead of one line"
     )
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMANDS:
@@ -28,13 +43,34 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _one_line(exc: BaseException) -> str | None:
+    """The one-line message of an error in the user's input, None for anything else."""
+    if isinstance(exc, INPUT_ERRORS):
+        return " ".join(str(exc).split())
+    if isinstance(exc, OSError) and exc.filename is not None:
+        return f"{exc.filename}: {exc.strerror or exc}"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        if args.debug:
+            raise
+        print(f"\nhexapod {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:
+        message = _one_line(exc)
+        if message is None or args.debug:
+            raise
+        print(f"hexapod {args.command}: {message}", file=sys.stderr)
+        return EXIT_INPUT_ERROR
 
 
 if __name__ == "__main__":

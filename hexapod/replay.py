@@ -107,7 +107,7 @@ def declare_publishers(
 
 def robot_id(arg: str | None) -> str:
     """The robot id replayed under, by the same rule as the services."""
-    return arg or os.environ.get("HEXAPOD_ROBOT") or load_config().name
+    return keys.robot_id(arg or os.environ.get("HEXAPOD_ROBOT") or load_config().name)
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -126,7 +126,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         return verify(log, args.verify, args.tolerance, on_tick)
     try:
         robot = robot_id(args.robot)
-    except ConfigError as exc:
+    except (ConfigError, keys.RobotIdError) as exc:
         print(f"hexapod replay: {exc}", file=sys.stderr)
         return 2
     wanted = key_filter(args.keys)

@@ -43,6 +43,7 @@ from hexapod.run import free_port
 from hexapod.supervisor import HARDWARE_SERVICES, SERVICES, Supervisor
 from hexapod.up import ServiceOptions, service_args
 from shared import keys
+from shared.config import ConfigError, config_from_text
 from shared.mcaplog import (
     META_RUN_CONFIG,
     META_SCENARIO,
@@ -53,6 +54,7 @@ from shared.mcaplog import (
 )
 from shared.messages import DecodeError, Message, ServiceStatus, decode
 from shared.runtime import zenoh_config
+from shared.scenario import ScenarioError, scenario_from_text
 
 CLOCK_SOURCES = ("sim", "hw_gateway")
 START_TIMEOUT_S = 30.0
@@ -201,19 +203,39 @@ class Outputs:
             return collections.Counter({k[0]: len(q) for k, q in self._got.items() if q})
 
 
+@dataclass(frozen=True)
+class RecordedInputs:
+    """The robot config and scenario of a log's metadata, checked (None: not recorded)."""
+
+    config_yaml: str | None
+    scenario_yaml: str | None
+
+
+def recorded_inputs(metadata: dict[str, dict[str, str]]) -> RecordedInputs:
+    """The log's config and scenario texts, checked as untrusted input through the same
+    loaders as the files (a ConfigError or ScenarioError if either is invalid)."""
+    config_yaml = metadata.get(META_RUN_CONFIG, {}).get("config_yaml") or None
+    if config_yaml is not None:
+        config_from_text(config_yaml, "the log's run config")
+    scenario_yaml = metadata.get(META_SCENARIO, {}).get("yaml") or None
+    if scenario_yaml is not None:
+        scenario_from_text(scenario_yaml, "the log's scenario")
+    return RecordedInputs(config_yaml, scenario_yaml)
+
+
 class PrivateBus:
     """A hub and the services under test on a private port and robot id, with the log's
     config and scenario; the verifier's own session on it."""
 
-    def __init__(self, names: list[str], metadata: dict[str, dict[str, str]]) -> None:
-        self.dir = Path(tempfile.mkdtemp(prefix="hexapod-verify-"))
+    def __init__(self, names: list[str], recorded: RecordedInputs) -> None:
+        self.dir = Path(tempfile.mkdtemp(prefix="hexapod-verify-"))  # private: mode 0700
         self.robot = f"verify{uuid.uuid4().hex[:8]}"
         port = str(free_port())
         for var in ("ZENOH_CONFIG", "HEXAPOD_CONFIG"):  # never the live bus, never another config
             os.environ.pop(var, None)
         os.environ.update(HEXAPOD_ZENOH_PORT=port, HEXAPOD_ROBOT=self.robot)
-        common = self._config_args(metadata)
-        scenario = self._scenario_file(metadata)
+        common = self._config_args(recorded.config_yaml)
+        scenario = self._scenario_file(recorded.scenario_yaml)
         self.sup = Supervisor(env=dict(os.environ), log_dir=self.dir / "logs")
         self.sup.add("router", restart=False)
         options = ServiceOptions(scenario, record=None, duration=0.0, realtime=False, gui=False)
@@ -223,21 +245,19 @@ class PrivateBus:
         self.publishers: dict[str, zenoh.Publisher] = {}
         self.handles: list[Any] = []  # stand-in tokens and output subscribers
 
-    def _config_args(self, metadata: dict[str, dict[str, str]]) -> list[str]:
-        config_yaml = metadata.get(META_RUN_CONFIG, {}).get("config_yaml")
-        if not config_yaml:
+    def _config_args(self, config_yaml: str | None) -> list[str]:
+        if config_yaml is None:
             print("hexapod replay: the log has no run config; using the default", file=sys.stderr)
             return []
         path = self.dir / "config.yaml"
         path.write_text(config_yaml)
         return ["--config", str(path)]
 
-    def _scenario_file(self, metadata: dict[str, dict[str, str]]) -> str | None:
-        scenario = metadata.get(META_SCENARIO)
-        if not scenario:
+    def _scenario_file(self, scenario_yaml: str | None) -> str | None:
+        if scenario_yaml is None:
             return None
-        path = self.dir / f"{scenario['name']}.yaml"
-        path.write_text(scenario["yaml"])
+        path = self.dir / "scenario.yaml"  # a fixed name: never one taken from the log
+        path.write_text(scenario_yaml)
         return str(path)
 
     def start(
@@ -325,9 +345,14 @@ def verify(
     if not ticks:
         print("hexapod replay --verify: the log has no clock", file=sys.stderr)
         return 2
+    try:
+        recorded = recorded_inputs(log.metadata())
+    except (ConfigError, ScenarioError) as exc:
+        print(f"hexapod replay --verify: {exc}", file=sys.stderr)
+        return 2
     results = {s: KeyResult() for s in sorted(wanted)}
     outputs = Outputs()
-    bus = PrivateBus(names, log.metadata())
+    bus = PrivateBus(names, recorded)
     try:
         feeds = {t: e for t, e in log.channels().items() if suffix_of(t) in inputs}
         bus.start(stand_ins, feeds, outputs, wanted)

@@ -27,12 +27,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from hexapod.plot import BLACK, GREY, PALETTE, Figure, save_stacked
-from shared.config import ConfigError, RobotConfig, from_dict, load_config
+from shared.config import ConfigError, RobotConfig, config_from_text, load_config
 from shared.geometry import TRIPOD_A, TRIPOD_B
 from shared.mcaplog import META_RUN_CONFIG, META_SCENARIO, LogFile
+from shared.scenario import scenario_from_text
 
 KEYS = (
     "clock",
@@ -177,7 +177,7 @@ def ground_track(log: RunLog, start_xy: np.ndarray) -> np.ndarray | None:
     if missions:
         wps = missions[-1].waypoints
     elif scenario:
-        wps = (yaml.safe_load(scenario["yaml"]) or {}).get("waypoints")
+        wps = scenario_from_text(scenario.get("yaml", ""), "the log's scenario").waypoints
     else:
         wps = None
     if wps is None or not len(wps):
@@ -269,7 +269,7 @@ def run_config(log: RunLog) -> RobotConfig:
     """The robot config the run was recorded with (the default if the log has none)."""
     text = log.metadata.get(META_RUN_CONFIG, {}).get("config_yaml")
     try:
-        return from_dict(yaml.safe_load(text)) if text else load_config()
+        return config_from_text(text, "the log's run config") if text else load_config()
     except ConfigError:
         return load_config()
 

@@ -29,7 +29,7 @@ from hexapod.up import (
 from shared import keys
 from shared.config import ConfigError, load_config
 from shared.messages import Clock, DecodeError, decode
-from shared.runtime import zenoh_config
+from shared.runtime import parse_overrides, zenoh_config
 from shared.scenario import ScenarioError, load_scenario
 
 START_TIMEOUT_S = 90.0
@@ -99,20 +99,19 @@ def build_supervisor(
 def cmd_run(args: argparse.Namespace) -> int:
     try:
         scenario = load_scenario(args.scenario)
-        overrides = dict(scenario.config)
+        overrides = {**scenario.config, **parse_overrides(args.set)}
         cfg = load_config(args.config, overrides)
-    except (ScenarioError, ConfigError) as exc:
+        robot = keys.robot_id(os.environ.get("HEXAPOD_ROBOT", cfg.name))
+    except (ScenarioError, ConfigError, keys.RobotIdError) as exc:
         print(f"hexapod run: {exc}", file=sys.stderr)
         return 2
-    args.set = [f"{k}={json.dumps(v)}" for k, v in overrides.items()] + list(args.set)
+    args.set = [f"{k}={json.dumps(v)}" for k, v in overrides.items()]
     duration = args.duration if args.duration is not None else scenario.duration_s
     workdir = Path(tempfile.mkdtemp(prefix=f"hexapod-run-{scenario.name}-"))
     record = args.record or str(workdir / "run.mcap")
     Path(record).parent.mkdir(parents=True, exist_ok=True)
     port = os.environ.get("HEXAPOD_ZENOH_PORT") or str(free_port())
-    env = dict(
-        os.environ, HEXAPOD_ZENOH_PORT=port, HEXAPOD_ROBOT=os.environ.get("HEXAPOD_ROBOT", cfg.name)
-    )
+    env = dict(os.environ, HEXAPOD_ZENOH_PORT=port, HEXAPOD_ROBOT=robot)
     sup = build_supervisor(args, args.scenario, duration, record, env, workdir / "logs")
     progress = Progress(duration, enabled=not args.quiet)
     stop = threading.Event()

@@ -35,7 +35,7 @@ from typing import Any
 import yaml
 
 from shared.keys import ROBOT_ID_PATTERN
-from shared.safeyaml import YamlError, load_yaml_file, short_repr
+from shared.safeyaml import YamlError, load_yaml, load_yaml_file, short_repr
 
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent.parent / "config" / "robot.yaml"
 
@@ -365,7 +365,7 @@ def _key_name(key: Any) -> str:
 
 def _build(cls: type, data: Any, path: str) -> Any:
     if not isinstance(data, dict):
-        raise ConfigError(f"{path or 'config'}: expected a mapping, got {short_repr(data)}")
+        raise ConfigError(f"{path or 'top level'}: expected a mapping, got {short_repr(data)}")
     hints = typing.get_type_hints(cls)
     known = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(_key_name(k) for k in data if k not in known)
@@ -436,6 +436,16 @@ def apply_overrides(data: dict[str, Any], overrides: dict[str, Any]) -> dict[str
             raise ConfigError(f"override {name}: unknown key")
         node[parts[-1]] = value
     return out
+
+
+def config_from_text(text: str, where: str) -> RobotConfig:
+    """Check a config held as YAML text (e.g. a log's metadata), as untrusted input."""
+    try:
+        return from_dict(load_yaml(text, where))
+    except YamlError as exc:
+        raise ConfigError(str(exc)) from None
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
 
 
 def load_config(

@@ -39,6 +39,8 @@ import zenoh
 from shared import keys
 from shared.config import ConfigError, RobotConfig, load_config
 from shared.messages import Clock, DecodeError, Message, ServiceStatus, decode
+from shared.safeyaml import YamlError, load_yaml, short_repr
+from shared.scenario import ScenarioError
 
 M = TypeVar("M", bound=Message)
 REPLAY_ATTACHMENT = b"replay"
@@ -478,15 +480,37 @@ def base_parser(name: str, description: str) -> argparse.ArgumentParser:
 
 
 def parse_overrides(items: list[str]) -> dict[str, Any]:
-    import yaml
-
+    """`--set KEY=VALUE` items -> {KEY: value}, each VALUE read as (safe) YAML."""
     out = {}
     for item in items:
         k, sep, v = item.partition("=")
-        if not sep:
-            raise ConfigError(f"--set {item}: expected KEY=VALUE")
-        out[k] = yaml.safe_load(v)
+        if not sep or not k:
+            raise ConfigError(f"--set {short_repr(item, 60)}: expected KEY=VALUE")
+        try:
+            out[k] = load_yaml(v, f"--set {short_repr(k, 60)}")
+        except YamlError as exc:
+            raise ConfigError(str(exc)) from None
     return out
+
+
+# What a service reports as a usage, config or input-file error: one line, exit 2.
+INPUT_ERRORS = (ConfigError, ScenarioError, YamlError, keys.RobotIdError)
+EXIT_INPUT_ERROR = 2  # usage, config or input-file error (contract with hexapod up/run)
+EXIT_RUNTIME_ERROR = 1
+
+
+def _open_node(name: str, cfg: RobotConfig, args: argparse.Namespace) -> Node | int:
+    """The service's node, or the exit code after a one-line error."""
+    try:
+        return Node(name, cfg, zenoh_config_file=args.zenoh_config, robot=args.robot)
+    except keys.RobotIdError as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
+        return EXIT_INPUT_ERROR
+    except zenoh.ZError as exc:
+        zenoh_file = args.zenoh_config or os.environ.get("ZENOH_CONFIG")
+        print(f"{name}: cannot open the bus ({zenoh_file or 'default config'}): {exc}",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_INPUT_ERROR if zenoh_file else EXIT_RUNTIME_ERROR
 
 
 def service_main(
@@ -496,26 +520,38 @@ def service_main(
     add_args: Callable[[argparse.ArgumentParser], None] | None = None,
     argv: list[str] | None = None,
 ) -> int:
-    """Entry point of a service: parse args, load config, open the node, `build` it, run."""
+    """Entry point of a service: parse args, load config, open the node, `build` it, run.
+    A config, scenario or robot id error (in the files or in `build`) is one line and exit 2."""
     parser = base_parser(name, description)
     if add_args:
         add_args(parser)
     args = parser.parse_args(argv)
-    logging.basicConfig(
-        level=args.log_level.upper(), format=f"%(asctime)s {name} %(levelname)s %(message)s"
-    )
+    try:
+        logging.basicConfig(
+            level=args.log_level.upper(), format=f"%(asctime)s {name} %(levelname)s %(message)s"
+        )
+    except ValueError:
+        print(f"{name}: unknown log level {short_repr(args.log_level)}", file=sys.stderr)
+        return EXIT_INPUT_ERROR
     try:
         cfg = load_config(args.config, parse_overrides(args.set))
     except ConfigError as exc:
         print(f"{name}: config error: {exc}", file=sys.stderr)
-        return 2
-    node = Node(name, cfg, zenoh_config_file=args.zenoh_config, robot=args.robot)
+        return EXIT_INPUT_ERROR
+    node = _open_node(name, cfg, args)
+    if isinstance(node, int):
+        return node
     install_signal_handlers(node)
     try:
-        step = build(node, args)
+        try:
+            step = build(node, args)
+        except INPUT_ERRORS as exc:  # the service's own files (a scenario) or arguments
+            print(f"{name}: {exc}", file=sys.stderr)
+            node.close()
+            return EXIT_INPUT_ERROR
         node.run(step if callable(step) else None)
     except Exception:
         node.log.exception("fatal error")
         node.close()
-        return 1
+        return EXIT_RUNTIME_ERROR
     return 0

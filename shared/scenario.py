@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from shared.safeyaml import YamlError, load_yaml_file, short_repr
+from shared.safeyaml import YamlError, load_yaml, load_yaml_file, short_repr
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 TERRAIN_TYPES = ("box", "ramp", "rubble", "heightfield")
@@ -339,6 +339,14 @@ def scenario_path(name_or_path: str) -> Path:
         names = ", ".join(sorted(x.stem for x in SCENARIO_DIR.glob("*.yaml")))
         raise ScenarioError(f"no scenario {short_repr(name_or_path)} (available: {names})")
     return p
+
+
+def scenario_from_text(text: str, where: str) -> Scenario:
+    """Check a scenario held as YAML text (e.g. a log's metadata), as untrusted input."""
+    try:
+        return parse(load_yaml(text, where), where)
+    except YamlError as exc:
+        raise ScenarioError(str(exc)) from None
 
 
 def load_scenario(name_or_path: str) -> Scenario:
