@@ -3,9 +3,35 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+from dataclasses import dataclass
+from typing import Any
 
-from shared.config import ConfigError, default_yaml, describe, load_config
+from shared import keys
+from shared.config import ConfigError, RobotConfig, default_yaml, describe, load_config
+from shared.runtime import parse_overrides
+from shared.scenario import Scenario, load_scenario
+
+
+@dataclass(frozen=True)
+class LaunchInputs:
+    """What a launcher (`hexapod run`, `hexapod up`) passes to its services, checked."""
+
+    scenario: Scenario
+    overrides: dict[str, Any]  # the scenario's config overrides, then --set
+    cfg: RobotConfig
+    robot: str
+
+
+def check_launch_inputs(config: str | None, sets: list[str], scenario: str) -> LaunchInputs:
+    """Check the config, the overrides, the scenario and the robot id before any service
+    starts; the first problem raises (ConfigError, ScenarioError or RobotIdError)."""
+    loaded = load_scenario(scenario)
+    overrides = {**loaded.config, **parse_overrides(sets)}
+    cfg = load_config(config, overrides)
+    robot = keys.robot_id(os.environ.get("HEXAPOD_ROBOT") or cfg.name)
+    return LaunchInputs(loaded, overrides, cfg, robot)
 
 
 def docs_markdown() -> str:

@@ -18,6 +18,7 @@ from typing import Any
 import zenoh
 
 from hexapod import metrics
+from hexapod.config import check_launch_inputs
 from hexapod.supervisor import ChildState, Supervisor
 from hexapod.up import (
     ServiceOptions,
@@ -27,10 +28,8 @@ from hexapod.up import (
     common_args,
 )
 from shared import keys
-from shared.config import ConfigError, load_config
 from shared.messages import Clock, DecodeError, decode
-from shared.runtime import parse_overrides, zenoh_config
-from shared.scenario import ScenarioError, load_scenario
+from shared.runtime import zenoh_config
 
 START_TIMEOUT_S = 90.0
 
@@ -97,15 +96,9 @@ def build_supervisor(
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    try:
-        scenario = load_scenario(args.scenario)
-        overrides = {**scenario.config, **parse_overrides(args.set)}
-        cfg = load_config(args.config, overrides)
-        robot = keys.robot_id(os.environ.get("HEXAPOD_ROBOT", cfg.name))
-    except (ScenarioError, ConfigError, keys.RobotIdError) as exc:
-        print(f"hexapod run: {exc}", file=sys.stderr)
-        return 2
-    args.set = [f"{k}={json.dumps(v)}" for k, v in overrides.items()]
+    inputs = check_launch_inputs(args.config, args.set, args.scenario)  # errors: exit 2
+    scenario, cfg, robot = inputs.scenario, inputs.cfg, inputs.robot
+    args.set = [f"{k}={json.dumps(v)}" for k, v in inputs.overrides.items()]
     duration = args.duration if args.duration is not None else scenario.duration_s
     workdir = Path(tempfile.mkdtemp(prefix=f"hexapod-run-{scenario.name}-"))
     record = args.record or str(workdir / "run.mcap")

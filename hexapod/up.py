@@ -10,6 +10,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from hexapod.config import check_launch_inputs
 from hexapod.supervisor import HARDWARE_SERVICES, SERVICES, Supervisor
 
 DEFAULT_SCENARIO = "flat-straight"
@@ -92,6 +93,7 @@ def add_config_args(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_up(args: argparse.Namespace) -> int:
+    check_launch_inputs(args.config, args.set, args.scenario)  # before any service starts
     names = choose_services(args.only, args.without, args.hardware)
     sup = Supervisor()
     if not args.no_router:

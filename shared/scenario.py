@@ -241,6 +241,11 @@ def record(v: Any, where: str, fields: dict[str, tuple[Check, Any]]) -> dict[str
     return out
 
 
+def mapping(fields: dict[str, tuple[Check, Any]]) -> Check:
+    """The check of a `record` of `fields`."""
+    return lambda v, where: record(v, where, fields)
+
+
 def _ramp_keys(t: dict[str, Any], where: str) -> None:
     """The start key along the ramp's axis is given; the keys of the other axis are not."""
     along = t["axis"].lstrip("-")
@@ -286,48 +291,48 @@ SCENARIO_KEYS = ("name", "description", "duration_s", "start", "config", "terrai
                  "waypoints", "events")  # fmt: skip
 
 
-def parse(data: Any, where: str = "scenario") -> Scenario:
-    """A checked Scenario from plain data; a one-line ScenarioError for anything else."""
+def _parse(data: Any) -> Scenario:
+    """The Scenario of plain data; errors name the field, not the source."""
     if not isinstance(data, dict):
-        raise ScenarioError(f"{where}: expected a mapping, got {short_repr(data)}")
+        raise ScenarioError(f"expected a mapping, got {short_repr(data)}")
     unknown = sorted(_key_name(k) for k in data if k not in SCENARIO_KEYS)
     if unknown:
-        raise ScenarioError(
-            f"{where}: unknown key {unknown[0]} (known: {', '.join(sorted(SCENARIO_KEYS))})"
-        )
+        raise ScenarioError(f"unknown key {unknown[0]} (known: {', '.join(sorted(SCENARIO_KEYS))})")
     if "name" not in data or "duration_s" not in data:
-        raise ScenarioError(
-            f"{where}: missing key {'name' if 'name' not in data else 'duration_s'}"
-        )
-    name = text(data["name"], f"{where}.name")
+        raise ScenarioError(f"missing key {'name' if 'name' not in data else 'duration_s'}")
+    name = text(data["name"], "name")
     if not NAME_PATTERN.fullmatch(name):
         raise ScenarioError(
-            f"{where}.name: {short_repr(name)} is not a plain name ({NAME_PATTERN.pattern})"
+            f"name: {short_repr(name)} is not a plain name ({NAME_PATTERN.pattern})"
         )
-    duration = number(0.0, MAX_DURATION_S, above=True)(data["duration_s"], f"{where}.duration_s")
+    duration = number(0.0, MAX_DURATION_S, above=True)(data["duration_s"], "duration_s")
     commands = [
-        Command(**c)
-        for c in items(
-            data.get("commands"), f"{where}.commands", lambda v, w: record(v, w, COMMAND_FIELDS)
-        )
+        Command(**c) for c in items(data.get("commands"), "commands", mapping(COMMAND_FIELDS))
     ]
-    waypoints = items(data.get("waypoints"), f"{where}.waypoints", vector(2, POSITION))
+    waypoints = items(data.get("waypoints"), "waypoints", vector(2, POSITION))
     if bool(commands) == bool(waypoints):
-        raise ScenarioError(f"{where}: give exactly one of commands and waypoints")
+        raise ScenarioError("give exactly one of commands and waypoints")
     start = data.get("start")
     return Scenario(
         name=name,
-        description=text(data.get("description", ""), f"{where}.description"),
+        description=text(data.get("description", ""), "description"),
         duration_s=duration,
-        start=record({} if start is None else start, f"{where}.start", START_FIELDS),
-        config=config_overrides(data.get("config"), f"{where}.config"),
-        terrain=items(data.get("terrain"), f"{where}.terrain", terrain_entry),
+        start=record({} if start is None else start, "start", START_FIELDS),
+        config=config_overrides(data.get("config"), "config"),
+        terrain=items(data.get("terrain"), "terrain", terrain_entry),
         commands=sorted(commands, key=lambda c: c.t_s),
         waypoints=waypoints,
-        events=items(
-            data.get("events"), f"{where}.events", lambda v, w: record(v, w, EVENT_FIELDS)
-        ),
+        events=items(data.get("events"), "events", mapping(EVENT_FIELDS)),
     )
+
+
+def parse(data: Any, where: str = "scenario") -> Scenario:
+    """A checked Scenario from plain data; a one-line ScenarioError naming `where` and the
+    field for anything else."""
+    try:
+        return _parse(data)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
 
 
 def scenario_path(name_or_path: str) -> Path:
@@ -356,4 +361,4 @@ def load_scenario(name_or_path: str) -> Scenario:
         data = load_yaml_file(path)
     except YamlError as exc:
         raise ScenarioError(f"scenario {exc}") from None
-    return parse(data, str(path))
+    return parse(data, f"scenario {path}")

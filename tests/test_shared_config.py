@@ -3,20 +3,27 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
+from hypothesis import given
+from hypothesis import strategies as st
 
 from hexapod.config import docs_markdown
+from shared import keys
 from shared.config import (
     DEFAULT_CONFIG_PATH,
     ConfigError,
     RobotConfig,
     as_dict,
+    config_from_text,
     default_yaml,
+    describe,
     from_dict,
     load_config,
 )
+from shared.keys import RobotIdError
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -80,3 +87,71 @@ def test_overrides_apply_and_are_checked() -> None:
 
 def test_yaml_roundtrip_of_defaults() -> None:
     assert from_dict(yaml.safe_load(default_yaml())) == RobotConfig()
+
+
+# (robot name, why it is refused)
+BAD_NAMES = [("", "empty"), ("*", "a wildcard"), ("a/b", "two segments"), ("x" * 33, "too long"),
+             ("$*", "a wildcard"), (7, "not a string")]  # fmt: skip
+
+
+@pytest.mark.parametrize(("name", "why"), BAD_NAMES)
+def test_robot_name_is_one_plain_key_segment(name: object, why: str) -> None:
+    with pytest.raises(ConfigError, match=r": name: expected a string matching"):
+        load_config(overrides={"name": name})
+    with pytest.raises(RobotIdError, match="robot id"):
+        keys.key("clock", name)  # type: ignore[arg-type]
+
+
+def test_error_quotes_a_bounded_value() -> None:
+    with pytest.raises(ConfigError) as err:
+        load_config(overrides={"name": ["x" * 1000] * 1000})
+    assert len(str(err.value)) < 300
+
+
+def test_config_file_error_names_the_file(tmp_path: Path) -> None:
+    bad = tmp_path / "robot.yaml"
+    bad.write_text(default_yaml().replace("step_size_m: 0.1 ", "step_size_m: [0.1] "))
+    with pytest.raises(ConfigError, match=rf"^config {bad}: gait\.step_size_m: expected a number"):
+        load_config(bad)
+
+
+LEAVES = st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8)
+TREES = st.recursive(
+    LEAVES,
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner),
+    max_leaves=20,
+)
+DOTTED_KEYS = [row[0] for row in describe()]
+
+
+@given(st.sampled_from(["", *DOTTED_KEYS]), TREES)
+def test_any_one_bad_value_is_a_config_error_at_most(key: str, value: Any) -> None:
+    data = as_dict(RobotConfig())
+    if key:
+        *sections, name = key.split(".")
+        node = data
+        for s in sections:
+            node = node[s]
+        node[name] = value
+    else:
+        data = value
+    try:
+        from_dict(data)
+    except ConfigError as exc:
+        assert "\n" not in str(exc)
+
+
+@given(st.dictionaries(st.sampled_from(DOTTED_KEYS) | st.text(max_size=12), TREES, max_size=3))
+def test_any_overrides_are_a_config_error_at_most(overrides: dict[str, Any]) -> None:
+    try:
+        load_config(overrides=overrides)
+    except ConfigError as exc:
+        assert "\n" not in str(exc)
+
+
+@given(st.text(max_size=300))
+def test_any_config_text_is_a_config_error_at_most(text: str) -> None:
+    try:
+        config_from_text(text, "fuzz")
+    except ConfigError as exc:
+        assert "\n" not in str(exc)

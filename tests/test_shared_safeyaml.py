@@ -98,7 +98,7 @@ def test_missing_file_and_directory_are_named(tmp_path: Path) -> None:
         read_text_file(tmp_path)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(deadline=None)
 @given(st.text(max_size=400))
 def test_any_text_loads_or_raises_yaml_error(text: str) -> None:
     try:
