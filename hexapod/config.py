@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from shared import keys
-from shared.config import ConfigError, RobotConfig, default_yaml, describe, load_config
+from shared.config import RobotConfig, default_yaml, describe, load_config
 from shared.runtime import parse_overrides
 from shared.scenario import Scenario, load_scenario
 
@@ -55,11 +55,7 @@ def cmd_config(args: argparse.Namespace) -> int:
     if args.defaults:
         sys.stdout.write(default_yaml())
         return 0
-    try:
-        cfg = load_config(args.check)
-    except ConfigError as exc:
-        print(f"config error: {exc}", file=sys.stderr)
-        return 2
+    cfg = load_config(args.check)  # a ConfigError: one line and exit 2 (hexapod.cli)
     print(f"{args.check or 'config/robot.yaml'}: ok (robot {cfg.name})")
     return 0
 

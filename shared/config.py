@@ -35,7 +35,7 @@ from typing import Any
 import yaml
 
 from shared.keys import ROBOT_ID_PATTERN
-from shared.safeyaml import YamlError, load_yaml, load_yaml_file, short_repr
+from shared.safeyaml import YamlError, key_name, load_yaml, load_yaml_file, short_repr
 
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent.parent / "config" / "robot.yaml"
 
@@ -358,17 +358,12 @@ def _check_value(path: str, value: Any, tp: Any, meta: typing.Mapping[str, Any])
     return tp(value)
 
 
-def _key_name(key: Any) -> str:
-    """A mapping key as an error message shows it: plain if a short string."""
-    return key if isinstance(key, str) and len(key) <= 40 else short_repr(key, 40)
-
-
 def _build(cls: type, data: Any, path: str) -> Any:
     if not isinstance(data, dict):
         raise ConfigError(f"{path or 'top level'}: expected a mapping, got {short_repr(data)}")
     hints = typing.get_type_hints(cls)
     known = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(_key_name(k) for k in data if k not in known)
+    unknown = sorted(key_name(k) for k in data if k not in known)
     if unknown:
         where = f"{path}." if path else ""
         raise ConfigError(f"unknown key {where}{unknown[0]} (known: {', '.join(sorted(known))})")
@@ -420,17 +415,17 @@ def from_dict(data: dict[str, Any]) -> RobotConfig:
 def apply_overrides(data: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     """Return a copy of `data` with dotted-key overrides (`{"gait.step_size_m": 0.08}`) set."""
     if not isinstance(data, dict):
-        raise ConfigError(f"config: expected a mapping, got {short_repr(data)}")
+        raise ConfigError(f"top level: expected a mapping, got {short_repr(data)}")
     out = copy.deepcopy(data)
     for dotted, value in overrides.items():
         if not isinstance(dotted, str):
             raise ConfigError(f"override {short_repr(dotted)}: expected a dotted key")
-        name = short_repr(dotted, 60)
+        name = key_name(dotted, 60)
         node = out
         parts = dotted.split(".")
         for part in parts[:-1]:
             if not isinstance(node.get(part), dict):
-                raise ConfigError(f"override {name}: no section {short_repr(part, 40)}")
+                raise ConfigError(f"override {name}: no section {key_name(part)}")
             node = node[part]
         if parts[-1] not in node:
             raise ConfigError(f"override {name}: unknown key")

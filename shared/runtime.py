@@ -39,7 +39,7 @@ import zenoh
 from shared import keys
 from shared.config import ConfigError, RobotConfig, load_config
 from shared.messages import Clock, DecodeError, Message, ServiceStatus, decode
-from shared.safeyaml import YamlError, load_yaml, short_repr
+from shared.safeyaml import YamlError, key_name, load_yaml, short_repr
 from shared.scenario import ScenarioError
 
 M = TypeVar("M", bound=Message)
@@ -487,7 +487,7 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
         if not sep or not k:
             raise ConfigError(f"--set {short_repr(item, 60)}: expected KEY=VALUE")
         try:
-            out[k] = load_yaml(v, f"--set {short_repr(k, 60)}")
+            out[k] = load_yaml(v, f"--set {key_name(k, 60)}")
         except YamlError as exc:
             raise ConfigError(str(exc)) from None
     return out

@@ -38,6 +38,12 @@ def short_repr(value: Any, limit: int = 80) -> str:
     return text if len(text) <= limit else text[: max(0, limit - 3)] + "..."
 
 
+def key_name(key: Any, limit: int = 40) -> str:
+    """A mapping key as an error message shows it: as it is if a short printable string."""
+    plain = isinstance(key, str) and len(key) <= limit and key.isprintable()
+    return key if plain else short_repr(key, limit)
+
+
 def _line(node_or_event: Any) -> int:
     return int(node_or_event.start_mark.line) + 1
 

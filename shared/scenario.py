@@ -18,7 +18,12 @@
     events:                       # sensor faults the sim injects
       - {t_s: 10, type: lps_dropout, duration_s: 3}
 
-Exactly one of `commands` and `waypoints` is given.
+Exactly one of `commands` and `waypoints` is given. A scenario file is untrusted input
+(`shared.safeyaml`); `parse` checks every field by type and range (finite numbers, positive
+sizes, the fields of each terrain type and event as `TERRAIN_FIELDS` and `EVENT_FIELDS` list
+them, unknown keys refused) and fills in the defaults, so the sim reads checked entries only.
+`name` is a plain file-name stem (`NAME_PATTERN`). The `config` overrides are checked against
+the robot config where they are applied (`load_config`).
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from shared.safeyaml import YamlError, load_yaml, load_yaml_file, short_repr
+from shared.safeyaml import YamlError, key_name, load_yaml, load_yaml_file, short_repr
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 TERRAIN_TYPES = ("box", "ramp", "rubble", "heightfield")
@@ -219,15 +224,11 @@ EVENT_FIELDS: dict[str, tuple[Check, Any]] = {
 }
 
 
-def _key_name(key: Any) -> str:
-    return key if isinstance(key, str) and len(key) <= 40 else short_repr(key, 40)
-
-
 def record(v: Any, where: str, fields: dict[str, tuple[Check, Any]]) -> dict[str, Any]:
     """A mapping of exactly `fields` (defaults filled in, None defaults left out), checked."""
     if not isinstance(v, dict):
         raise ScenarioError(f"{where}: expected a mapping, got {short_repr(v)}")
-    unknown = sorted(_key_name(k) for k in v if k not in fields)
+    unknown = sorted(key_name(k) for k in v if k not in fields)
     if unknown:
         raise ScenarioError(f"{where}: unknown key {unknown[0]} (known: {', '.join(fields)})")
     out = {}
@@ -295,7 +296,7 @@ def _parse(data: Any) -> Scenario:
     """The Scenario of plain data; errors name the field, not the source."""
     if not isinstance(data, dict):
         raise ScenarioError(f"expected a mapping, got {short_repr(data)}")
-    unknown = sorted(_key_name(k) for k in data if k not in SCENARIO_KEYS)
+    unknown = sorted(key_name(k) for k in data if k not in SCENARIO_KEYS)
     if unknown:
         raise ScenarioError(f"unknown key {unknown[0]} (known: {', '.join(sorted(SCENARIO_KEYS))})")
     if "name" not in data or "duration_s" not in data:

@@ -12,9 +12,10 @@ from pathlib import Path
 import pytest
 from mcap.writer import Writer
 
+import hexapod.config
 from hexapod.cli import main
 from shared import messages as m
-from shared.config import default_yaml
+from shared.config import ConfigError, default_yaml
 from shared.mcaplog import CHANNEL_ZENOH_ENCODING, META_RUN_CONFIG, META_SCENARIO, MSGPACK
 from shared.scenario import SCENARIO_DIR
 
@@ -223,3 +224,49 @@ def _env() -> dict[str, str]:
     import os
 
     return {k: v for k, v in os.environ.items() if k not in ("HEXAPOD_CONFIG", "ZENOH_CONFIG")}
+
+
+# (service arguments, words of the one error line)
+BAD_SERVICE_ARGS = [
+    (["--robot", "*"], ["robot id"]),
+    (["--set", "gait.step_size_m=.nan"], ["--set gait.step_size_m", "finite"]),
+    (["--set", "gait.step_size_m"], ["expected KEY=VALUE"]),
+    (["--log-level", "LOUD"], ["log level"]),
+]
+
+
+@pytest.mark.parametrize(("args", "words"), BAD_SERVICE_ARGS)
+def test_service_refuses_bad_arguments(args: list[str], words: list[str]) -> None:
+    done = run_process("-m", "services.planner", *args)
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and all(w in lines[0] for w in words), done.stderr
+
+
+def test_debug_shows_the_traceback(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "robot.yaml"
+    path.write_text("- 1\n")
+    with pytest.raises(ConfigError):
+        main(["--debug", "config", "--check", str(path)])
+
+
+def test_interrupt_is_one_line_and_exit_130(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def interrupted(_args: object) -> int:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(hexapod.config, "cmd_config", interrupted)
+    assert main(["config"]) == 130
+    assert capsys.readouterr().err.strip() == "hexapod config: interrupted"
+
+
+def test_unreadable_named_file_is_one_line(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def unreadable(_args: object) -> int:
+        raise PermissionError(13, "Permission denied", "/some/file.json")
+
+    monkeypatch.setattr(hexapod.config, "cmd_config", unreadable)
+    assert main(["config"]) == 2
+    assert capsys.readouterr().err.strip() == "hexapod config: /some/file.json: Permission denied"

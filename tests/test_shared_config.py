@@ -7,7 +7,7 @@ from typing import Any
 
 import pytest
 import yaml
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hexapod.config import docs_markdown
@@ -124,6 +124,7 @@ TREES = st.recursive(
 DOTTED_KEYS = [row[0] for row in describe()]
 
 
+@settings(deadline=None)  # a hang shows as a stuck test; load shares the cores
 @given(st.sampled_from(["", *DOTTED_KEYS]), TREES)
 def test_any_one_bad_value_is_a_config_error_at_most(key: str, value: Any) -> None:
     data = as_dict(RobotConfig())
@@ -141,6 +142,7 @@ def test_any_one_bad_value_is_a_config_error_at_most(key: str, value: Any) -> No
         assert "\n" not in str(exc)
 
 
+@settings(deadline=None)  # a hang shows as a stuck test; load shares the cores
 @given(st.dictionaries(st.sampled_from(DOTTED_KEYS) | st.text(max_size=12), TREES, max_size=3))
 def test_any_overrides_are_a_config_error_at_most(overrides: dict[str, Any]) -> None:
     try:
@@ -149,6 +151,7 @@ def test_any_overrides_are_a_config_error_at_most(overrides: dict[str, Any]) -> 
         assert "\n" not in str(exc)
 
 
+@settings(deadline=None)  # a hang shows as a stuck test; load shares the cores
 @given(st.text(max_size=300))
 def test_any_config_text_is_a_config_error_at_most(text: str) -> None:
     try:

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from shared.safeyaml import (
     MAX_YAML_CHARS,
     YamlError,
+    key_name,
     load_yaml,
     load_yaml_file,
     read_text_file,
@@ -105,3 +106,10 @@ def test_any_text_loads_or_raises_yaml_error(text: str) -> None:
         load_yaml(text, "fuzz")
     except YamlError as exc:
         assert "\n" not in str(exc)
+
+
+def test_key_name_keeps_messages_on_one_line() -> None:
+    assert key_name("gait") == "gait"
+    assert key_name("a\nb") == "'a\\nb'"
+    assert len(key_name("k" * 100)) <= 40
+    assert key_name(3) == "3"

@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 import yaml
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from services.sim.terrain import build_terrain
@@ -126,6 +126,7 @@ TREES = st.recursive(
 )
 
 
+@settings(deadline=None)  # a hang shows as a stuck test; load shares the cores
 @given(TREES)
 def test_any_data_is_a_scenario_or_a_scenario_error(data: Any) -> None:
     try:
@@ -153,6 +154,7 @@ def paths_of(node: Any, prefix: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
 GOOD_PATHS = paths_of(GOOD)
 
 
+@settings(deadline=None)  # a hang shows as a stuck test; load shares the cores
 @given(st.sampled_from(GOOD_PATHS), TREES)
 def test_any_one_bad_value_is_a_scenario_error_at_most(path: tuple[Any, ...], value: Any) -> None:
     try:
