@@ -11,14 +11,10 @@ import argparse
 import importlib
 import sys
 
-from shared.config import ConfigError
-from shared.keys import RobotIdError
-from shared.runtime import EXIT_INPUT_ERROR
-from shared.safeyaml import YamlError
-from shared.scenario import ScenarioError
+from shared.runtime import EXIT_INPUT_ERROR, INPUT_ERRORS
+from shared.safeyaml import one_line
 
 SUBCOMMANDS = ("up", "run", "router", "config", "bench", "replay", "report")
-INPUT_ERRORS = (ConfigError, ScenarioError, YamlError, RobotIdError)
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports it
 
 
@@ -46,9 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
 def _one_line(exc: BaseException) -> str | None:
     """The one-line message of an error in the user's input, None for anything else."""
     if isinstance(exc, INPUT_ERRORS):
-        return " ".join(str(exc).split())
+        return one_line(str(exc), 400)
     if isinstance(exc, OSError) and exc.filename is not None:
-        return f"{exc.filename}: {exc.strerror or exc}"
+        return one_line(f"{exc.filename}: {exc.strerror or exc}", 400)
     return None
 
 

@@ -11,6 +11,7 @@ import re
 from dataclasses import dataclass
 
 from shared import messages as m
+from shared.safeyaml import short_repr
 
 PREFIX = "hexapod"
 # A robot id is one segment of the key space: no '/', no wildcard ('*', '$*'), not empty.
@@ -25,9 +26,7 @@ class RobotIdError(ValueError):
 def robot_id(robot: object) -> str:
     """`robot` if it is a valid robot id (`ROBOT_ID_PATTERN`), else a RobotIdError."""
     if not isinstance(robot, str) or not _ROBOT_ID.fullmatch(robot):
-        text = repr(robot)
-        text = text if len(text) <= 40 else text[:37] + "..."
-        raise RobotIdError(f"robot id {text}: expected 1-32 of A-Z a-z 0-9 _ -")
+        raise RobotIdError(f"robot id {short_repr(robot, 40)}: expected 1-32 of A-Z a-z 0-9 _ -")
     return robot
 
 

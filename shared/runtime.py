@@ -39,7 +39,7 @@ import zenoh
 from shared import keys
 from shared.config import ConfigError, RobotConfig, load_config
 from shared.messages import Clock, DecodeError, Message, ServiceStatus, decode
-from shared.safeyaml import YamlError, key_name, load_yaml, short_repr
+from shared.safeyaml import YamlError, key_name, load_yaml, one_line, short_repr
 from shared.scenario import ScenarioError
 
 M = TypeVar("M", bound=Message)
@@ -508,8 +508,8 @@ def _open_node(name: str, cfg: RobotConfig, args: argparse.Namespace) -> Node | 
         return EXIT_INPUT_ERROR
     except zenoh.ZError as exc:
         zenoh_file = args.zenoh_config or os.environ.get("ZENOH_CONFIG")
-        print(f"{name}: cannot open the bus ({zenoh_file or 'default config'}): {exc}",
-              file=sys.stderr)  # fmt: skip
+        where = zenoh_file or "default config"
+        print(f"{name}: cannot open the bus ({where}): {one_line(str(exc))}", file=sys.stderr)
         return EXIT_INPUT_ERROR if zenoh_file else EXIT_RUNTIME_ERROR
 
 

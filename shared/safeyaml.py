@@ -38,6 +38,12 @@ def short_repr(value: Any, limit: int = 80) -> str:
     return text if len(text) <= limit else text[: max(0, limit - 3)] + "..."
 
 
+def one_line(text: str, limit: int = 200) -> str:
+    """`text` (a library's error message) on one line of at most `limit` characters."""
+    flat = " ".join(text.split())
+    return flat if len(flat) <= limit else flat[: limit - 3] + "..."
+
+
 def key_name(key: Any, limit: int = 40) -> str:
     """A mapping key as an error message shows it: as it is if a short printable string."""
     plain = isinstance(key, str) and len(key) <= limit and key.isprintable()
@@ -102,8 +108,7 @@ def _parser_message(exc: yaml.YAMLError) -> str:
         text = f"{where}{exc.problem or exc.context}"
     else:
         text = str(exc)
-    text = " ".join(text.split())
-    return text[:_MESSAGE_CHARS]
+    return one_line(text, _MESSAGE_CHARS)
 
 
 def load_yaml(text: str, where: str) -> Any:

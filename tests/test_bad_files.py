@@ -232,6 +232,7 @@ BAD_SERVICE_ARGS = [
     (["--set", "gait.step_size_m=.nan"], ["--set gait.step_size_m", "finite"]),
     (["--set", "gait.step_size_m"], ["expected KEY=VALUE"]),
     (["--log-level", "LOUD"], ["log level"]),
+    (["--zenoh-config", "/nonexistent/z.json5"], ["cannot open the bus", "/nonexistent/z.json5"]),
 ]
 
 
