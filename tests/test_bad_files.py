@@ -131,29 +131,33 @@ def run_process(*argv: str, timeout_s: float = 60.0) -> subprocess.CompletedProc
     )
 
 
-# A few cases through the real entry points, each its own process (the rest are as above).
-@pytest.mark.parametrize("case", ["yaml-bomb", "random-bytes", "section-a-list", "nan"])
-def test_service_refuses_bad_config(case: str, tmp_path: Path) -> None:
-    path = tmp_path / "robot.yaml"
-    path.write_bytes(next(c for name, c, _ in BAD_FILES if name == case))
-    done = run_process("-m", "services.planner", "--config", str(path))
-    assert done.returncode == 2, done.stderr
-    check_one_line(done.stderr, path)
+def bad_file(tmp_path: Path, kind: str, case: str) -> Path:
+    """The bad config or scenario file of one case of BAD_FILES, written to `tmp_path`."""
+    config, scenario = next((c, s) for name, c, s in BAD_FILES if name == case)
+    path = tmp_path / ("robot.yaml" if kind == "config" else "bad-scenario.yaml")
+    path.write_bytes(config if kind == "config" else scenario)
+    return path
 
 
-@pytest.mark.parametrize("case", ["yaml-bomb", "wrong-types"])
-def test_sim_refuses_bad_scenario_in_its_build(case: str, tmp_path: Path) -> None:
-    path = tmp_path / "bad-scenario.yaml"
-    path.write_bytes(next(s for name, _, s in BAD_FILES if name == case))
-    done = run_process("-m", "services.sim", "--scenario", str(path))
-    assert done.returncode == 2, done.stderr
-    check_one_line(done.stderr, path)
+# A few cases through the real entry points, each its own process (the rest are as above):
+# (module and arguments, option naming the file, kind of file, case)
+PROCESS_CASES = [
+    ("services.planner", "--config", "config", "yaml-bomb"),
+    ("services.planner", "--config", "config", "random-bytes"),
+    ("services.planner", "--config", "config", "section-a-list"),
+    ("services.planner", "--config", "config", "nan"),
+    ("services.sim", "--scenario", "scenario", "yaml-bomb"),  # an error in the sim's build
+    ("services.sim", "--scenario", "scenario", "wrong-types"),
+    ("hexapod run flat-straight", "--config", "config", "yaml-bomb"),
+]
 
 
-def test_hexapod_command_refuses_bomb_in_one_line(tmp_path: Path) -> None:
-    path = tmp_path / "robot.yaml"
-    path.write_text(CONFIG_BOMB)
-    done = run_process("-m", "hexapod", "run", "flat-straight", "--config", str(path))
+@pytest.mark.parametrize(("module", "option", "kind", "case"), PROCESS_CASES)
+def test_process_refuses_bad_file(
+    module: str, option: str, kind: str, case: str, tmp_path: Path
+) -> None:
+    path = bad_file(tmp_path, kind, case)
+    done = run_process("-m", *module.split(), option, str(path))
     assert done.returncode == 2, done.stderr
     check_one_line(done.stderr, path)
 
@@ -271,3 +275,14 @@ def test_unreadable_named_file_is_one_line(
     monkeypatch.setattr(hexapod.config, "cmd_config", unreadable)
     assert main(["config"]) == 2
     assert capsys.readouterr().err.strip() == "hexapod config: /some/file.json: Permission denied"
+
+
+@pytest.mark.parametrize("case", ["yaml-bomb", "nan", "unknown-keys"])
+def test_up_refuses_bad_config_before_starting_anything(
+    case: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = bad_file(tmp_path, "config", case)
+    record = tmp_path / "up.mcap"
+    assert main(["up", "--config", str(path), "--record", str(record)]) == 2
+    check_one_line(capsys.readouterr().err, path)
+    assert not record.exists()

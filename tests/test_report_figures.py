@@ -166,6 +166,6 @@ def test_ground_track_prefers_the_one_guidance_followed() -> None:
     np.testing.assert_allclose(ground_track(log, start), [start, *WAYPOINTS])
     log.by_key["guidance/mission"] = [followed]
     np.testing.assert_allclose(ground_track(log, start), followed.waypoints)
-    scenario = {"scenario": {"name": "s", "yaml": "waypoints: [[1, 2]]"}}
+    scenario = {"scenario": {"name": "s", "yaml": "name: s\nduration_s: 1\nwaypoints: [[1, 2]]"}}
     np.testing.assert_allclose(ground_track(RunLog({}, scenario, True), start), [start, [1, 2]])
     assert ground_track(RunLog({}, {}, True), start) is None
