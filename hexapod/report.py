@@ -32,7 +32,7 @@ from hexapod.plot import BLACK, GREY, PALETTE, Figure, save_stacked
 from shared.config import ConfigError, RobotConfig, config_from_text, load_config
 from shared.geometry import TRIPOD_A, TRIPOD_B
 from shared.mcaplog import META_RUN_CONFIG, META_SCENARIO, LogFile
-from shared.scenario import scenario_from_text
+from shared.scenario import ScenarioError, scenario_from_text
 
 KEYS = (
     "clock",
@@ -177,7 +177,11 @@ def ground_track(log: RunLog, start_xy: np.ndarray) -> np.ndarray | None:
     if missions:
         wps = missions[-1].waypoints
     elif scenario:
-        wps = scenario_from_text(scenario.get("yaml", ""), "the log's scenario").waypoints
+        try:
+            wps = scenario_from_text(scenario.get("yaml", ""), "the log's scenario").waypoints
+        except ScenarioError as exc:
+            print(f"hexapod report: {exc}; no scenario track", file=sys.stderr)
+            wps = None
     else:
         wps = None
     if wps is None or not len(wps):
@@ -266,11 +270,13 @@ def fig_gait(log: RunLog) -> Figure | None:
 
 
 def run_config(log: RunLog) -> RobotConfig:
-    """The robot config the run was recorded with (the default if the log has none)."""
+    """The robot config the run was recorded with (the default if the log has none or an
+    invalid one: said on stderr)."""
     text = log.metadata.get(META_RUN_CONFIG, {}).get("config_yaml")
     try:
         return config_from_text(text, "the log's run config") if text else load_config()
-    except ConfigError:
+    except ConfigError as exc:
+        print(f"hexapod report: {exc}; using the default config", file=sys.stderr)
         return load_config()
 
 

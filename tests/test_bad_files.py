@@ -188,13 +188,12 @@ def test_bad_robot_id_is_refused(
     assert (len(err.strip().splitlines()) == 1 and "robot id" in err) or "name" in err, err
 
 
-def crafted_log(path: Path, scenario_name: str) -> None:
-    """A log of a few clock ticks whose metadata names the scenario `scenario_name`."""
-    scenario_yaml = SCENARIO.replace("name: flat-straight", f"name: {scenario_name}")
+def crafted_log(path: Path, config_yaml: str, scenario_name: str, scenario_yaml: str) -> None:
+    """A log of a few clock ticks with this metadata."""
     with path.open("wb") as f:
         w = Writer(f)
         w.start()
-        w.add_metadata(META_RUN_CONFIG, {"config_yaml": CONFIG})
+        w.add_metadata(META_RUN_CONFIG, {"config_yaml": config_yaml})
         w.add_metadata(META_SCENARIO, {"name": scenario_name, "yaml": scenario_yaml})
         meta = {CHANNEL_ZENOH_ENCODING: "application/msgpack;Clock"}
         channel = w.register_channel("hexapod/hx1/clock", MSGPACK, 0, meta)
@@ -212,7 +211,8 @@ def test_replay_verify_writes_nothing_where_the_metadata_says(target: str, tmp_p
     victim = tmp_path / "victim.yaml" if target == "absolute" else temp / "victim.yaml"
     victim.write_text("keep me")
     log = tmp_path / "crafted.mcap"
-    crafted_log(log, str(victim.with_suffix("")) if target == "absolute" else "../victim")
+    name = str(victim.with_suffix("")) if target == "absolute" else "../victim"
+    crafted_log(log, CONFIG, name, SCENARIO.replace("name: flat-straight", f"name: {name}"))
     done = subprocess.run(
         [sys.executable, "-m", "hexapod", "replay", str(log), "--verify", "planner"],
         cwd=ROOT, capture_output=True, text=True, timeout=120, env={**_env(), "TMPDIR": str(temp)},
@@ -286,3 +286,19 @@ def test_up_refuses_bad_config_before_starting_anything(
     assert main(["up", "--config", str(path), "--record", str(record)]) == 2
     check_one_line(capsys.readouterr().err, path)
     assert not record.exists()
+
+
+def test_report_of_a_log_with_bombs_in_its_metadata_ends(tmp_path: Path) -> None:
+    log = tmp_path / "bombs.mcap"
+    crafted_log(log, CONFIG_BOMB, "bomb", SCENARIO_BOMB)
+    assert log.stat().st_size < 4096
+    done = run_process("-m", "hexapod", "report", str(log), "--out", str(tmp_path / "report"))
+    assert "Traceback" not in done.stderr and len(done.stderr) < 2000, done.stderr[:2000]
+    assert "the log's run config: line 1: anchors (&k0) are not accepted" in done.stderr
+
+
+def test_replay_refuses_a_bad_robot_id(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    log = tmp_path / "log.mcap"
+    crafted_log(log, CONFIG, "flat-straight", SCENARIO)
+    assert main(["replay", str(log), "--robot", "hx1/**"]) == 2
+    assert "robot id 'hx1/**'" in capsys.readouterr().err
