@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from services.sim.terrain import build_terrain
-from shared.scenario import SCENARIO_DIR, ScenarioError, load_scenario, parse
+from shared.scenario import SCENARIO_DIR, ScenarioError, load_scenario, parse, scenario_from_text
 
 GOOD: dict[str, Any] = {
     "name": "t",
@@ -162,3 +162,12 @@ def test_any_one_bad_value_is_a_scenario_error_at_most(path: tuple[Any, ...], va
     except ScenarioError:
         return
     build_terrain(s.terrain)  # what the checks let through, the sim can build
+
+
+@settings(deadline=None)  # a hang shows as a stuck test; load shares the cores
+@given(st.text(max_size=300))
+def test_any_scenario_text_is_a_scenario_error_at_most(text: str) -> None:
+    try:
+        scenario_from_text(text, "fuzz")
+    except ScenarioError as exc:
+        assert "\n" not in str(exc)
