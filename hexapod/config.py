@@ -3,9 +3,35 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+from dataclasses import dataclass
+from typing import Any
 
-from shared.config import ConfigError, default_yaml, describe, load_config
+from shared import keys
+from shared.config import RobotConfig, default_yaml, describe, load_config
+from shared.runtime import parse_overrides
+from shared.scenario import Scenario, load_scenario
+
+
+@dataclass(frozen=True)
+class LaunchInputs:
+    """What a launcher (`hexapod run`, `hexapod up`) passes to its services, checked."""
+
+    scenario: Scenario
+    overrides: dict[str, Any]  # the scenario's config overrides, then --set
+    cfg: RobotConfig
+    robot: str
+
+
+def check_launch_inputs(config: str | None, sets: list[str], scenario: str) -> LaunchInputs:
+    """Check the config, the overrides, the scenario and the robot id before any service
+    starts; the first problem raises (ConfigError, ScenarioError or RobotIdError)."""
+    loaded = load_scenario(scenario)
+    overrides = {**loaded.config, **parse_overrides(sets)}
+    cfg = load_config(config, overrides)
+    robot = keys.robot_id(os.environ.get("HEXAPOD_ROBOT") or cfg.name)
+    return LaunchInputs(loaded, overrides, cfg, robot)
 
 
 def docs_markdown() -> str:
@@ -29,11 +55,7 @@ def cmd_config(args: argparse.Namespace) -> int:
     if args.defaults:
         sys.stdout.write(default_yaml())
         return 0
-    try:
-        cfg = load_config(args.check)
-    except ConfigError as exc:
-        print(f"config error: {exc}", file=sys.stderr)
-        return 2
+    cfg = load_config(args.check)  # a ConfigError: one line and exit 2 (hexapod.cli)
     print(f"{args.check or 'config/robot.yaml'}: ok (robot {cfg.name})")
     return 0
 

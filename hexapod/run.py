@@ -22,6 +22,7 @@ from typing import Any
 import zenoh
 
 from hexapod import metrics
+from hexapod.config import check_launch_inputs
 from hexapod.supervisor import Child, ChildState, Supervisor
 from hexapod.up import (
     ServiceOptions,
@@ -31,11 +32,9 @@ from hexapod.up import (
     common_args,
 )
 from shared import keys
-from shared.config import ConfigError, load_config
 from shared.mcaplog import LogError, set_paths
 from shared.messages import Clock, DecodeError, decode
 from shared.runtime import zenoh_config
-from shared.scenario import ScenarioError, load_scenario
 
 START_TIMEOUT_S = 90.0
 
@@ -102,23 +101,16 @@ def build_supervisor(
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    try:
-        scenario = load_scenario(args.scenario)
-        overrides = dict(scenario.config)
-        cfg = load_config(args.config, overrides)
-    except (ScenarioError, ConfigError) as exc:
-        print(f"hexapod run: {exc}", file=sys.stderr)
-        return 2
+    inputs = check_launch_inputs(args.config, args.set, args.scenario)  # errors: exit 2
+    scenario, cfg, robot = inputs.scenario, inputs.cfg, inputs.robot
     if args.record and not clear_record(args.record, args.overwrite):
         return 2
-    args.set = [f"{k}={json.dumps(v)}" for k, v in overrides.items()] + list(args.set)
+    args.set = [f"{k}={json.dumps(v)}" for k, v in inputs.overrides.items()]
     duration = args.duration if args.duration is not None else scenario.duration_s
     workdir = Path(tempfile.mkdtemp(prefix=f"hexapod-run-{scenario.name}-"))
     record = args.record or str(workdir / "run.mcap")
     port = os.environ.get("HEXAPOD_ZENOH_PORT") or str(free_port())
-    env = dict(
-        os.environ, HEXAPOD_ZENOH_PORT=port, HEXAPOD_ROBOT=os.environ.get("HEXAPOD_ROBOT", cfg.name)
-    )
+    env = dict(os.environ, HEXAPOD_ZENOH_PORT=port, HEXAPOD_ROBOT=robot)
     sup = build_supervisor(args, args.scenario, duration, record, env, workdir / "logs")
     progress = Progress(duration, enabled=not args.quiet)
     stop = threading.Event()
