@@ -33,6 +33,7 @@ from shared.runtime import zenoh_config
 from shared.scenario import ScenarioError, load_scenario
 
 START_TIMEOUT_S = 90.0
+RUN_FAILS = (ChildState.FAILED, ChildState.GAVE_UP)  # a child in one of them ends the run
 
 
 def free_port() -> int:
@@ -130,6 +131,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     sim = sup.child("sim")
     sup.start_all()
     completed = False
+    code = 1  # of a run that did not complete
     try:
         while not stop.is_set():
             sup.poll()
@@ -137,8 +139,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             if sim.state is ChildState.FINISHED:
                 completed = True
                 break
-            if sim.state is ChildState.RESTARTING:
-                print("\nhexapod run: the sim failed; see its log", file=sys.stderr)
+            if failed := [c for c in sup.children if c.state in RUN_FAILS]:
+                c = failed[0]
+                log = sup.log_path(c)
+                print(f"\nhexapod run: {c.name} failed ({c.how()}); log {log}", file=sys.stderr)
+                code = 2 if c.state is ChildState.GAVE_UP else 1
                 break
             if progress.t0 is None and time.monotonic() - wall0 > START_TIMEOUT_S:
                 print("\nhexapod run: the services did not start in time", file=sys.stderr)
@@ -155,7 +160,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                 f"  {c.name}: {c.state.value}, log {workdir / 'logs' / (c.name + '.log')}",
                 file=sys.stderr,
             )
-        return 1
+        return code
     summary = metrics.summarize(record, cfg)
     summary["processes"] = sup.processes()
     summary["run_wall_time_s"] = round(wall, 3)

@@ -1,5 +1,7 @@
 """Process supervision for `hexapod up` and `hexapod run`: every service its own OS process,
-a dead one reported and restarted within a second, all stopped cleanly on request."""
+a dead one reported and restarted within a second (repeated crashes back off), a service that
+cannot start (exit 2, a config or usage error) reported once and left down, all stopped
+cleanly on request."""
 
 from __future__ import annotations
 
@@ -9,7 +11,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,7 +20,10 @@ SERVICES = ("recorder", "guidance", "tilt", "height", "planner", "legs", "viz", 
 HARDWARE_SERVICES = ("hw_gateway",)
 POLL_S = 0.05
 STOP_GRACE_S = 5.0
-RESTART_BACKOFF_MAX_S = 5.0
+RESTART_BACKOFF_S = 0.5  # s, the second restart of a crash series; doubles with each crash
+RESTART_BACKOFF_MAX_S = 8.0  # s, the cap of the back-off
+HEALTHY_S = 10.0  # s running: the child counts as healthy, its crash series ends
+USAGE_EXIT = 2  # a usage, config or input-file error: restarting cannot help
 
 
 class ChildState(enum.Enum):
@@ -27,7 +32,14 @@ class ChildState(enum.Enum):
     RUNNING = "running"  # started and not seen to exit
     RESTARTING = "restarting"  # died unexpectedly; restarts after its backoff
     FINISHED = "finished"  # exited 0 on its own and is not restarted (a sim at the end of a run)
+    FAILED = "failed"  # died (non-zero exit or signal) and must not restart (restart=False)
+    GAVE_UP = "gave_up"  # exited 2 before it ran healthy: a config error; not restarted
     STOPPED = "stopped"  # stopped by the supervisor
+
+    @property
+    def ended(self) -> bool:
+        """The child will not run again unless started by hand."""
+        return self in (ChildState.FINISHED, ChildState.FAILED, ChildState.GAVE_UP)
 
 
 @dataclass
@@ -39,8 +51,28 @@ class Child:
     state: ChildState = ChildState.STOPPED
     restarts: int = 0
     pids: list[int] = field(default_factory=list)
-    next_start: float = 0.0
-    exit_code: int | None = None
+    next_start: float = 0.0  # monotonic s of the pending restart
+    started_at: float = 0.0  # monotonic s of the latest start
+    crashes: int = 0  # consecutive crashes, each within HEALTHY_S of its start
+    exit_code: int | None = None  # of the latest exit; negative: the signal number
+
+    def how(self) -> str:
+        """How the latest exit happened: "exit code N" or "signal NAME"."""
+        code = self.exit_code
+        if code is not None and code < 0:
+            try:
+                return f"signal {signal.Signals(-code).name}"
+            except ValueError:
+                return f"signal {-code}"
+        return f"exit code {code}"
+
+
+def restart_delay(crashes: int) -> float:
+    """Seconds before restarting a child after its `crashes`-th crash in a row: the first at
+    once (a killed service is back within a second), then doubling up to the cap."""
+    if crashes <= 1:
+        return 0.0
+    return min(RESTART_BACKOFF_MAX_S, RESTART_BACKOFF_S * 2.0 ** (crashes - 2))
 
 
 def service_argv(name: str, extra: list[str]) -> list[str]:
@@ -56,6 +88,7 @@ class Supervisor:
         env: dict[str, str] | None = None,
         report: Callable[[str], None] | None = None,
         log_dir: Path | None = None,
+        healthy_s: float = HEALTHY_S,
     ) -> None:
         self.env = dict(
             os.environ if env is None else env,
@@ -66,6 +99,7 @@ class Supervisor:
             lambda text: print(f"hexapod: {text}", file=sys.stderr, flush=True)
         )
         self.log_dir = log_dir
+        self.healthy_s = healthy_s
         self.children: list[Child] = []
 
     def add(self, name: str, extra: list[str] | None = None, restart: bool = True) -> Child:
@@ -89,6 +123,7 @@ class Supervisor:
             out.close()
         child.pids.append(child.proc.pid)
         child.state = ChildState.RUNNING
+        child.started_at = time.monotonic()
 
     def start(self, child: Child) -> None:
         self._spawn(child)
@@ -101,6 +136,13 @@ class Supervisor:
     def child(self, name: str) -> Child:
         return next(c for c in self.children if c.name == name)
 
+    def log_path(self, child: Child) -> Path | None:
+        return None if self.log_dir is None else self.log_dir / f"{child.name}.log"
+
+    def _where(self, child: Child) -> str:
+        path = self.log_path(child)
+        return "" if path is None else f"; log {path}"
+
     def poll(self) -> None:
         """One supervision pass: notice exits, restart what should run."""
         now = time.monotonic()
@@ -109,22 +151,39 @@ class Supervisor:
                 code = c.proc.poll()
                 if code is None:
                     continue
-                c.exit_code = code
-                if code == 0 and not c.restart:
-                    c.state = ChildState.FINISHED
-                    continue
-                why = f"signal {signal.Signals(-code).name}" if code < 0 else f"exit code {code}"
-                c.state = ChildState.RESTARTING
-                c.restarts += 1
-                # First restart at once (the 1 s promise); repeated crashes back off.
-                delay = min(RESTART_BACKOFF_MAX_S, 0.0 if c.restarts == 1 else 0.5 * c.restarts)
-                c.next_start = now + delay
-                self.report(
-                    f"{c.name} died ({why}); restarting" + (f" in {delay:.1f} s" if delay else "")
-                )
+                self._exited(c, code, now)
             if c.state is ChildState.RESTARTING and now >= c.next_start:
                 self._spawn(c)
                 self.report(f"restarted {c.name} (pid {c.proc.pid}, restart {c.restarts})")
+
+    def _exited(self, c: Child, code: int, now: float) -> None:
+        """The next state of a child seen to exit with `code`."""
+        c.exit_code = code
+        healthy = now - c.started_at >= self.healthy_s
+        if code == 0 and not c.restart:
+            c.state = ChildState.FINISHED
+        elif not c.restart:
+            c.state = ChildState.FAILED
+            self.report(f"{c.name} died ({c.how()}); not restarted{self._where(c)}")
+        elif code == USAGE_EXIT and not healthy:
+            c.state = ChildState.GAVE_UP
+            self.report(
+                f"{c.name} cannot start ({c.how()}: a config or usage error); "
+                f"not restarted{self._where(c)}"
+            )
+        else:
+            c.crashes = 1 if healthy else c.crashes + 1
+            c.restarts += 1
+            delay = restart_delay(c.crashes)
+            c.state = ChildState.RESTARTING
+            c.next_start = now + delay
+            self.report(
+                f"{c.name} died ({c.how()}); restarting" + (f" in {delay:.1f} s" if delay else "")
+            )
+
+    def ended(self, names: Iterable[str]) -> bool:
+        """None of these children runs or will restart."""
+        return all(self.child(n).state.ended for n in names)
 
     def supervise(self, until: Callable[[], bool]) -> None:
         while not until():
@@ -145,11 +204,16 @@ class Supervisor:
                 c.proc.kill()
                 c.proc.wait()
         for c in self.children:
-            if c.state is not ChildState.FINISHED:
+            if not c.state.ended:
                 c.state = ChildState.STOPPED
 
     def processes(self) -> dict[str, dict[str, object]]:
         return {
-            c.name: {"pid": c.pids[-1] if c.pids else None, "pids": c.pids, "restarts": c.restarts}
+            c.name: {
+                "pid": c.pids[-1] if c.pids else None,
+                "pids": c.pids,
+                "restarts": c.restarts,
+                "state": c.state.value,
+            }
             for c in self.children
         }

@@ -1,16 +1,17 @@
 """`hexapod up`: start every service as its own OS process and supervise them: a service that
-dies is reported and restarted within a second; Ctrl-C stops them all cleanly."""
+dies is reported and restarted within a second; one that cannot start (a config error) is
+reported and left down; Ctrl-C stops them all cleanly. Exits 0 when stopped; 2 when every
+service gave up on a config or usage error, 1 when they all ended otherwise."""
 
 from __future__ import annotations
 
 import argparse
 import signal
 import threading
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from hexapod.supervisor import HARDWARE_SERVICES, SERVICES, Supervisor
+from hexapod.supervisor import HARDWARE_SERVICES, SERVICES, ChildState, Supervisor
 
 DEFAULT_SCENARIO = "flat-straight"
 
@@ -106,12 +107,19 @@ def cmd_up(args: argparse.Namespace) -> int:
     sup.start_all()
     sup.report(f"up: {', '.join(c.name for c in sup.children)}; Ctrl-C stops")
     try:
-        sup.supervise(stop.is_set)
+        sup.supervise(lambda: stop.is_set() or sup.ended(names))
     finally:
         sup.report("stopping all services")
         sup.stop_all()
-        time.sleep(0)
-    return 0
+    return 0 if stop.is_set() else exit_code_of_ended(sup, names)
+
+
+def exit_code_of_ended(sup: Supervisor, names: list[str]) -> int:
+    """When every service ended by itself: 2 if they all gave up (config or usage errors),
+    else 1."""
+    gave_up = all(sup.child(n).state is ChildState.GAVE_UP for n in names)
+    sup.report("every service " + ("gave up" if gave_up else "ended") + "; nothing left to run")
+    return 2 if gave_up else 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -3,6 +3,7 @@ restarted within a second, the robot stands meanwhile and walks on after; Ctrl-C
 
 from __future__ import annotations
 
+import itertools
 import os
 import re
 import signal
@@ -17,6 +18,7 @@ import pytest
 import zenoh
 from conftest import ROOT, free_port
 
+from hexapod.metrics import read_log
 from shared import keys
 from shared import messages as m
 from shared.config import RobotConfig
@@ -153,3 +155,32 @@ def test_junk_on_every_key_is_counted_and_dropped(
         watch.session.close()
         up.send_signal(signal.SIGINT)
         assert up.wait(30) == 0
+
+
+def test_run_stops_when_the_sim_is_killed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Defect 5: `hexapod run` restarted a SIGKILLed sim, spliced two runs into one log (its
+    time went back to 0) and exited 0. Now it stops, names the sim and the signal, exits 1."""
+    robot = f"simkill{os.getpid()}"
+    env = dict(os.environ, HEXAPOD_ZENOH_PORT=str(free_port()), HEXAPOD_ROBOT=robot)
+    for k in ("HEXAPOD_ZENOH_PORT", "HEXAPOD_ROBOT"):
+        monkeypatch.setenv(k, env[k])
+    record = tmp_path / "run.mcap"
+    run = subprocess.Popen(
+        [sys.executable, "-m", "hexapod", "run", "flat-straight", "--quiet", "--duration", "30",
+         "--record", str(record)],
+        cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    watch = Watch(robot)
+    try:
+        assert watch.wait(lambda: "sim" in watch.pids and watch.position is not None, 90)
+        os.kill(watch.pids["sim"], signal.SIGKILL)
+        _, err = run.communicate(timeout=60)
+    finally:
+        watch.session.close()
+        if run.poll() is None:
+            run.kill()
+    assert run.returncode == 1, err[-3000:]
+    assert re.search(r"sim failed \(signal SIGKILL\); log \S+sim\.log", err), err[-3000:]
+    assert "restarted sim" not in err
+    stamps = [c.stamp for c in read_log(record).get("clock")]
+    assert stamps and all(b > a for a, b in itertools.pairwise(stamps))

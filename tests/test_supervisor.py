@@ -1,0 +1,132 @@
+"""The supervisor with tiny fake children (python -c scripts): who is restarted, who is not,
+how the back-off grows and when it resets; `hexapod up` when every service gives up."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from conftest import ROOT, free_port
+
+from hexapod import supervisor as sv
+from hexapod.supervisor import Child, ChildState, Supervisor
+
+SLEEP = "import time; time.sleep(60)"
+
+
+def fake(sup: Supervisor, name: str, code: str, restart: bool = True) -> Child:
+    child = Child(name, [sys.executable, "-c", code], restart)
+    sup.children.append(child)
+    return child
+
+
+def settle(sup: Supervisor, cond, timeout_s: float = 10.0) -> None:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        assert time.monotonic() < deadline, [(c.name, c.state) for c in sup.children]
+        sup.poll()
+        time.sleep(0.02)
+
+
+@pytest.fixture
+def sup() -> Supervisor:
+    lines: list[str] = []
+    s = Supervisor(report=lines.append, healthy_s=0.5)
+    s.lines = lines  # type: ignore[attr-defined]
+    yield s
+    s.stop_all()
+
+
+# (exit of the child, restart flag) -> the state it ends in, instead of a restart.
+ENDINGS = [
+    ("raise SystemExit(0)", False, ChildState.FINISHED),
+    ("raise SystemExit(1)", False, ChildState.FAILED),
+    ("import os; os.kill(os.getpid(), 9)", False, ChildState.FAILED),
+    ("raise SystemExit(2)", False, ChildState.FAILED),
+    ("raise SystemExit(2)", True, ChildState.GAVE_UP),
+]
+
+
+@pytest.mark.parametrize(("code", "restart", "state"), ENDINGS)
+def test_a_child_that_must_not_restart_is_not_restarted(
+    sup: Supervisor, code: str, restart: bool, state: ChildState
+) -> None:
+    child = fake(sup, "x", code, restart)
+    sup.start_all()
+    settle(sup, lambda: child.state is not ChildState.RUNNING)
+    assert child.state is state
+    for _ in range(10):
+        sup.poll()
+        time.sleep(0.02)
+    assert child.state is state and len(child.pids) == 1 and child.restarts == 0
+    assert sup.ended(["x"])
+
+
+def test_a_sigkilled_child_reports_the_signal(sup: Supervisor) -> None:
+    child = fake(sup, "sim", SLEEP, restart=False)
+    sup.start_all()
+    os.kill(child.proc.pid, signal.SIGKILL)
+    settle(sup, lambda: child.state is ChildState.FAILED)
+    assert child.how() == "signal SIGKILL"
+    assert sup.lines == [
+        f"started sim (pid {child.pids[0]})",
+        "sim died (signal SIGKILL); not restarted",
+    ]
+
+
+def test_gave_up_is_reported_once(sup: Supervisor) -> None:
+    child = fake(sup, "planner", "raise SystemExit(2)")
+    sup.start_all()
+    settle(sup, lambda: child.state is ChildState.GAVE_UP)
+    for _ in range(10):
+        sup.poll()
+    assert [ln for ln in sup.lines if "planner cannot start" in ln] == [
+        "planner cannot start (exit code 2: a config or usage error); not restarted"
+    ]
+
+
+def test_exit_2_after_a_healthy_run_is_a_crash_and_restarts(sup: Supervisor) -> None:
+    child = fake(sup, "x", "import time; time.sleep(0.7); raise SystemExit(2)")
+    sup.start_all()
+    settle(sup, lambda: child.restarts == 1)
+    assert child.state in (ChildState.RESTARTING, ChildState.RUNNING)
+
+
+def test_crashes_back_off_exponentially_up_to_a_cap() -> None:
+    delays = [sv.restart_delay(n) for n in range(1, 10)]
+    assert delays[0] == 0.0  # a killed service is back at once
+    assert delays[1:5] == [sv.RESTART_BACKOFF_S * 2**i for i in range(4)]
+    assert max(delays) == sv.RESTART_BACKOFF_MAX_S == delays[-1]
+
+
+def test_back_off_grows_with_quick_crashes_and_resets_after_a_healthy_run(
+    sup: Supervisor,
+) -> None:
+    crash = fake(sup, "crash", "raise SystemExit(1)")
+    sup.start_all()
+    settle(sup, lambda: crash.restarts >= 3)
+    assert crash.crashes == 3
+    assert crash.next_start - time.monotonic() > 0.5 * sv.restart_delay(3)
+    # A child that ran healthy before each crash starts every series anew: restarted at once.
+    steady = fake(sup, "steady", "import time; time.sleep(0.6); raise SystemExit(1)")
+    sup.start(steady)
+    settle(sup, lambda: steady.restarts >= 2, timeout_s=20)
+    assert steady.crashes == 1
+
+
+def test_up_exits_2_when_every_service_gives_up(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """A config error every service rejects: each is reported once, `up` ends with exit 2."""
+    env = dict(os.environ, HEXAPOD_ZENOH_PORT=str(free_port()), HEXAPOD_ROBOT="giveup")
+    proc = subprocess.run(
+        [sys.executable, "-m", "hexapod", "up", "--only", "tilt", "guidance", "--no-router",
+         "--set", "tilt.kp=-5"],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr[-3000:]
+    for name in ("tilt", "guidance"):
+        assert proc.stderr.count(f"{name} cannot start") == 1, proc.stderr[-3000:]
+    assert "Traceback" not in proc.stderr
