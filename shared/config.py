@@ -178,8 +178,14 @@ class Timing:
     control_rate_hz: float = _f(50.0, "Hz", 10.0, 500.0, "control tick rate (the clock)")
     physics_substeps: int = _f(5, "1", 1, 50, "physics steps per control tick")
     lps_rate_hz: float = _f(10.0, "Hz", 1.0, 50.0, "LPS fix rate (Marvelmind-like)")
-    lockstep_timeout_s: float = _f(0.5, "s", 0.01, 10.0, "sim waits this long for a command")
-    sync_timeout_s: float = _f(0.5, "s", 0.01, 10.0, "a controller waits this long for inputs")
+    # Lockstep waits last as long as the publisher is alive (liveliness), so load never changes
+    # a result; these bound only a frozen-but-alive peer (a SIGSTOPped one goes in ~2 s).
+    lockstep_timeout_s: float = _f(
+        30.0, "s", 0.01, 600.0, "sim's longest wait for the command of an alive legs service"
+    )
+    sync_timeout_s: float = _f(
+        30.0, "s", 0.01, 600.0, "a controller's longest wait for an alive publisher's input"
+    )
     max_age_imu_s: float = _f(0.1, "s", 0.005, 5.0, "IMU older than this is stale")
     # Marvelmind sends 8-16 Hz (the sim 10 Hz): 0.25 s tolerates one lost fix at 10 Hz and
     # above; more is a dropout, and the robot halts (gait.halt_*) within 0.5 s of its last fix.

@@ -178,8 +178,10 @@ class Input(Generic[M]):
         return any(p in self.node.alive for p in self.spec.publishers)
 
     def wait_stamp(self, stamp: float, timeout_s: float | None = None) -> M | None:
-        """Block until a message stamped at or after `stamp` arrived, while its publisher is
-        alive, at most `timeout_s` (default `timing.sync_timeout_s`); returns the latest."""
+        """Block until a message stamped at or after `stamp` arrived, as long as its publisher
+        is alive (however slow a loaded machine makes it), at most `timeout_s` (default
+        `timing.sync_timeout_s`, a bound for a frozen-but-alive peer only: then a
+        `sync_timeouts` count); returns the latest. A publisher that is gone is not waited for."""
         timeout_s = self.node.cfg.timing.sync_timeout_s if timeout_s is None else timeout_s
         deadline = time.monotonic() + timeout_s
         with self._cond:

@@ -4,8 +4,10 @@ the sensors and the ground truth (docs/architecture.md, "One tick, in lockstep")
 Tick k (stamp k * period): the physics has been stepped with the command of tick k - 1; the
 node publishes sensors/imu, sensors/joints, sensors/lps (at timing.lps_rate_hz),
 sensors/depth (at camera.rate_hz), truth/state, truth/touchdown and truth/collision events,
-then clock(k) last. It then waits for cmd/joints stamped at or after tick k (at most
-timing.lockstep_timeout_s, else a missed tick with the last command), applies it and steps.
+then clock(k) last. It then waits for cmd/joints stamped at or after tick k as long as the
+legs service is alive (at most timing.lockstep_timeout_s, for a frozen one), applies it and
+steps; without it (legs gone or frozen) the tick is missed: counted in `missed_ticks` (status
+and the run's end RunInfo), the servos hold the last command.
 """
 
 from __future__ import annotations
