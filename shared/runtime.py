@@ -13,7 +13,11 @@ It declares
   newer message of the same trigger arrives before the handler took the older one, the older
   is dropped and counted in `overruns`, except lockstep clock ticks, which are all handled in
   order;
-- a liveliness token `alive/<service>` and a status message about once a second.
+- a liveliness token `alive/<service>` and a status message about once a second;
+- clock epochs: when the bus clock goes back (a restarted sim starts again at 0), every input
+  forgets the messages of the old epoch and every `node.per_epoch` object (a core that keeps
+  stamps: estimators, filters, integrators) is built anew, before the first tick of the new
+  epoch is handled (counted in `clock_epochs`).
 
 SIGTERM and SIGINT stop the main loop; the session closes cleanly. An exception in a handler
 is fatal: logged, exit code 1, so a supervisor restarts the service.
@@ -41,6 +45,7 @@ from shared.config import ConfigError, RobotConfig, load_config
 from shared.messages import Clock, DecodeError, Message, ServiceStatus, decode
 
 M = TypeVar("M", bound=Message)
+T = TypeVar("T")
 REPLAY_ATTACHMENT = b"replay"
 SEQUENCE = struct.Struct("<IQ")  # attachment of a live sample: publisher id, sequence number
 
@@ -196,6 +201,15 @@ class Input(Generic[M]):
                 self._cond.wait(min(left, 0.05))
             return self.latest
 
+    def forget_after(self, stamp: float) -> None:
+        """Drop the messages stamped after `stamp`: at a new clock epoch they are the old
+        epoch's, and a waiter would take them for this tick's."""
+        with self._cond:
+            kept = [msg for msg in self._history if msg.stamp <= stamp + _STAMP_EPS]
+            self._history = collections.deque(kept, maxlen=HISTORY)
+            if self.latest is not None and self.latest.stamp > stamp + _STAMP_EPS:
+                self.latest = kept[-1] if kept else None
+
     def listen(self, fn: Callable[[M], None]) -> None:
         """Call `fn(msg)` on the receiving thread for each message, before the message becomes
         `latest` (so a waiter that sees it knows `fn` has run). `fn` must be quick and
@@ -238,6 +252,18 @@ class Output(Generic[M]):
         self.node.counters.add("msgs_out")
 
 
+class PerEpoch(Generic[T]):
+    """An object that lives for one clock epoch (`Node.per_epoch`): `current`, built anew by
+    its factory when the bus clock starts a new epoch."""
+
+    def __init__(self, factory: Callable[[], T]) -> None:
+        self._factory = factory
+        self.current = factory()
+
+    def renew(self) -> None:
+        self.current = self._factory()
+
+
 class Node:
     """A service process on the bus; see the module docstring."""
 
@@ -258,6 +284,9 @@ class Node:
         self.details: dict[str, Any] = {}
         self.bus_time = 0.0
         self.alive: set[str] = set()
+        self._inputs: list[Input[Any]] = []
+        self._per_epoch: list[PerEpoch[Any]] = []
+        self._clock_stamp: float | None = None  # s, of the latest tick handled
         self._stop = threading.Event()
         self._started = time.monotonic()
         self._events: collections.deque[list[Any]] = collections.deque()  # [slot, fn, msg]
@@ -289,6 +318,7 @@ class Node:
         """Subscribe to a key of the table; `actuating` inputs ignore replayed samples."""
         spec = keys.KEYS[suffix]
         inp: Input[Any] = Input(self, suffix, spec, max_age_s, actuating)
+        self._inputs.append(inp)
         self._subs.append(self.session.declare_subscriber(self.key(suffix), inp._on_sample))
         return inp
 
@@ -318,11 +348,31 @@ class Node:
         clock: Input[Clock] = self.subscribe("clock")
 
         def tick(msg: Clock) -> None:
-            self.bus_time = msg.stamp
+            if self._clock_stamp is not None and msg.stamp < self._clock_stamp - _STAMP_EPS:
+                self._new_epoch(msg)
+            self._clock_stamp = self.bus_time = msg.stamp
             handler(msg)
 
         self.on(clock, tick)
         return clock
+
+    def per_epoch(self, factory: Callable[[], T]) -> PerEpoch[T]:
+        """`factory()`, built anew at each new clock epoch: for a core with time-based state."""
+        obj = PerEpoch(factory)
+        self._per_epoch.append(obj)
+        return obj
+
+    def _new_epoch(self, clock: Clock) -> None:
+        self.log.info(
+            "clock went back from %.3f to %.3f s: a new clock epoch, inputs and cores reset",
+            self._clock_stamp,
+            clock.stamp,
+        )
+        self.counters.add("clock_epochs")
+        for inp in self._inputs:
+            inp.forget_after(clock.stamp)
+        for obj in self._per_epoch:
+            obj.renew()
 
     def sync(self, clock: Clock, *inputs: Input[Any]) -> list[Any]:
         """Each input's message of this tick, None when there is none or it is stale (design

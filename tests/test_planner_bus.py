@@ -74,6 +74,7 @@ class Bench:
         self._reply = height.publisher("height/reply")
         height.on(height.subscribe("control/footholds"), self.answer)
         self.status: list[m.ServiceStatus] = []
+        self.position = np.array([0.0, 0.0, 0.1])  # m, what the LPS fixes say
         self._status_sub = sim.session.declare_subscriber(
             status_key("planner", sim.robot),
             lambda s: self.status.append(m.decode(m.ServiceStatus, s.payload.to_bytes())),
@@ -100,7 +101,7 @@ class Bench:
         self.imu.put(
             m.Imu(stamp=stamp, roll=0.0, pitch=0.0, yaw=0.0, gyro=np.zeros(3), accel=np.zeros(3))
         )
-        self.lps.put(m.LpsFix(stamp=stamp, position=np.array([0.0, 0.0, 0.1]), valid=True))
+        self.lps.put(m.LpsFix(stamp=stamp, position=self.position, valid=True))
         # Like the sim: the clock lists the sensor samples of its tick.
         self.clock.put(clock(k, DT, ("sensors/imu", "sensors/lps")))
         if speed is not None:  # guidance answers the clock; the planner reads it next tick
@@ -187,3 +188,25 @@ def test_no_command_means_standing_still(planner, bus) -> None:
         assert out.state == "standing" and not out.swing.any()
     assert time.monotonic() - t0 < 19 * CFG.timing.sync_timeout_s / 2  # no lockstep waits
     assert math.isclose(out.body_pose[2], 0.1)
+
+
+def test_after_a_sim_restart_the_planner_takes_the_new_fixes(planner, bus) -> None:
+    """Defect 8: a restarted sim's fixes start again at 0 s; the planner ignored them for as
+    long as the old sim had run. Now its clock going back starts a new epoch: a fresh pose
+    from the new fixes."""
+    side = Bench(bus)
+    assert wait_until(lambda: "planner" in bus["sim"].alive, 20.0), "planner did not start"
+    k = 0
+    while (out := side.tick(k, 0.0)) is None or out.state == "initialising":
+        k += 1
+        assert k < 100, "the planner never answered a tick"
+    for j in range(k + 1, 150):  # 3 s of the first sim
+        out = side.tick(j, 0.0)
+    assert out.body_pose[:2] == pytest.approx([0.0, 0.0], abs=1e-6)
+    side.position = np.array([1.0, 0.5, 0.1])  # the new sim starts the robot elsewhere
+    side.feet.forget_after(-DT)  # the bench's own view of the old epoch (it has no clock)
+    for k in range(40):  # 0.8 s: the fixes of INITIAL_AVERAGE_S and then some
+        out = side.tick(k, 0.0)
+        assert out is not None and out.tick == k, f"tick {k} of the new epoch not answered"
+    assert out.state == "standing"
+    assert out.body_pose[:2] == pytest.approx([1.0, 0.5], abs=1e-3)

@@ -10,6 +10,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
+import recorder_support
 import zenoh
 from conftest import wait_until
 
@@ -124,3 +125,43 @@ def test_status_is_published_about_once_a_second(nodes: list[Node]) -> None:
         assert "msgs_in" in got[-1].counters or got[-1].counters == {}
     finally:
         listener.close()
+
+
+def test_a_clock_going_back_starts_a_new_epoch(nodes: list[Node]) -> None:
+    """A restarted sim's clock starts again at 0: the inputs forget the old epoch's messages
+    (else a wait for tick 0 returns the old run's last sample at once) and every
+    `per_epoch` core is built anew before the new epoch's first tick is handled."""
+    sub, sim = make(nodes, "legs"), make(nodes, "sim")
+    clock_out, imu_out = sim.publisher("clock"), sim.publisher("sensors/imu")
+    imu = sub.subscribe("sensors/imu")
+    built: list[int] = []
+    core = sub.per_epoch(lambda: built.append(len(built)) or len(built))
+    seen: list[tuple[float, int, float | None]] = []
+
+    def on_tick(clock: m.Clock) -> None:
+        latest = imu.latest
+        seen.append((clock.stamp, core.current, None if latest is None else latest.stamp))
+
+    sub.on_clock(on_tick)
+    run_in_thread(sub)
+    run_in_thread(sim)
+    assert wait_until(lambda: "legs" in sim.alive and "sim" in sub.alive)
+
+    def tick(k: int) -> None:
+        imu_out.put(imu_at(k * 0.02))
+        clock_out.put(recorder_support.clock(k))
+
+    assert wait_until(lambda: (tick(0), bool(seen))[1])  # until the subscriptions are routed
+    for k in range(1, 6):
+        tick(k)
+    assert wait_until(lambda: seen[-1][0] == pytest.approx(0.1))
+    assert seen[-1][1] == 1 and built == [0]
+    clock_out.put(recorder_support.clock(0))  # the new sim's first tick, before its sensors
+    assert wait_until(lambda: seen[-1][0] == 0.0)
+    assert seen[-1][1] == 2 and built == [0, 1]  # built anew before the tick was handled
+    assert seen[-1][2] is None or seen[-1][2] <= 0.0  # the old run's samples are forgotten
+    assert sub.counters["clock_epochs"] == 1
+
+
+def imu_at(stamp: float) -> m.Imu:
+    return m.Imu(stamp=stamp, roll=0.0, pitch=0.0, yaw=0.0, gyro=np.zeros(3), accel=np.zeros(3))

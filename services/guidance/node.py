@@ -63,16 +63,30 @@ def build(node: Node, args: argparse.Namespace) -> None:
     progress_out = node.publisher("guidance/progress")
     track_out = node.publisher("guidance/mission")
     published: list[np.ndarray | None] = [None]
-    core = Guidance(
-        cfg.guidance,
-        max_yaw_rate=math.radians(cfg.gait.max_yaw_rate_dps),
-        max_fix_gap_s=cfg.timing.max_age_lps_s,
-        script=args.scenario,
-    )
-    node.on(mission, lambda msg: core.set_mission(msg.waypoints))
+    missions: list[np.ndarray] = []  # the latest Mission's waypoints, kept over clock epochs
+
+    def new_guidance() -> Guidance:
+        core = Guidance(
+            cfg.guidance,
+            max_yaw_rate=math.radians(cfg.gait.max_yaw_rate_dps),
+            max_fix_gap_s=cfg.timing.max_age_lps_s,
+            script=args.scenario,
+        )
+        if missions:
+            core.set_mission(missions[-1])
+        return core
+
+    guidance = node.per_epoch(new_guidance)
+
+    def on_mission(msg: Mission) -> None:
+        missions[:] = [msg.waypoints]
+        guidance.current.set_mission(msg.waypoints)
+
+    node.on(mission, on_mission)
 
     def on_tick(clock: Clock) -> None:
         attitude, fix = node.sync(clock, imu, lps)  # this tick's samples
+        core = guidance.current
         out = core.update(clock.stamp, fix_xy(fix), None if attitude is None else attitude.yaw)
         node.state = out.state.value
         motion_out.put(

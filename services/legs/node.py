@@ -43,12 +43,12 @@ def build(node: Node, args: argparse.Namespace) -> None:
     feet_in = node.subscribe("control/feet", max_age_s=timing.max_age_feet_s, actuating=True)
     tilt_in = node.subscribe("control/tilt", max_age_s=timing.max_age_command_s, actuating=True)
     out = node.publisher("cmd/joints")
-    core = LegController(node.cfg)
+    legs = node.per_epoch(lambda: LegController(node.cfg))  # a restarted sim stands neutral
 
     def on_tick(clock: Clock) -> None:
         (feet,) = node.sync(clock, feet_in)
         tilt = node.previous(clock, tilt_in)  # one tick late: tilt stays off the tick's path
-        result = core.update(
+        result = legs.current.update(
             clock.period_s,
             None if feet is None else feet.feet,
             None if tilt is None else (tilt.roll, tilt.pitch),

@@ -49,14 +49,15 @@ def build(node: Node, args: argparse.Namespace) -> None:
     replies = node.subscribe("height/reply")
     feet_out = node.publisher("control/feet")
     footholds_out = node.publisher("control/footholds")
-    core = FootPlanner(node.cfg, initial_average_s=INITIAL_AVERAGE_S)  # a steady first pose
+    # A steady first pose; a new one after a sim restart (its fixes start again at 0 s).
+    planner = node.per_epoch(lambda: FootPlanner(node.cfg, initial_average_s=INITIAL_AVERAGE_S))
 
     def on_reply(reply: HeightReply) -> None:
-        core.apply_heights(reply)  # a repeat of what the tick already applied is ignored
+        planner.current.apply_heights(reply)  # a repeat of what the tick applied is ignored
 
     def on_tick(clock: Clock) -> None:
         fix, attitude = node.sync(clock, lps, imu)  # this tick's samples
-        now = clock.stamp
+        now, core = clock.stamp, planner.current
         command = node.previous(clock, motion)  # one tick late: see the module docstring
         tilted = node.previous(clock, tilt)  # what the legs apply this tick, as they take it
         request = core.advance(

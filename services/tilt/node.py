@@ -25,12 +25,14 @@ def build(node: Node, args: argparse.Namespace) -> None:
     imu = node.subscribe("sensors/imu", max_age_s=node.cfg.timing.max_age_imu_s)
     out = node.publisher("control/tilt")
     desired = np.radians([args.roll_deg, args.pitch_deg])
-    core = TiltController(node.cfg.tilt, desired, max_dt_s=node.cfg.timing.max_age_imu_s)
+    tilt = node.per_epoch(
+        lambda: TiltController(node.cfg.tilt, desired, max_dt_s=node.cfg.timing.max_age_imu_s)
+    )
     node.details["desired_deg"] = [args.roll_deg, args.pitch_deg]
 
     def on_tick(clock: Clock) -> None:
         (msg,) = node.sync(clock, imu)
-        result = core.update(clock.stamp, None if msg is None else (msg.roll, msg.pitch))
+        result = tilt.current.update(clock.stamp, None if msg is None else (msg.roll, msg.pitch))
         node.state = result.state.value
         roll, pitch = (float(v) for v in result.command)
         out.put(TiltCommand(stamp=clock.stamp, roll=roll, pitch=pitch, state=node.state))
