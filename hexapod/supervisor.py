@@ -112,12 +112,15 @@ class Supervisor:
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             out = open(self.log_dir / f"{child.name}.log", "ab")  # noqa: SIM115 (child owns it)
+        # A session of its own: a Ctrl-C in the terminal reaches the supervisor only, which
+        # stops the children in order (a child mid-import would die with a traceback).
         child.proc = subprocess.Popen(
             child.argv,
             env=self.env,
             cwd=ROOT,
             stdout=out,
             stderr=subprocess.STDOUT if out else None,
+            start_new_session=True,
         )
         if out is not None:
             out.close()

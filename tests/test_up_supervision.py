@@ -184,3 +184,28 @@ def test_run_stops_when_the_sim_is_killed(tmp_path: Path, monkeypatch: pytest.Mo
     assert "restarted sim" not in err
     stamps = [c.stamp for c in read_log(record).get("clock")]
     assert stamps and all(b > a for a, b in itertools.pairwise(stamps))
+
+
+def test_ctrl_c_of_up_stops_everything_without_a_traceback(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C in a terminal is SIGINT to its whole process group: `up`, and before, every
+    service and the sim's depth worker, which died with a KeyboardInterrupt traceback."""
+    robot = f"ctrlc{os.getpid()}"
+    env = dict(os.environ, HEXAPOD_ZENOH_PORT=str(free_port()), HEXAPOD_ROBOT=robot)
+    for k in ("HEXAPOD_ZENOH_PORT", "HEXAPOD_ROBOT"):
+        monkeypatch.setenv(k, env[k])
+    up = subprocess.Popen(
+        [sys.executable, "-m", "hexapod", "up", "--only", "sim", "legs", "planner"],
+        cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )  # fmt: skip
+    watch = Watch(robot)
+    try:
+        assert watch.wait(lambda: watch.position is not None, 60), "the sim never ticked"
+        os.killpg(up.pid, signal.SIGINT)  # what the terminal does on Ctrl-C
+        _, err = up.communicate(timeout=30)
+    finally:
+        watch.session.close()
+        if up.poll() is None:
+            os.killpg(up.pid, signal.SIGKILL)
+    assert up.returncode == 0, err[-3000:]
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err[-3000:]
+    assert "stopping all services" in err

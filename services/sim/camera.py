@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
+import signal
 from collections import deque
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
@@ -70,7 +71,14 @@ class DepthCamera:
         self._proc = ctx.Process(
             target=_worker, args=(cfg, terrain, seed, child), daemon=True, name="sim-depth"
         )
-        self._proc.start()
+        # Started with SIGINT ignored, which a new Python keeps from its first line: a Ctrl-C
+        # in the terminal reaches the whole process group, and the sim, not the worker, decides
+        # when rendering ends (the worker ends when the sim closes the pipe or dies).
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            self._proc.start()
+        finally:
+            signal.signal(signal.SIGINT, previous)
         child.close()
         self._pending: deque[int] = deque()
 
