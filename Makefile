@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup run test lint format unit integration bench clean docs
+.PHONY: setup run test lint format unit integration bench determinism clean docs
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -36,6 +36,9 @@ test: lint $(STAMP) ## lint, unit and integration tests: one gate
 
 bench: $(STAMP) ## benchmarks (reported, never asserted)
 	$(BIN)/hexapod bench height
+
+determinism: $(STAMP) ## flat-straight and rubble as is and under two busy loops: same summary
+	PYTHONPATH=. $(BIN)/python tests/determinism_support.py flat-straight rubble
 
 docs: $(STAMP)
 	$(BIN)/python -m shared.keys > docs/keys.md

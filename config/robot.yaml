@@ -67,8 +67,8 @@ timing:  # Rates and maximum input ages (design point 7).
   control_rate_hz: 50.0  # Hz [10.0, 500.0]: control tick rate (the clock)
   physics_substeps: 5  # 1 [1, 50]: physics steps per control tick
   lps_rate_hz: 10.0  # Hz [1.0, 50.0]: LPS fix rate (Marvelmind-like)
-  lockstep_timeout_s: 0.5  # s [0.01, 10.0]: sim waits this long for a command
-  sync_timeout_s: 0.5  # s [0.01, 10.0]: a controller waits this long for inputs
+  lockstep_timeout_s: 30.0  # s [0.01, 600.0]: sim's longest wait for the command of an alive legs service
+  sync_timeout_s: 30.0  # s [0.01, 600.0]: a controller's longest wait for an alive publisher's input
   max_age_imu_s: 0.1  # s [0.005, 5.0]: IMU older than this is stale
   max_age_lps_s: 0.25  # s [0.05, 10.0]: LPS fix older than this is stale (2 periods at 8 Hz: stop)
   max_age_command_s: 0.2  # s [0.01, 5.0]: motion/tilt command max age

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -16,10 +17,18 @@ from conftest import ROOT
 pytestmark = pytest.mark.integration
 
 
-def run_scenario(tmp_path: Path, scenario: str, *extra: str) -> dict[str, Any]:
+def run_scenario(
+    tmp_path: Path,
+    scenario: str,
+    *extra: str,
+    env: dict[str, str] | None = None,
+    during: Callable[[], None] | None = None,
+) -> dict[str, Any]:
+    """`hexapod run` of a scenario (`env`: its environment; `during()` runs while it does), its
+    summary with the recording's path under `_record`."""
     summary = tmp_path / "summary.json"
     record = tmp_path / "run.mcap"
-    proc = subprocess.run(
+    proc = subprocess.Popen(
         [
             sys.executable,
             "-m",
@@ -34,11 +43,19 @@ def run_scenario(tmp_path: Path, scenario: str, *extra: str) -> dict[str, Any]:
             *extra,
         ],
         cwd=ROOT,
-        capture_output=True,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
-        timeout=600,
     )
-    assert proc.returncode == 0, proc.stderr[-4000:]
+    try:
+        if during is not None:
+            during()
+        _, err = proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err[-4000:]
     out = json.loads(summary.read_text())
     out["_record"] = record
     return out
