@@ -110,15 +110,20 @@ class Bench:
         msg = self.feet.wait_stamp(stamp, CFG.timing.lockstep_timeout_s)
         return msg if msg is not None and abs(msg.stamp - stamp) < 1e-9 else None
 
+    def warm_up(self, speed: float | None) -> int:
+        """Tick from 0 until every subscription is routed and the first fixes are averaged
+        into a pose; the first tick the planner answered out of initialising."""
+        k = 0
+        while (out := self.tick(k, speed)) is None or out.state == "initialising":
+            k += 1
+            assert k < 100, "the planner never answered a tick"
+        return k
+
 
 def test_planner_walks_in_lockstep_and_uses_the_height_replies(planner, bus) -> None:
     side = Bench(bus)
     assert wait_until(lambda: "planner" in bus["sim"].alive, 20.0), "planner did not start"
-    warm = 0
-    # until every subscription is routed and the first fixes are averaged into a pose
-    while (out := side.tick(warm, 0.0)) is None or out.state == "initialising":
-        warm += 1
-        assert warm < 100, "the planner never answered a tick"
+    warm = side.warm_up(0.0)
     assert side.feet.latest.state == "standing"
     touchdown = None  # foot targets of the first tick after tripod A's first touchdown
     first_step = []
@@ -177,16 +182,13 @@ def test_no_command_means_standing_still(planner, bus) -> None:
     assert wait_until(lambda: "planner" in bus["sim"].alive, 20.0), "planner did not start"
     bus["guidance"].stop()  # its liveliness token goes: the planner must not wait for it
     assert wait_until(lambda: "guidance" not in bus["sim"].alive, 5.0)
-    k = 0
-    while (out := side.tick(k, None)) is None or out.state == "initialising":
-        k += 1
-        assert k < 100
+    k = side.warm_up(None)
     t0 = time.monotonic()
     for j in range(k + 1, k + 20):
         out = side.tick(j, None)
         assert out is not None and out.tick == j
         assert out.state == "standing" and not out.swing.any()
-    assert time.monotonic() - t0 < 19 * CFG.timing.sync_timeout_s / 2  # no lockstep waits
+    assert time.monotonic() - t0 < CFG.timing.sync_timeout_s  # a single wait would last that
     assert math.isclose(out.body_pose[2], 0.1)
 
 
@@ -196,11 +198,7 @@ def test_after_a_sim_restart_the_planner_takes_the_new_fixes(planner, bus) -> No
     from the new fixes."""
     side = Bench(bus)
     assert wait_until(lambda: "planner" in bus["sim"].alive, 20.0), "planner did not start"
-    k = 0
-    while (out := side.tick(k, 0.0)) is None or out.state == "initialising":
-        k += 1
-        assert k < 100, "the planner never answered a tick"
-    for j in range(k + 1, 150):  # 3 s of the first sim
+    for j in range(side.warm_up(0.0) + 1, 150):  # 3 s of the first sim
         out = side.tick(j, 0.0)
     assert out.body_pose[:2] == pytest.approx([0.0, 0.0], abs=1e-6)
     side.position = np.array([1.0, 0.5, 0.1])  # the new sim starts the robot elsewhere
