@@ -33,7 +33,7 @@ class ChildState(enum.Enum):
     RESTARTING = "restarting"  # died unexpectedly; restarts after its backoff
     FINISHED = "finished"  # exited 0 on its own and is not restarted (a sim at the end of a run)
     FAILED = "failed"  # died (non-zero exit or signal) and must not restart (restart=False)
-    GAVE_UP = "gave_up"  # exited 2 before it ran healthy: a config error; not restarted
+    GAVE_UP = "gave_up"  # exited 2 before it ran HEALTHY_S: a config error; not restarted
     STOPPED = "stopped"  # stopped by the supervisor
 
     @property
@@ -165,15 +165,15 @@ class Supervisor:
         healthy = now - c.started_at >= self.healthy_s
         if code == 0 and not c.restart:
             c.state = ChildState.FINISHED
-        elif not c.restart:
-            c.state = ChildState.FAILED
-            self.report(f"{c.name} died ({c.how()}); not restarted{self._where(c)}")
         elif code == USAGE_EXIT and not healthy:
             c.state = ChildState.GAVE_UP
             self.report(
                 f"{c.name} cannot start ({c.how()}: a config or usage error); "
                 f"not restarted{self._where(c)}"
             )
+        elif not c.restart:
+            c.state = ChildState.FAILED
+            self.report(f"{c.name} died ({c.how()}); not restarted{self._where(c)}")
         else:
             c.crashes = 1 if healthy else c.crashes + 1
             c.restarts += 1

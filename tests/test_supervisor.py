@@ -46,7 +46,7 @@ ENDINGS = [
     ("raise SystemExit(0)", False, ChildState.FINISHED),
     ("raise SystemExit(1)", False, ChildState.FAILED),
     ("import os; os.kill(os.getpid(), 9)", False, ChildState.FAILED),
-    ("raise SystemExit(2)", False, ChildState.FAILED),
+    ("raise SystemExit(2)", False, ChildState.GAVE_UP),
     ("raise SystemExit(2)", True, ChildState.GAVE_UP),
 ]
 
