@@ -199,6 +199,8 @@ class Sim:
         if msg is None or msg.stamp < stamp - self.period / 2:
             self.missed += 1
             self.node.counters.add("missed_ticks")
+            why = "frozen" if self.cmd.publisher_alive() else "gone"
+            self.node.log_limited("missed", f"tick {self.tick} missed: legs {why}; holding")
         t0 = time.perf_counter()
         held = self.cmd.fresh(stamp)  # None when stale: the servos hold their last target
         if held is not None:
