@@ -186,13 +186,14 @@ class Input(Generic[M]):
         """Block until a message stamped at or after `stamp` arrived, as long as its publisher
         is alive (however slow a loaded machine makes it), at most `timeout_s` (default
         `timing.sync_timeout_s`, a bound for a frozen-but-alive peer only: then a
-        `sync_timeouts` count); returns the latest. A publisher that is gone is not waited for."""
+        `sync_timeouts` count); returns the latest. A publisher that is gone is not waited
+        for, nor anything once the node is stopping."""
         timeout_s = self.node.cfg.timing.sync_timeout_s if timeout_s is None else timeout_s
         deadline = time.monotonic() + timeout_s
         with self._cond:
             while self.latest is None or self.latest.stamp < stamp - _STAMP_EPS:
                 left = deadline - time.monotonic()
-                if not self.publisher_alive():
+                if not self.publisher_alive() or self.node.stopping:
                     break
                 if left <= 0:
                     self.node.counters.add("sync_timeouts")

@@ -94,6 +94,20 @@ def test_sync_waits_only_while_the_publisher_is_alive(nodes: list[Node]) -> None
     assert wait_until(lambda: "planner" not in sub.alive)
 
 
+def test_a_stopping_node_stops_waiting(nodes: list[Node]) -> None:
+    """A lockstep wait lasts while the publisher is alive; SIGTERM (node.stop) ends it, so a
+    service stops within the supervisor's grace period even while its peer is silent."""
+    sub, pub = make(nodes, "legs"), make(nodes, "planner")
+    inp = sub.subscribe("control/feet")
+    pub.publisher("control/feet")
+    run_in_thread(pub)
+    assert wait_until(lambda: "planner" in sub.alive)
+    threading.Timer(0.2, sub.stop).start()
+    t0 = time.monotonic()
+    assert inp.wait_stamp(1.0, timeout_s=20.0) is None
+    assert time.monotonic() - t0 < 5.0 and sub.counters["sync_timeouts"] == 0
+
+
 def test_trigger_runs_on_main_thread_and_replay_is_not_actuated(nodes: list[Node]) -> None:
     sim = make(nodes, "sim")
     cmd = sim.subscribe("cmd/joints", actuating=True)
