@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import collections
 import logging
+import math
 import os
 import random
 import signal
@@ -59,6 +60,10 @@ DEFAULT_HUB_PORT = 7447
 STATUS_PERIOD_S = 1.0
 _STAMP_EPS = 1e-6
 HISTORY = 8  # messages an input keeps for `Input.at`
+# Clocks a service must have been alive for before a lockstep wait waits for it: one that joins
+# a running chain answers from the first clock it receives, and the clock under way when it
+# joined may never reach it (nor a newer one, while the chain waits for it).
+JOIN_CLOCKS = 2
 
 
 def hub_endpoint() -> str:
@@ -182,18 +187,23 @@ class Input(Generic[M]):
     def publisher_alive(self) -> bool:
         return any(p in self.node.alive for p in self.spec.publishers)
 
+    def publisher_in_chain(self) -> bool:
+        """A publisher is alive and has been for `JOIN_CLOCKS` clocks (`Node.in_chain`)."""
+        return any(self.node.in_chain(p) for p in self.spec.publishers)
+
     def wait_stamp(self, stamp: float, timeout_s: float | None = None) -> M | None:
         """Block until a message stamped at or after `stamp` arrived, as long as its publisher
-        is alive (however slow a loaded machine makes it), at most `timeout_s` (default
-        `timing.sync_timeout_s`, a bound for a frozen-but-alive peer only: then a
-        `sync_timeouts` count); returns the latest. A publisher that is gone is not waited
-        for, nor anything once the node is stopping."""
+        is alive and in the chain (`Node.in_chain`), however slow a loaded machine makes it; at
+        most `timeout_s` (default `timing.sync_timeout_s`, a bound for a frozen-but-alive
+        peer only: then a `sync_timeouts` count). Returns the latest. A publisher that is gone
+        or has only just joined is not waited for, nor anything while this node settles into a
+        running chain (`Node.settling`) or once it is stopping."""
         timeout_s = self.node.cfg.timing.sync_timeout_s if timeout_s is None else timeout_s
         deadline = time.monotonic() + timeout_s
         with self._cond:
             while self.latest is None or self.latest.stamp < stamp - _STAMP_EPS:
                 left = deadline - time.monotonic()
-                if not self.publisher_alive() or self.node.stopping:
+                if not self.publisher_in_chain() or self.node.settling or self.node.stopping:
                     break
                 if left <= 0:
                     self.node.counters.add("sync_timeouts")
@@ -251,6 +261,8 @@ class Output(Generic[M]):
             self._sn += 1
         self._pub.put(msg.encode(), attachment=attachment)
         self.node.counters.add("msgs_out")
+        if isinstance(msg, Clock):
+            self.node.saw_clock()
 
 
 class PerEpoch(Generic[T]):
@@ -285,9 +297,13 @@ class Node:
         self.details: dict[str, Any] = {}
         self.bus_time = 0.0
         self.alive: set[str] = set()
+        self._clocks_seen = 0  # clock messages this node published or received
+        self._joined: dict[str, float] = {}  # service -> _clocks_seen when it went alive
         self._inputs: list[Input[Any]] = []
         self._per_epoch: list[PerEpoch[Any]] = []
         self._clock_stamp: float | None = None  # s, of the latest tick handled
+        self._first_tick: int | None = None  # of this node's clock epoch
+        self._ticks = 0  # clock ticks handled in this epoch
         self._stop = threading.Event()
         self._started = time.monotonic()
         self._events: collections.deque[list[Any]] = collections.deque()  # [slot, fn, msg]
@@ -321,6 +337,8 @@ class Node:
         inp: Input[Any] = Input(self, suffix, spec, max_age_s, actuating)
         self._inputs.append(inp)
         self._subs.append(self.session.declare_subscriber(self.key(suffix), inp._on_sample))
+        if suffix == "clock":
+            inp.listen(lambda _: self.saw_clock())
         return inp
 
     def publisher(self, suffix: str) -> Output[Any]:
@@ -351,8 +369,11 @@ class Node:
         def tick(msg: Clock) -> None:
             if self._clock_stamp is not None and msg.stamp < self._clock_stamp - _STAMP_EPS:
                 self._new_epoch(msg)
+            if self._first_tick is None:
+                self._first_tick = msg.tick
             self._clock_stamp = self.bus_time = msg.stamp
             handler(msg)
+            self._ticks += 1
 
         self.on(clock, tick)
         return clock
@@ -370,6 +391,7 @@ class Node:
             clock.stamp,
         )
         self.counters.add("clock_epochs")
+        self._first_tick, self._ticks = clock.tick, 0
         for inp in self._inputs:
             inp.forget_after(clock.stamp)
         for obj in self._per_epoch:
@@ -403,12 +425,31 @@ class Node:
     def on_shutdown(self, fn: Callable[[], None]) -> None:
         self._shutdown_hooks.append(fn)
 
+    def saw_clock(self) -> None:
+        """Count a clock this node published or received (one thread does either)."""
+        self._clocks_seen += 1
+
+    @property
+    def settling(self) -> bool:
+        """This node joined a running chain (its first tick was not the epoch's first) and has
+        handled fewer than `JOIN_CLOCKS` ticks: the samples these ticks list may have been
+        published before its subscriptions reached their publishers, so it waits for none."""
+        return self._first_tick not in (None, 0) and self._ticks < JOIN_CLOCKS
+
+    def in_chain(self, service: str) -> bool:
+        """`service` is alive and either was before this node saw its first clock or has been
+        for `JOIN_CLOCKS` clocks since: a lockstep wait may wait for it."""
+        joined = self._joined.get(service)
+        return joined is not None and self._clocks_seen - joined >= JOIN_CLOCKS
+
     def _on_alive(self, sample: zenoh.Sample) -> None:
         service = str(sample.key_expr).rsplit("/", 1)[-1]
         if sample.kind == zenoh.SampleKind.PUT:
+            self._joined[service] = self._clocks_seen if self._clocks_seen else -math.inf
             self.alive.add(service)
         else:
             self.alive.discard(service)
+            self._joined.pop(service, None)
 
     # --- logging and status ---------------------------------------------------------------
 

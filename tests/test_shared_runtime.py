@@ -94,6 +94,60 @@ def test_sync_waits_only_while_the_publisher_is_alive(nodes: list[Node]) -> None
     assert wait_until(lambda: "planner" not in sub.alive)
 
 
+def test_a_service_that_joins_a_running_chain_is_waited_for_after_two_clocks(
+    nodes: list[Node],
+) -> None:
+    """A restarted planner never got the clock under way when it came back (nor a newer one,
+    while legs wait for it): legs do not wait for it until it has been alive for two clocks,
+    then they do (the chain stalled for the whole safety bound before)."""
+    sub, sim = make(nodes, "legs"), make(nodes, "sim")
+    clock_in, clock_out = sub.subscribe("clock"), sim.publisher("clock")
+    feet_in = sub.subscribe("control/feet")
+    run_in_thread(sim)
+    assert wait_until(lambda: (clock_out.put(recorder_support.clock(0)), clock_in.latest)[1])
+    planner = make(nodes, "planner")
+    planner.publisher("control/feet")
+    run_in_thread(planner)
+    assert wait_until(lambda: "planner" in sub.alive)
+    t0 = time.monotonic()
+    assert feet_in.wait_stamp(0.0, timeout_s=20.0) is None  # joined: not waited for
+    assert time.monotonic() - t0 < 5.0 and sub.counters["sync_timeouts"] == 0
+    seen = clock_in.received
+    for k in (1, 2):
+        clock_out.put(recorder_support.clock(k))
+    assert wait_until(lambda: clock_in.received == seen + 2)
+    t0 = time.monotonic()
+    assert feet_in.wait_stamp(0.04, timeout_s=0.3) is None  # in the chain: waited for
+    assert time.monotonic() - t0 >= 0.3 and sub.counters["sync_timeouts"] == 1
+
+
+def test_a_node_that_joins_a_running_chain_waits_on_none_of_its_first_two_ticks(
+    nodes: list[Node],
+) -> None:
+    """A restarted guidance's first clock lists sensor samples published before its
+    subscriptions reached the sim: waiting for them stalled the chain for the safety bound."""
+    sub, sim, planner = make(nodes, "legs"), make(nodes, "sim"), make(nodes, "planner")
+    clock_out = sim.publisher("clock")
+    feet_in = sub.subscribe("control/feet")
+    planner.publisher("control/feet")
+    waited: list[float] = []
+
+    def on_tick(clock: m.Clock) -> None:
+        t0 = time.monotonic()
+        feet_in.wait_stamp(clock.stamp, timeout_s=0.3)
+        waited.append(time.monotonic() - t0)
+
+    sub.on_clock(on_tick)
+    for n in (sim, planner, sub):
+        run_in_thread(n)
+    assert wait_until(lambda: {"sim", "planner"} <= sub.alive and "legs" in sim.alive)
+    assert wait_until(lambda: (clock_out.put(recorder_support.clock(5)), waited)[1])
+    clock_out.put(recorder_support.clock(6))
+    clock_out.put(recorder_support.clock(7))
+    assert wait_until(lambda: len(waited) >= 3)
+    assert waited[0] < 0.3 and waited[1] < 0.3 and waited[2] >= 0.3
+
+
 def test_a_stopping_node_stops_waiting(nodes: list[Node]) -> None:
     """A lockstep wait lasts while the publisher is alive; SIGTERM (node.stop) ends it, so a
     service stops within the supervisor's grace period even while its peer is silent."""
