@@ -23,7 +23,7 @@ import zenoh
 
 from hexapod import metrics
 from hexapod.config import check_launch_inputs
-from hexapod.supervisor import Child, ChildState, Supervisor
+from hexapod.supervisor import Child, ChildState, Supervisor, exit_text
 from hexapod.up import (
     ServiceOptions,
     add_config_args,
@@ -37,6 +37,7 @@ from shared.messages import Clock, DecodeError, decode
 from shared.runtime import zenoh_config
 
 START_TIMEOUT_S = 90.0
+RUN_FAILS = (ChildState.FAILED, ChildState.GAVE_UP)  # a child in one of them ends the run
 
 
 def free_port() -> int:
@@ -128,6 +129,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     sim = sup.child("sim")
     sup.start_all()
     completed = False
+    code = 1  # of a run that did not complete
     try:
         while not stop.is_set():
             sup.poll()
@@ -135,8 +137,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             if sim.state is ChildState.FINISHED:
                 completed = True
                 break
-            if sim.state is ChildState.RESTARTING:
-                print("\nhexapod run: the sim failed; see its log", file=sys.stderr)
+            if failed := [c for c in sup.children if c.state in RUN_FAILS]:
+                c = failed[0]
+                log = sup.log_path(c)
+                print(f"\nhexapod run: {c.name} failed ({c.how()}); log {log}", file=sys.stderr)
+                code = 2 if c.state is ChildState.GAVE_UP else 1
                 break
             if progress.t0 is None and time.monotonic() - wall0 > START_TIMEOUT_S:
                 print("\nhexapod run: the services did not start in time", file=sys.stderr)
@@ -153,7 +158,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                 f"  {c.name}: {c.state.value}, log {workdir / 'logs' / (c.name + '.log')}",
                 file=sys.stderr,
             )
-        return 1
+        return code
     try:
         summary = metrics.summarize(record, cfg, duration)
     except LogError as exc:
@@ -193,12 +198,6 @@ def clear_record(record: str, overwrite: bool) -> bool:
     return True
 
 
-def exit_text(code: int | None) -> str:
-    if code is not None and code < 0:
-        return f"signal {signal.Signals(-code).name}"
-    return f"exit code {code}"
-
-
 def run_failures(summary: dict[str, Any], recorder: Child | None, log_dir: Path) -> list[str]:
     """Why a completed run does not count, one line each (none: it counts)."""
     out = []
@@ -207,7 +206,7 @@ def run_failures(summary: dict[str, Any], recorder: Child | None, log_dir: Path)
         if recorder.restarts:
             out.append(
                 f"the recorder died {recorder.restarts} time(s), last with "
-                f"{exit_text(recorder.exit_code)}; the recording is "
+                f"{recorder.how()}; the recording is "
                 f"{len(recording['files'])} file(s); see {log_dir / 'recorder.log'}"
             )
         code = recorder.proc.returncode if recorder.proc is not None else None

@@ -13,7 +13,11 @@ It declares
   newer message of the same trigger arrives before the handler took the older one, the older
   is dropped and counted in `overruns`, except lockstep clock ticks, which are all handled in
   order;
-- a liveliness token `alive/<service>` and a status message about once a second.
+- a liveliness token `alive/<service>` and a status message about once a second;
+- clock epochs: when the bus clock goes back (a restarted sim starts again at 0), every input
+  forgets the messages of the old epoch and every `node.per_epoch` object (a core that keeps
+  stamps: estimators, filters, integrators) is built anew, before the first tick of the new
+  epoch is handled (counted in `clock_epochs`).
 
 SIGTERM and SIGINT stop the main loop; the session closes cleanly. An exception in a handler
 is fatal: logged, exit code 1, so a supervisor restarts the service.
@@ -24,6 +28,7 @@ from __future__ import annotations
 import argparse
 import collections
 import logging
+import math
 import os
 import random
 import signal
@@ -43,6 +48,7 @@ from shared.safeyaml import YamlError, key_name, load_yaml, one_line, short_repr
 from shared.scenario import ScenarioError
 
 M = TypeVar("M", bound=Message)
+T = TypeVar("T")
 REPLAY_ATTACHMENT = b"replay"
 SEQUENCE = struct.Struct("<IQ")  # attachment of a live sample: publisher id, sequence number
 
@@ -56,6 +62,10 @@ DEFAULT_HUB_PORT = 7447
 STATUS_PERIOD_S = 1.0
 _STAMP_EPS = 1e-6
 HISTORY = 8  # messages an input keeps for `Input.at`
+# Clocks a service must have been alive for before a lockstep wait waits for it: one that joins
+# a running chain answers from the first clock it receives, and the clock under way when it
+# joined may never reach it (nor a newer one, while the chain waits for it).
+JOIN_CLOCKS = 2
 
 
 def hub_endpoint() -> str:
@@ -179,15 +189,23 @@ class Input(Generic[M]):
     def publisher_alive(self) -> bool:
         return any(p in self.node.alive for p in self.spec.publishers)
 
+    def publisher_in_chain(self) -> bool:
+        """A publisher is alive and has been for `JOIN_CLOCKS` clocks (`Node.in_chain`)."""
+        return any(self.node.in_chain(p) for p in self.spec.publishers)
+
     def wait_stamp(self, stamp: float, timeout_s: float | None = None) -> M | None:
-        """Block until a message stamped at or after `stamp` arrived, while its publisher is
-        alive, at most `timeout_s` (default `timing.sync_timeout_s`); returns the latest."""
+        """Block until a message stamped at or after `stamp` arrived, as long as its publisher
+        is alive and in the chain (`Node.in_chain`), however slow a loaded machine makes it; at
+        most `timeout_s` (default `timing.sync_timeout_s`, a bound for a frozen-but-alive
+        peer only: then a `sync_timeouts` count). Returns the latest. A publisher that is gone
+        or has only just joined is not waited for, nor anything while this node settles into a
+        running chain (`Node.settling`) or once it is stopping."""
         timeout_s = self.node.cfg.timing.sync_timeout_s if timeout_s is None else timeout_s
         deadline = time.monotonic() + timeout_s
         with self._cond:
             while self.latest is None or self.latest.stamp < stamp - _STAMP_EPS:
                 left = deadline - time.monotonic()
-                if not self.publisher_alive():
+                if not self.publisher_in_chain() or self.node.settling or self.node.stopping:
                     break
                 if left <= 0:
                     self.node.counters.add("sync_timeouts")
@@ -195,6 +213,15 @@ class Input(Generic[M]):
                     break
                 self._cond.wait(min(left, 0.05))
             return self.latest
+
+    def forget_after(self, stamp: float) -> None:
+        """Drop the messages stamped after `stamp`: at a new clock epoch they are the old
+        epoch's, and a waiter would take them for this tick's."""
+        with self._cond:
+            kept = [msg for msg in self._history if msg.stamp <= stamp + _STAMP_EPS]
+            self._history = collections.deque(kept, maxlen=HISTORY)
+            if self.latest is not None and self.latest.stamp > stamp + _STAMP_EPS:
+                self.latest = kept[-1] if kept else None
 
     def listen(self, fn: Callable[[M], None]) -> None:
         """Call `fn(msg)` on the receiving thread for each message, before the message becomes
@@ -236,6 +263,20 @@ class Output(Generic[M]):
             self._sn += 1
         self._pub.put(msg.encode(), attachment=attachment)
         self.node.counters.add("msgs_out")
+        if isinstance(msg, Clock):
+            self.node.saw_clock()
+
+
+class PerEpoch(Generic[T]):
+    """An object that lives for one clock epoch (`Node.per_epoch`): `current`, built anew by
+    its factory when the bus clock starts a new epoch."""
+
+    def __init__(self, factory: Callable[[], T]) -> None:
+        self._factory = factory
+        self.current = factory()
+
+    def renew(self) -> None:
+        self.current = self._factory()
 
 
 class Node:
@@ -258,6 +299,13 @@ class Node:
         self.details: dict[str, Any] = {}
         self.bus_time = 0.0
         self.alive: set[str] = set()
+        self._clocks_seen = 0  # clock messages this node published or received
+        self._joined: dict[str, float] = {}  # service -> _clocks_seen when it went alive
+        self._inputs: list[Input[Any]] = []
+        self._per_epoch: list[PerEpoch[Any]] = []
+        self._clock_stamp: float | None = None  # s, of the latest tick handled
+        self._first_tick: int | None = None  # of this node's clock epoch
+        self._ticks = 0  # clock ticks handled in this epoch
         self._stop = threading.Event()
         self._started = time.monotonic()
         self._events: collections.deque[list[Any]] = collections.deque()  # [slot, fn, msg]
@@ -289,7 +337,10 @@ class Node:
         """Subscribe to a key of the table; `actuating` inputs ignore replayed samples."""
         spec = keys.KEYS[suffix]
         inp: Input[Any] = Input(self, suffix, spec, max_age_s, actuating)
+        self._inputs.append(inp)
         self._subs.append(self.session.declare_subscriber(self.key(suffix), inp._on_sample))
+        if suffix == "clock":
+            inp.listen(lambda _: self.saw_clock())
         return inp
 
     def publisher(self, suffix: str) -> Output[Any]:
@@ -318,11 +369,35 @@ class Node:
         clock: Input[Clock] = self.subscribe("clock")
 
         def tick(msg: Clock) -> None:
-            self.bus_time = msg.stamp
+            if self._clock_stamp is not None and msg.stamp < self._clock_stamp - _STAMP_EPS:
+                self._new_epoch(msg)
+            if self._first_tick is None:
+                self._first_tick = msg.tick
+            self._clock_stamp = self.bus_time = msg.stamp
             handler(msg)
+            self._ticks += 1
 
         self.on(clock, tick)
         return clock
+
+    def per_epoch(self, factory: Callable[[], T]) -> PerEpoch[T]:
+        """`factory()`, built anew at each new clock epoch: for a core with time-based state."""
+        obj = PerEpoch(factory)
+        self._per_epoch.append(obj)
+        return obj
+
+    def _new_epoch(self, clock: Clock) -> None:
+        self.log.info(
+            "clock went back from %.3f to %.3f s: a new clock epoch, inputs and cores reset",
+            self._clock_stamp,
+            clock.stamp,
+        )
+        self.counters.add("clock_epochs")
+        self._first_tick, self._ticks = clock.tick, 0
+        for inp in self._inputs:
+            inp.forget_after(clock.stamp)
+        for obj in self._per_epoch:
+            obj.renew()
 
     def sync(self, clock: Clock, *inputs: Input[Any]) -> list[Any]:
         """Each input's message of this tick, None when there is none or it is stale (design
@@ -352,12 +427,31 @@ class Node:
     def on_shutdown(self, fn: Callable[[], None]) -> None:
         self._shutdown_hooks.append(fn)
 
+    def saw_clock(self) -> None:
+        """Count a clock this node published or received (one thread does either)."""
+        self._clocks_seen += 1
+
+    @property
+    def settling(self) -> bool:
+        """This node joined a running chain (its first tick was not the epoch's first) and has
+        handled fewer than `JOIN_CLOCKS` ticks: the samples these ticks list may have been
+        published before its subscriptions reached their publishers, so it waits for none."""
+        return self._first_tick not in (None, 0) and self._ticks < JOIN_CLOCKS
+
+    def in_chain(self, service: str) -> bool:
+        """`service` is alive and either was before this node saw its first clock or has been
+        for `JOIN_CLOCKS` clocks since: a lockstep wait may wait for it."""
+        joined = self._joined.get(service)
+        return joined is not None and self._clocks_seen - joined >= JOIN_CLOCKS
+
     def _on_alive(self, sample: zenoh.Sample) -> None:
         service = str(sample.key_expr).rsplit("/", 1)[-1]
         if sample.kind == zenoh.SampleKind.PUT:
+            self._joined[service] = self._clocks_seen if self._clocks_seen else -math.inf
             self.alive.add(service)
         else:
             self.alive.discard(service)
+            self._joined.pop(service, None)
 
     # --- logging and status ---------------------------------------------------------------
 

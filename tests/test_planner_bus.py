@@ -74,6 +74,7 @@ class Bench:
         self._reply = height.publisher("height/reply")
         height.on(height.subscribe("control/footholds"), self.answer)
         self.status: list[m.ServiceStatus] = []
+        self.position = np.array([0.0, 0.0, 0.1])  # m, what the LPS fixes say
         self._status_sub = sim.session.declare_subscriber(
             status_key("planner", sim.robot),
             lambda s: self.status.append(m.decode(m.ServiceStatus, s.payload.to_bytes())),
@@ -100,7 +101,7 @@ class Bench:
         self.imu.put(
             m.Imu(stamp=stamp, roll=0.0, pitch=0.0, yaw=0.0, gyro=np.zeros(3), accel=np.zeros(3))
         )
-        self.lps.put(m.LpsFix(stamp=stamp, position=np.array([0.0, 0.0, 0.1]), valid=True))
+        self.lps.put(m.LpsFix(stamp=stamp, position=self.position, valid=True))
         # Like the sim: the clock lists the sensor samples of its tick.
         self.clock.put(clock(k, DT, ("sensors/imu", "sensors/lps")))
         if speed is not None:  # guidance answers the clock; the planner reads it next tick
@@ -109,15 +110,20 @@ class Bench:
         msg = self.feet.wait_stamp(stamp, CFG.timing.lockstep_timeout_s)
         return msg if msg is not None and abs(msg.stamp - stamp) < 1e-9 else None
 
+    def warm_up(self, speed: float | None) -> int:
+        """Tick from 0 until every subscription is routed and the first fixes are averaged
+        into a pose; the first tick the planner answered out of initialising."""
+        k = 0
+        while (out := self.tick(k, speed)) is None or out.state == "initialising":
+            k += 1
+            assert k < 100, "the planner never answered a tick"
+        return k
+
 
 def test_planner_walks_in_lockstep_and_uses_the_height_replies(planner, bus) -> None:
     side = Bench(bus)
     assert wait_until(lambda: "planner" in bus["sim"].alive, 20.0), "planner did not start"
-    warm = 0
-    # until every subscription is routed and the first fixes are averaged into a pose
-    while (out := side.tick(warm, 0.0)) is None or out.state == "initialising":
-        warm += 1
-        assert warm < 100, "the planner never answered a tick"
+    warm = side.warm_up(0.0)
     assert side.feet.latest.state == "standing"
     touchdown = None  # foot targets of the first tick after tripod A's first touchdown
     first_step = []
@@ -176,14 +182,29 @@ def test_no_command_means_standing_still(planner, bus) -> None:
     assert wait_until(lambda: "planner" in bus["sim"].alive, 20.0), "planner did not start"
     bus["guidance"].stop()  # its liveliness token goes: the planner must not wait for it
     assert wait_until(lambda: "guidance" not in bus["sim"].alive, 5.0)
-    k = 0
-    while (out := side.tick(k, None)) is None or out.state == "initialising":
-        k += 1
-        assert k < 100
+    k = side.warm_up(None)
     t0 = time.monotonic()
     for j in range(k + 1, k + 20):
         out = side.tick(j, None)
         assert out is not None and out.tick == j
         assert out.state == "standing" and not out.swing.any()
-    assert time.monotonic() - t0 < 19 * CFG.timing.sync_timeout_s / 2  # no lockstep waits
+    assert time.monotonic() - t0 < CFG.timing.sync_timeout_s  # a single wait would last that
     assert math.isclose(out.body_pose[2], 0.1)
+
+
+def test_after_a_sim_restart_the_planner_takes_the_new_fixes(planner, bus) -> None:
+    """Defect 8: a restarted sim's fixes start again at 0 s; the planner ignored them for as
+    long as the old sim had run. Now its clock going back starts a new epoch: a fresh pose
+    from the new fixes."""
+    side = Bench(bus)
+    assert wait_until(lambda: "planner" in bus["sim"].alive, 20.0), "planner did not start"
+    for j in range(side.warm_up(0.0) + 1, 150):  # 3 s of the first sim
+        out = side.tick(j, 0.0)
+    assert out.body_pose[:2] == pytest.approx([0.0, 0.0], abs=1e-6)
+    side.position = np.array([1.0, 0.5, 0.1])  # the new sim starts the robot elsewhere
+    side.feet.forget_after(-DT)  # the bench's own view of the old epoch (it has no clock)
+    for k in range(40):  # 0.8 s: the fixes of INITIAL_AVERAGE_S and then some
+        out = side.tick(k, 0.0)
+        assert out is not None and out.tick == k, f"tick {k} of the new epoch not answered"
+    assert out.state == "standing"
+    assert out.body_pose[:2] == pytest.approx([1.0, 0.5], abs=1e-3)

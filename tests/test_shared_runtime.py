@@ -10,6 +10,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
+import recorder_support
 import zenoh
 from conftest import wait_until
 
@@ -93,6 +94,74 @@ def test_sync_waits_only_while_the_publisher_is_alive(nodes: list[Node]) -> None
     assert wait_until(lambda: "planner" not in sub.alive)
 
 
+def test_a_service_that_joins_a_running_chain_is_waited_for_after_two_clocks(
+    nodes: list[Node],
+) -> None:
+    """A restarted planner never got the clock under way when it came back (nor a newer one,
+    while legs wait for it): legs do not wait for it until it has been alive for two clocks,
+    then they do (the chain stalled for the whole safety bound before)."""
+    sub, sim = make(nodes, "legs"), make(nodes, "sim")
+    clock_in, clock_out = sub.subscribe("clock"), sim.publisher("clock")
+    feet_in = sub.subscribe("control/feet")
+    run_in_thread(sim)
+    assert wait_until(lambda: (clock_out.put(recorder_support.clock(0)), clock_in.latest)[1])
+    planner = make(nodes, "planner")
+    planner.publisher("control/feet")
+    run_in_thread(planner)
+    assert wait_until(lambda: "planner" in sub.alive)
+    t0 = time.monotonic()
+    assert feet_in.wait_stamp(0.0, timeout_s=20.0) is None  # joined: not waited for
+    assert time.monotonic() - t0 < 5.0 and sub.counters["sync_timeouts"] == 0
+    seen = clock_in.received
+    for k in (1, 2):
+        clock_out.put(recorder_support.clock(k))
+    assert wait_until(lambda: clock_in.received == seen + 2)
+    t0 = time.monotonic()
+    assert feet_in.wait_stamp(0.04, timeout_s=0.3) is None  # in the chain: waited for
+    assert time.monotonic() - t0 >= 0.3 and sub.counters["sync_timeouts"] == 1
+
+
+def test_a_node_that_joins_a_running_chain_waits_on_none_of_its_first_two_ticks(
+    nodes: list[Node],
+) -> None:
+    """A restarted guidance's first clock lists sensor samples published before its
+    subscriptions reached the sim: waiting for them stalled the chain for the safety bound."""
+    sub, sim, planner = make(nodes, "legs"), make(nodes, "sim"), make(nodes, "planner")
+    clock_out = sim.publisher("clock")
+    feet_in = sub.subscribe("control/feet")
+    planner.publisher("control/feet")
+    waited: list[float] = []
+
+    def on_tick(clock: m.Clock) -> None:
+        t0 = time.monotonic()
+        feet_in.wait_stamp(clock.stamp, timeout_s=0.3)
+        waited.append(time.monotonic() - t0)
+
+    sub.on_clock(on_tick)
+    for n in (sim, planner, sub):
+        run_in_thread(n)
+    assert wait_until(lambda: {"sim", "planner"} <= sub.alive and "legs" in sim.alive)
+    assert wait_until(lambda: (clock_out.put(recorder_support.clock(5)), waited)[1])
+    clock_out.put(recorder_support.clock(6))
+    clock_out.put(recorder_support.clock(7))
+    assert wait_until(lambda: len(waited) >= 3)
+    assert waited[0] < 0.3 and waited[1] < 0.3 and waited[2] >= 0.3
+
+
+def test_a_stopping_node_stops_waiting(nodes: list[Node]) -> None:
+    """A lockstep wait lasts while the publisher is alive; SIGTERM (node.stop) ends it, so a
+    service stops within the supervisor's grace period even while its peer is silent."""
+    sub, pub = make(nodes, "legs"), make(nodes, "planner")
+    inp = sub.subscribe("control/feet")
+    pub.publisher("control/feet")
+    run_in_thread(pub)
+    assert wait_until(lambda: "planner" in sub.alive)
+    threading.Timer(0.2, sub.stop).start()
+    t0 = time.monotonic()
+    assert inp.wait_stamp(1.0, timeout_s=20.0) is None
+    assert time.monotonic() - t0 < 5.0 and sub.counters["sync_timeouts"] == 0
+
+
 def test_trigger_runs_on_main_thread_and_replay_is_not_actuated(nodes: list[Node]) -> None:
     sim = make(nodes, "sim")
     cmd = sim.subscribe("cmd/joints", actuating=True)
@@ -124,3 +193,43 @@ def test_status_is_published_about_once_a_second(nodes: list[Node]) -> None:
         assert "msgs_in" in got[-1].counters or got[-1].counters == {}
     finally:
         listener.close()
+
+
+def test_a_clock_going_back_starts_a_new_epoch(nodes: list[Node]) -> None:
+    """A restarted sim's clock starts again at 0: the inputs forget the old epoch's messages
+    (else a wait for tick 0 returns the old run's last sample at once) and every
+    `per_epoch` core is built anew before the new epoch's first tick is handled."""
+    sub, sim = make(nodes, "legs"), make(nodes, "sim")
+    clock_out, imu_out = sim.publisher("clock"), sim.publisher("sensors/imu")
+    imu = sub.subscribe("sensors/imu")
+    built: list[int] = []
+    core = sub.per_epoch(lambda: built.append(len(built)) or len(built))
+    seen: list[tuple[float, int, float | None]] = []
+
+    def on_tick(clock: m.Clock) -> None:
+        latest = imu.latest
+        seen.append((clock.stamp, core.current, None if latest is None else latest.stamp))
+
+    sub.on_clock(on_tick)
+    run_in_thread(sub)
+    run_in_thread(sim)
+    assert wait_until(lambda: "legs" in sim.alive and "sim" in sub.alive)
+
+    def tick(k: int) -> None:
+        imu_out.put(imu_at(k * 0.02))
+        clock_out.put(recorder_support.clock(k))
+
+    assert wait_until(lambda: (tick(0), bool(seen))[1])  # until the subscriptions are routed
+    for k in range(1, 6):
+        tick(k)
+    assert wait_until(lambda: seen[-1][0] == pytest.approx(0.1))
+    assert seen[-1][1] == 1 and built == [0]
+    clock_out.put(recorder_support.clock(0))  # the new sim's first tick, before its sensors
+    assert wait_until(lambda: seen[-1][0] == 0.0)
+    assert seen[-1][1] == 2 and built == [0, 1]  # built anew before the tick was handled
+    assert seen[-1][2] is None or seen[-1][2] <= 0.0  # the old run's samples are forgotten
+    assert sub.counters["clock_epochs"] == 1
+
+
+def imu_at(stamp: float) -> m.Imu:
+    return m.Imu(stamp=stamp, roll=0.0, pitch=0.0, yaw=0.0, gyro=np.zeros(3), accel=np.zeros(3))
