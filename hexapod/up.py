@@ -54,6 +54,9 @@ def service_args(
         extra += ["--scenario", o.scenario or DEFAULT_SCENARIO, "--duration", str(o.duration)]
         extra += ["--wait-for", ",".join(wait_for)] if wait_for else []
         extra += ["--realtime"] if o.realtime else []
+        # A tick paced to the wall clock cannot wait; an unpaced lockstep run holds while the
+        # recorder restarts, so nothing of it goes unrecorded.
+        extra += ["--hold-for", "recorder"] if not o.realtime and "recorder" in wait_for else []
         extra += ["--gui"] if o.gui else []
     return extra
 

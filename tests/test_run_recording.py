@@ -85,7 +85,9 @@ def test_a_killed_recorder_costs_a_gap_not_the_recording(tmp_path: Path) -> None
     s = run.summary
     rec = s["recording"]
     assert rec["files"] == [str(tmp_path / "run.mcap"), str(tmp_path / "run.1.mcap")]
-    assert rec["gaps_s"] and rec["missing_s"] == pytest.approx(sum(rec["gaps_s"]), abs=1e-3)
+    # The sim holds while the recorder restarts: the kill costs only what it had not flushed.
+    assert rec["missing_s"] == pytest.approx(sum(rec["gaps_s"]), abs=1e-3)
+    assert rec["missing_s"] <= 1.0
     assert not rec["complete"] and rec["recorder_sessions"] == 2
     assert s["processes"]["recorder"]["restarts"] == 1
     assert s["sim_time_s"] == 5.0 and s["ticks"] == 251 - round(rec["missing_s"] * 50)

@@ -7,7 +7,8 @@ sensors/depth (at camera.rate_hz), truth/state, truth/touchdown and truth/collis
 then clock(k) last. It then waits for cmd/joints stamped at or after tick k as long as the
 legs service is alive (at most timing.lockstep_timeout_s, for a frozen one), applies it and
 steps; without it (legs gone or frozen) the tick is missed: counted in `missed_ticks` (status
-and the run's end RunInfo), the servos hold the last command.
+and the run's end RunInfo), the servos hold the last command. With --hold-for (an unpaced
+`hexapod run` passes the recorder) no tick is published while that service is gone.
 """
 
 from __future__ import annotations
@@ -54,6 +55,8 @@ class Sim:
         self.end_tick = round(duration / self.period) if duration > 0 else None
         self.realtime = args.realtime
         self.wait_for = [s for s in (args.wait_for or "").split(",") if s]
+        self.hold_for = [s for s in (args.hold_for or "").split(",") if s]
+        self.held_s = 0.0  # wall time the ticks waited for a --hold-for service
         self.terrain = build_terrain(scenario.terrain)
         self.world = World(cfg, self.terrain, gui=args.gui)
         self.imu_rng, self.lps_rng = sensors.sensor_rngs(cfg.sim.seed, 2)
@@ -171,6 +174,7 @@ class Sim:
             "physics_ms": 1e3 * self.physics_s / max(self.tick, 1),
             "publish_ms": 1e3 * self.publish_s / (self.tick + 1),
             "render_wait_ms": 1e3 * self.render_s / max(self.frames, 1),
+            "held_s": self.held_s,
         }
 
     def finish(self, completed: bool) -> None:
@@ -210,10 +214,29 @@ class Sim:
         self.physics_s += time.perf_counter() - t0
         if self.realtime:
             time.sleep(max(0.0, self.wall0 + self.tick * self.period - time.monotonic()))
+        self._hold_for_services()
         self._publish_tick()
         if self.end_tick is not None and self.tick >= self.end_tick:
             self.finish(completed=True)
             self.node.stop()
+
+    def _hold_for_services(self) -> None:
+        """A lockstep run never advances unrecorded: while a --hold-for service (the recorder)
+        is gone, the next tick waits for it to return (its token comes after its subscriptions),
+        at most timing.lockstep_timeout_s, then goes on and says so."""
+        node = self.node
+        if not (gone := [s for s in self.hold_for if s not in node.alive]):
+            return
+        node.log.warning("tick %d waits for %s", self.tick, ", ".join(gone))
+        node.counters.add("holds")
+        t0 = time.monotonic()
+        deadline = t0 + self.cfg.timing.lockstep_timeout_s
+        while [s for s in self.hold_for if s not in node.alive] and not node.stopping:
+            if time.monotonic() >= deadline:
+                node.log.warning("tick %d goes on without %s", self.tick, ", ".join(gone))
+                break
+            time.sleep(0.01)
+        self.held_s += time.monotonic() - t0
 
     def _publish_tick(self) -> None:
         t0, render_before = time.perf_counter(), self.render_s
@@ -342,6 +365,13 @@ def add_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--realtime", action="store_true", help="also pace ticks to the wall clock")
     p.add_argument("--gui", action="store_true", help="open the pybullet window")
+    p.add_argument(
+        "--hold-for",
+        default="",
+        metavar="A,B",
+        help="services without which no tick is published (lockstep runs hold for the recorder "
+        "while it restarts, at most timing.lockstep_timeout_s)",
+    )
     p.add_argument(
         "--wait-for",
         default="",
