@@ -2,21 +2,25 @@
 
 A message is a frozen dataclass whose fields are `float`, `int`, `bool`, `str`, `dict`
 (plain data) or `numpy.ndarray`. Arrays travel as `{"dtype": "<f8", "shape": [6, 3], "data":
-<raw bytes>}`; a field may fix its dtype and shape with `arr(dtype, shape)`, where -1 in a shape
-is any length. Every message carries `stamp`: bus time in seconds (the clock's time in the sim,
+<raw bytes>}`. Every message carries `stamp`: bus time in seconds (the clock's time in the sim,
 wall time on hardware).
 
-`decode(cls, payload)` raises `DecodeError` naming the message and field for anything that is
-not exactly the schema: unknown or missing fields, wrong types, non-finite floats, array bytes
-that do not match dtype and shape.
+Each field declares its range once, with the type, through a field helper: `num(lo, hi, unit)`
+for floats, `integer(lo, hi)`, `text(max_len)`, `arr(dtype, shape, doc, lo, hi)` (-1 in a shape
+is any length, up to `max_len`), `stamps()` for a map of key suffixes to stamps, `counts()`
+for a map of counter names to counts, `data()` for free plain data. `decode(cls, payload)`
+raises `DecodeError` naming the message and field for anything outside the schema: unknown or
+missing fields, wrong types, values out of range (NaN and infinity always are), array bytes
+that do not match dtype and shape. Constructing a message checks nothing: the publisher is
+trusted with its own output, the receiver never with its input.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import typing
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -28,18 +32,78 @@ class DecodeError(ValueError):
     """A payload that does not match its message schema."""
 
 
-def arr(dtype: str, shape: tuple[int, ...], doc: str = "") -> Any:
-    """An ndarray field with a fixed dtype and shape (-1 = any length on that axis)."""
-    return field(metadata={"dtype": np.dtype(dtype).str, "shape": shape, "doc": doc})
+# Stamps in s: bus time, or wall time on hardware (1.8e9 s in 2027). 4e9 s x 1e9 = 4e18 ns
+# stays well inside int64 and uint64 nanoseconds (MCAP log times: 9.2e18) and inside the uint32
+# seconds of a Foxglove timestamp (4.29e9), so no stamp that decodes overflows a reader.
+MAX_STAMP_S = 4.0e9
+MAX_TEXT = 64  # characters of a name or state string
+MAX_INT = 2**53  # integers beyond this lose precision as floats in the readers
+TURN = 2.0 * math.pi  # rad: attitude and joint angles stay within one turn either way
+WORLD_M = 1.0e5  # m: world coordinates (100 km around the origin)
+BODY_M = 10.0  # m: body-frame coordinates (the legs reach a fraction of this)
+LEG_IDS = (1, 6)  # leg ids, legs 1..6
+MAX_LEGS = 6  # entries of a per-leg list
+MAX_WAYPOINTS = 10_000  # points of a mission
+MAX_DEPTH_PX = 4096  # rows or columns of a depth frame
+
+SMALL_ARRAY = 64  # elements: range-checked in Python below this, by numpy above
+
+Check = Callable[[str, Any], Any]  # (field label, raw value) -> decoded value, or DecodeError
 
 
-@functools.lru_cache(maxsize=64)
-def _dtype(text: str) -> np.dtype | None:
-    """numpy dtype of a dtype string, cached (a dtype is parsed for every array received)."""
-    try:
-        return np.dtype(text)
-    except TypeError:
-        return None
+def num(lo: float, hi: float, unit: str, doc: str = "") -> Any:
+    """A finite float field within [lo, hi] (in `unit`)."""
+    return field(metadata={"range": (lo, hi), "unit": unit, "doc": doc})
+
+
+def integer(lo: int, hi: int = MAX_INT, doc: str = "") -> Any:
+    """An integer field within [lo, hi]."""
+    return field(metadata={"range": (lo, hi), "doc": doc})
+
+
+def text(max_len: int = MAX_TEXT, doc: str = "") -> Any:
+    """A string field of at most `max_len` characters."""
+    return field(metadata={"max_len": max_len, "doc": doc})
+
+
+def stamps(doc: str = "") -> Any:
+    """A map of key suffixes (strings) to stamps (s, within [0, MAX_STAMP_S])."""
+    return field(metadata={"values": (0.0, MAX_STAMP_S), "doc": doc})
+
+
+def counts(doc: str = "") -> Any:
+    """A map of counter names (strings) to counts (integers >= 0)."""
+    return field(metadata={"values": (0, 2**63 - 1), "doc": doc})
+
+
+def data(doc: str = "") -> Any:
+    """A map of names (strings) to any plain data (strings, numbers, lists, maps)."""
+    return field(metadata={"doc": doc})
+
+
+def arr(
+    dtype: str,
+    shape: tuple[int, ...],
+    doc: str = "",
+    lo: float | None = None,
+    hi: float | None = None,
+    max_len: int = MAX_WAYPOINTS,
+) -> Any:
+    """An ndarray field with a fixed dtype and shape (-1 = any length up to `max_len` on that
+    axis) and, for numbers, every element within [lo, hi] (floats are always finite)."""
+    return field(
+        metadata={
+            "dtype": np.dtype(dtype).str,
+            "shape": shape,
+            "range": None if lo is None else (lo, hi),
+            "max_len": max_len,
+            "doc": doc,
+        }
+    )
+
+
+def stamp_field() -> Any:
+    return num(0.0, MAX_STAMP_S, "s", "bus time (wall time on hardware)")
 
 
 def _encode_array(a: np.ndarray) -> dict[str, Any]:
@@ -47,59 +111,133 @@ def _encode_array(a: np.ndarray) -> dict[str, Any]:
     return {"dtype": a.dtype.str, "shape": list(a.shape), "data": a.tobytes()}
 
 
-def _decode_array(name: str, raw: Any, meta: typing.Mapping[str, Any]) -> np.ndarray:
-    if not isinstance(raw, dict) or set(raw) != {"dtype", "shape", "data"}:
-        raise DecodeError(f"{name}: expected an array record {{dtype, shape, data}}")
-    dtype = _dtype(raw["dtype"]) if isinstance(raw["dtype"], str) else None
-    if dtype is None:
-        raise DecodeError(f"{name}: unknown dtype {raw['dtype']!r}")
-    shape = raw["shape"]
-    if not isinstance(shape, list) or not all(isinstance(n, int) and n >= 0 for n in shape):
-        raise DecodeError(f"{name}: bad shape {shape!r}")
-    want_dtype, want_shape = meta.get("dtype"), meta.get("shape")
-    if want_dtype is not None and dtype.str != want_dtype:
-        raise DecodeError(f"{name}: dtype {dtype.str}, expected {want_dtype}")
-    if want_shape is not None and (
-        len(shape) != len(want_shape)
-        or any(w not in (-1, s) for w, s in zip(want_shape, shape, strict=True))
-    ):
-        raise DecodeError(f"{name}: shape {shape}, expected {list(want_shape)}")
-    data = raw["data"]
-    if not isinstance(data, bytes) or len(data) != dtype.itemsize * math.prod(shape):
-        raise DecodeError(
-            f"{name}: {len(data) if isinstance(data, bytes) else 'no'} bytes do "
-            f"not fill dtype {dtype.str} shape {shape}"
-        )
-    out = np.frombuffer(data, dtype=dtype).reshape(shape)
-    if dtype.kind == "f" and not np.all(np.isfinite(out)):
-        raise DecodeError(f"{name}: array holds NaN or infinity")
-    return out
+def _array_check(meta: typing.Mapping[str, Any]) -> Check:
+    want_dtype, want_shape, limits = meta["dtype"], meta["shape"], meta["range"]
+    max_len = meta["max_len"]
+    dtype = np.dtype(want_dtype)
+    floats = dtype.kind == "f"
+
+    def check(name: str, raw: Any) -> np.ndarray:
+        if not isinstance(raw, dict) or raw.keys() != {"dtype", "shape", "data"}:
+            raise DecodeError(f"{name}: expected an array record {{dtype, shape, data}}")
+        if raw["dtype"] != want_dtype:  # the encoder writes numpy's `dtype.str`
+            raise DecodeError(f"{name}: dtype {_short(raw['dtype'])}, expected {want_dtype}")
+        shape = raw["shape"]
+        if (
+            not isinstance(shape, list)
+            or len(shape) != len(want_shape)
+            or not all(type(n) is int for n in shape)
+            or any(
+                not (w == s or (w == -1 and 0 <= s <= max_len))
+                for w, s in zip(want_shape, shape, strict=True)
+            )
+        ):
+            raise DecodeError(f"{name}: shape {_short(shape)}, expected {list(want_shape)}")
+        payload = raw["data"]
+        if not isinstance(payload, bytes) or len(payload) != dtype.itemsize * math.prod(shape):
+            raise DecodeError(
+                f"{name}: {len(payload) if isinstance(payload, bytes) else 'no'} bytes do "
+                f"not fill dtype {dtype.str} shape {shape}"
+            )
+        out = np.frombuffer(payload, dtype=dtype).reshape(shape)
+        if limits is not None and not _within(out, *limits):
+            what = "NaN or infinity" if floats and not np.all(np.isfinite(out)) else "values"
+            raise DecodeError(f"{name}: array holds {what} outside [{limits[0]:g}, {limits[1]:g}]")
+        if limits is None and floats and not np.all(np.isfinite(out)):
+            raise DecodeError(f"{name}: array holds NaN or infinity")
+        return out
+
+    return check
 
 
-def _check_scalar(name: str, value: Any, tp: Any) -> Any:
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+def _within(a: np.ndarray, lo: float, hi: float) -> bool:
+    """Every element in [lo, hi]; false for NaN (comparisons with NaN are false). A Python loop
+    is faster than two numpy reductions up to a few dozen elements (every message's arrays)."""
+    if a.size <= SMALL_ARRAY:
+        return all(lo <= x <= hi for x in a.ravel().tolist())
+    return bool(lo <= a.min() and a.max() <= hi)  # numpy's min and max propagate NaN
+
+
+def _short(value: Any, limit: int = 40) -> str:
+    """A bounded repr for an error message: a payload may hold anything."""
+    r = repr(value)
+    return r if len(r) <= limit else r[: limit - 3] + "..."
+
+
+def _float_check(lo: float, hi: float, unit: str) -> Check:
+    def check(name: str, value: Any) -> float:
+        if type(value) is not float and (type(value) is not int):
             raise DecodeError(f"{name}: expected a number, got {type(value).__name__}")
-        if not math.isfinite(value):
-            raise DecodeError(f"{name}: {value} is not finite")
+        if not lo <= value <= hi:  # false for NaN
+            raise DecodeError(f"{name}: {_short(value)} {unit} outside [{lo:g}, {hi:g}]")
         return float(value)
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
+
+    return check
+
+
+def _int_check(lo: int, hi: int) -> Check:
+    def check(name: str, value: Any) -> int:
+        if type(value) is not int:
             raise DecodeError(f"{name}: expected an integer, got {type(value).__name__}")
+        if not lo <= value <= hi:
+            raise DecodeError(f"{name}: {_short(value)} outside [{lo}, {hi}]")
         return value
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise DecodeError(f"{name}: expected true or false, got {type(value).__name__}")
-        return value
-    if tp is str:
-        if not isinstance(value, str):
+
+    return check
+
+
+def _bool_check(name: str, value: Any) -> bool:
+    if type(value) is not bool:
+        raise DecodeError(f"{name}: expected true or false, got {type(value).__name__}")
+    return value
+
+
+def _str_check(max_len: int) -> Check:
+    def check(name: str, value: Any) -> str:
+        if type(value) is not str:
             raise DecodeError(f"{name}: expected a string, got {type(value).__name__}")
+        if len(value) > max_len:
+            raise DecodeError(f"{name}: {len(value)} characters, at most {max_len}")
         return value
-    if tp is dict or typing.get_origin(tp) is dict:
-        if not isinstance(value, dict):
+
+    return check
+
+
+def _map_check(value_check: Check | None) -> Check:
+    def check(name: str, value: Any) -> dict[str, Any]:
+        if type(value) is not dict:
             raise DecodeError(f"{name}: expected a mapping, got {type(value).__name__}")
+        for k, v in value.items():
+            if type(k) is not str or len(k) > MAX_TEXT:
+                raise DecodeError(f"{name}: key {_short(k)} is not a name")
+            if value_check is not None:
+                value_check(f"{name}[{k}]", v)
         return value
-    raise TypeError(f"{name}: unsupported field type {tp}")
+
+    return check
+
+
+def _field_check(label: str, tp: Any, meta: typing.Mapping[str, Any]) -> Check:
+    """The check of one field, from its type and the metadata of its field helper."""
+    if tp is np.ndarray:
+        return _array_check(meta)
+    if tp is bool:
+        return _bool_check
+    if tp is str:
+        return _str_check(meta.get("max_len", MAX_TEXT))
+    if tp is float or tp is int:
+        if "range" not in meta:
+            raise TypeError(f"{label}: a number field needs its range (num or integer)")
+        lo, hi = meta["range"]
+        return _float_check(lo, hi, meta.get("unit", "")) if tp is float else _int_check(lo, hi)
+    if typing.get_origin(tp) is dict:
+        values = meta.get("values")
+        value_tp = typing.get_args(tp)[1]
+        if values is None:
+            return _map_check(None)
+        lo, hi = values
+        return _map_check(_float_check(lo, hi, "s") if value_tp is float else _int_check(lo, hi))
+    raise TypeError(f"{label}: unsupported field type {tp}")
 
 
 @dataclass(frozen=True)
@@ -107,36 +245,35 @@ class Message:
     """Base of every bus message; `stamp` is bus time in seconds."""
 
     NAME: ClassVar[str] = "Message"
-    stamp: float
+    stamp: float = stamp_field()
 
     def encode(self) -> bytes:
         return encode(self)
 
 
-def _hints(cls: type) -> dict[str, Any]:
-    cached = cls.__dict__.get("_hints_cache")
-    if cached is None:
-        cached = typing.get_type_hints(cls)
-        cls._hints_cache = cached  # type: ignore[attr-defined]
-    return cached
+_SCHEMAS: dict[type, tuple[frozenset[str], tuple[tuple[str, str, Check], ...]]] = {}
 
 
-_SCHEMAS: dict[type, tuple[frozenset[str], tuple[tuple[str, str, Any, Any], ...]]] = {}
-
-
-def _schema(cls: type) -> tuple[frozenset[str], tuple[tuple[str, str, Any, Any], ...]]:
-    """Field names and (name, label, type, metadata) per field of a message type, built once:
+def _schema(cls: type) -> tuple[frozenset[str], tuple[tuple[str, str, Check], ...]]:
+    """Field names and (name, label, check) per field of a message type, built once:
     decoding runs for every sample every service receives."""
     cached = _SCHEMAS.get(cls)
     if cached is None:
-        hints = _hints(cls)
+        hints = typing.get_type_hints(cls)
         fields = dataclasses.fields(cls)
-        cached = (
-            frozenset(f.name for f in fields),
-            tuple((f.name, f"{cls.NAME}.{f.name}", hints[f.name], f.metadata) for f in fields),
-        )
+        checks = []
+        for f in fields:
+            label = f"{cls.NAME}.{f.name}"
+            checks.append((f.name, label, _field_check(label, hints[f.name], f.metadata)))
+        cached = (frozenset(f.name for f in fields), tuple(checks))
         _SCHEMAS[cls] = cached
     return cached
+
+
+def field_range(cls: type[Message], name: str) -> tuple[float, float] | None:
+    """The declared [lo, hi] of a number or array field (None if it has none)."""
+    meta = next(f.metadata for f in dataclasses.fields(cls) if f.name == name)
+    return meta.get("range") or meta.get("values")
 
 
 def encode(msg: Message) -> bytes:
@@ -163,15 +300,9 @@ def decode(cls: type[M], payload: bytes | bytearray | memoryview) -> M:
     if raw.keys() != names:
         extra, missing = set(raw) - names, names - set(raw)
         if extra:
-            raise DecodeError(f"{cls.NAME}: unknown field {sorted(map(str, extra))[0]}")
+            raise DecodeError(f"{cls.NAME}: unknown field {sorted(map(str, extra))[0][:MAX_TEXT]}")
         raise DecodeError(f"{cls.NAME}: missing field {sorted(missing)[0]}")
-    values = {}
-    for name, where, tp, meta in schema:
-        if tp is np.ndarray:
-            values[name] = _decode_array(where, raw[name], meta)
-        else:
-            values[name] = _check_scalar(where, raw[name], tp)
-    return cls(**values)
+    return cls(**{name: check(where, raw[name]) for name, where, check in schema})
 
 
 # --- Clock and sensors (published by services/sim and services/hw_gateway alike) -----------
@@ -185,10 +316,11 @@ class Clock(Message):
     its own thread, so the clock may overtake the sensors published before it)."""
 
     NAME: ClassVar[str] = "Clock"
-    tick: int
-    period_s: float
+    tick: int = integer(0)
+    # 0.1 ms to 1 s: a control period outside this is no control rate (config: 10-1000 Hz).
+    period_s: float = num(1e-4, 1.0, "s", "control period")
     lockstep: bool
-    sources: dict[str, float]  # sensor key suffix -> stamp of its latest sample published so far
+    sources: dict[str, float] = stamps("sensor key suffix -> stamp of its latest sample so far")
 
 
 @dataclass(frozen=True)
@@ -196,11 +328,11 @@ class Imu(Message):
     """Body attitude (rad), angular rate (rad/s, body frame) and specific force (m/s^2)."""
 
     NAME: ClassVar[str] = "Imu"
-    roll: float
-    pitch: float
-    yaw: float
-    gyro: np.ndarray = arr("<f8", (3,), "rad/s, body x y z")
-    accel: np.ndarray = arr("<f8", (3,), "m/s^2, body x y z")
+    roll: float = num(-TURN, TURN, "rad")
+    pitch: float = num(-TURN, TURN, "rad")
+    yaw: float = num(-TURN, TURN, "rad")
+    gyro: np.ndarray = arr("<f8", (3,), "rad/s, body x y z", -1e3, 1e3)
+    accel: np.ndarray = arr("<f8", (3,), "m/s^2, body x y z", -1e4, 1e4)
 
 
 @dataclass(frozen=True)
@@ -208,7 +340,7 @@ class LpsFix(Message):
     """Local positioning fix of the body origin in the world (m, ENU)."""
 
     NAME: ClassVar[str] = "LpsFix"
-    position: np.ndarray = arr("<f8", (3,), "m, world x y z")
+    position: np.ndarray = arr("<f8", (3,), "m, world x y z", -WORLD_M, WORLD_M)
     valid: bool
 
 
@@ -218,9 +350,9 @@ class JointState(Message):
     tibia), flattened to 18."""
 
     NAME: ClassVar[str] = "JointState"
-    position: np.ndarray = arr("<f8", (18,), "rad")
-    velocity: np.ndarray = arr("<f8", (18,), "rad/s")
-    effort: np.ndarray = arr("<f8", (18,), "N m")
+    position: np.ndarray = arr("<f8", (18,), "rad", -TURN, TURN)
+    velocity: np.ndarray = arr("<f8", (18,), "rad/s", -1e4, 1e4)
+    effort: np.ndarray = arr("<f8", (18,), "N m", -1e4, 1e4)
 
 
 @dataclass(frozen=True)
@@ -228,12 +360,12 @@ class DepthImage(Message):
     """A Z16 depth frame: uint16 millimetres of perpendicular depth, 0 = no return."""
 
     NAME: ClassVar[str] = "DepthImage"
-    depth: np.ndarray = arr("<u2", (-1, -1), "mm, rows x columns")
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    depth_scale_m: float
+    depth: np.ndarray = arr("<u2", (-1, -1), "mm, rows x columns", max_len=MAX_DEPTH_PX)
+    fx: float = num(1.0, 1e5, "px")
+    fy: float = num(1.0, 1e5, "px")
+    cx: float = num(-1e5, 1e5, "px")
+    cy: float = num(-1e5, 1e5, "px")
+    depth_scale_m: float = num(1e-6, 1.0, "m", "metres per depth unit")
 
 
 # --- Commands ---------------------------------------------------------------------------------
@@ -241,11 +373,12 @@ class DepthImage(Message):
 
 @dataclass(frozen=True)
 class JointCommand(Message):
-    """18 joint angle targets (rad) for tick `tick`; never NaN, always within the limits."""
+    """18 joint angle targets (rad) for tick `tick`; never NaN, always within the limits (the
+    decoder holds them to (-pi, pi], the receiver clips to the joint limits)."""
 
     NAME: ClassVar[str] = "JointCommand"
-    tick: int
-    position: np.ndarray = arr("<f8", (18,), "rad")
+    tick: int = integer(0)
+    position: np.ndarray = arr("<f8", (18,), "rad", -math.pi, math.pi)
 
 
 @dataclass(frozen=True)
@@ -254,9 +387,9 @@ class MotionCommand(Message):
     counter-clockwise) while turning at `yaw_rate` (rad/s, counter-clockwise)."""
 
     NAME: ClassVar[str] = "MotionCommand"
-    speed: float
-    crab: float
-    yaw_rate: float
+    speed: float = num(-10.0, 10.0, "m/s")
+    crab: float = num(-TURN, TURN, "rad")
+    yaw_rate: float = num(-10.0, 10.0, "rad/s")
 
 
 @dataclass(frozen=True)
@@ -264,9 +397,9 @@ class TiltCommand(Message):
     """Body roll and pitch commands (rad) that legs turn into per-foot height offsets."""
 
     NAME: ClassVar[str] = "TiltCommand"
-    roll: float
-    pitch: float
-    state: str
+    roll: float = num(-math.pi / 2, math.pi / 2, "rad")
+    pitch: float = num(-math.pi / 2, math.pi / 2, "rad")
+    state: str = text()
 
 
 @dataclass(frozen=True)
@@ -274,14 +407,16 @@ class FootTargets(Message):
     """Planner output per tick: body-frame foot positions (m) for legs 1..6, before tilt."""
 
     NAME: ClassVar[str] = "FootTargets"
-    tick: int
-    feet: np.ndarray = arr("<f8", (6, 3), "m, body frame")
+    tick: int = integer(0)
+    feet: np.ndarray = arr("<f8", (6, 3), "m, body frame", -BODY_M, BODY_M)
     swing: np.ndarray = arr("|b1", (6,), "true = leg in swing")
-    body_pose: np.ndarray = arr("<f8", (4,), "planner's world body pose estimate x y z (m), yaw")
-    phase: float
-    step_frequency_hz: float
-    step_index: int
-    state: str
+    body_pose: np.ndarray = arr(
+        "<f8", (4,), "planner's world body pose estimate x y z (m), yaw", -WORLD_M, WORLD_M
+    )
+    phase: float = num(0.0, 1.0, "stride", "gait phase")
+    step_frequency_hz: float = num(0.0, 100.0, "Hz")
+    step_index: int = integer(0)
+    state: str = text()
 
 
 @dataclass(frozen=True)
@@ -289,13 +424,21 @@ class Footholds(Message):
     """Predicted world footholds of the next swing (eqs. 6-10); also the height request."""
 
     NAME: ClassVar[str] = "Footholds"
-    step_index: int
-    legs: np.ndarray = arr("<i8", (-1,), "leg ids 1..6 of the swing feet")
-    world_xy: np.ndarray = arr("<f8", (-1, 2), "m, world x y of each foothold")
-    support_legs: np.ndarray = arr("<i8", (-1,), "leg ids of the support feet")
-    support_world: np.ndarray = arr("<f8", (-1, 3), "m, world x y z of the support feet")
-    support_body: np.ndarray = arr("<f8", (-1, 3), "m, body frame x y z of the support feet")
-    body_pose: np.ndarray = arr("<f8", (4,), "world body pose estimate x y z (m), yaw (rad)")
+    step_index: int = integer(0)
+    legs: np.ndarray = arr("<i8", (-1,), "leg ids 1..6 of the swing feet", *LEG_IDS, MAX_LEGS)
+    world_xy: np.ndarray = arr(
+        "<f8", (-1, 2), "m, world x y of each foothold", -WORLD_M, WORLD_M, MAX_LEGS
+    )
+    support_legs: np.ndarray = arr("<i8", (-1,), "leg ids of the support feet", *LEG_IDS, MAX_LEGS)
+    support_world: np.ndarray = arr(
+        "<f8", (-1, 3), "m, world x y z of the support feet", -WORLD_M, WORLD_M, MAX_LEGS
+    )
+    support_body: np.ndarray = arr(
+        "<f8", (-1, 3), "m, body frame x y z of the support feet", -BODY_M, BODY_M, MAX_LEGS
+    )
+    body_pose: np.ndarray = arr(
+        "<f8", (4,), "world body pose estimate x y z (m), yaw (rad)", -WORLD_M, WORLD_M
+    )
 
 
 @dataclass(frozen=True)
@@ -303,12 +446,16 @@ class HeightReply(Message):
     """Terrain heights at requested footholds (eqs. 11-14); `valid` false = unknown."""
 
     NAME: ClassVar[str] = "HeightReply"
-    step_index: int
-    legs: np.ndarray = arr("<i8", (-1,), "leg ids")
-    height: np.ndarray = arr("<f8", (-1,), "m, world z (0 where unknown)")
-    valid: np.ndarray = arr("|b1", (-1,), "false = unknown")
-    snapshot: np.ndarray = arr("<i8", (-1,), "snapshot sequence number used, -1 = none")
-    snapshot_age_s: np.ndarray = arr("<f8", (-1,), "s, age of that snapshot")
+    step_index: int = integer(0)
+    legs: np.ndarray = arr("<i8", (-1,), "leg ids", *LEG_IDS, MAX_LEGS)
+    height: np.ndarray = arr("<f8", (-1,), "m, world z (0 where unknown)", -1e3, 1e3, MAX_LEGS)
+    valid: np.ndarray = arr("|b1", (-1,), "false = unknown", max_len=MAX_LEGS)
+    snapshot: np.ndarray = arr(
+        "<i8", (-1,), "snapshot sequence number used, -1 = none", -1, MAX_INT, MAX_LEGS
+    )
+    snapshot_age_s: np.ndarray = arr(
+        "<f8", (-1,), "s, age of that snapshot", -MAX_STAMP_S, MAX_STAMP_S, MAX_LEGS
+    )
 
 
 @dataclass(frozen=True)
@@ -316,7 +463,7 @@ class Mission(Message):
     """A list of world waypoints (m); a new mission replaces the old one."""
 
     NAME: ClassVar[str] = "Mission"
-    waypoints: np.ndarray = arr("<f8", (-1, 2), "m, world x y")
+    waypoints: np.ndarray = arr("<f8", (-1, 2), "m, world x y", -WORLD_M, WORLD_M)
 
 
 @dataclass(frozen=True)
@@ -324,13 +471,13 @@ class GuidanceProgress(Message):
     """Where guidance is on its mission."""
 
     NAME: ClassVar[str] = "GuidanceProgress"
-    leg_index: int
-    waypoints_total: int
-    waypoints_reached: int
-    cross_track_m: float
-    in_track_m: float
+    leg_index: int = integer(0, MAX_WAYPOINTS)
+    waypoints_total: int = integer(0, MAX_WAYPOINTS)
+    waypoints_reached: int = integer(0, MAX_WAYPOINTS)
+    cross_track_m: float = num(-2 * WORLD_M, 2 * WORLD_M, "m")
+    in_track_m: float = num(-2 * WORLD_M, 2 * WORLD_M, "m")
     done: bool
-    state: str
+    state: str = text()
 
 
 @dataclass(frozen=True)
@@ -339,12 +486,12 @@ class ServiceStatus(Message):
     errors, stale inputs, ...). `stamp` is wall time here, `bus_time` the last bus time seen."""
 
     NAME: ClassVar[str] = "ServiceStatus"
-    service: str
-    pid: int
-    state: str
-    bus_time: float
-    counters: dict[str, int]
-    details: dict[str, Any]
+    service: str = text()
+    pid: int = integer(0, 2**31 - 1)
+    state: str = text()
+    bus_time: float = stamp_field()
+    counters: dict[str, int] = counts()
+    details: dict[str, Any] = data()
 
 
 # --- Ground truth (hexapod/<robot>/truth/...): written by the sim, read by no controller -----
@@ -355,12 +502,12 @@ class TruthState(Message):
     """True body pose and feet, every tick."""
 
     NAME: ClassVar[str] = "TruthState"
-    tick: int
-    position: np.ndarray = arr("<f8", (3,), "m, world body origin")
-    rpy: np.ndarray = arr("<f8", (3,), "rad, roll pitch yaw")
-    feet: np.ndarray = arr("<f8", (6, 3), "m, world foot tip centres")
+    tick: int = integer(0)
+    position: np.ndarray = arr("<f8", (3,), "m, world body origin", -WORLD_M, WORLD_M)
+    rpy: np.ndarray = arr("<f8", (3,), "rad, roll pitch yaw", -TURN, TURN)
+    feet: np.ndarray = arr("<f8", (6, 3), "m, world foot tip centres", -WORLD_M, WORLD_M)
     contact: np.ndarray = arr("|b1", (6,), "foot touches the terrain")
-    force: np.ndarray = arr("<f8", (6,), "N, summed normal force per foot")
+    force: np.ndarray = arr("<f8", (6,), "N, summed normal force per foot", -1e6, 1e6)
     body_ground_contact: bool
 
 
@@ -369,9 +516,9 @@ class TruthTouchdown(Message):
     """A foot touched down: where, and the true terrain height there."""
 
     NAME: ClassVar[str] = "TruthTouchdown"
-    leg: int
-    position: np.ndarray = arr("<f8", (3,), "m, world foot tip centre")
-    terrain_height: float
+    leg: int = integer(*LEG_IDS)
+    position: np.ndarray = arr("<f8", (3,), "m, world foot tip centre", -WORLD_M, WORLD_M)
+    terrain_height: float = num(-WORLD_M, WORLD_M, "m")
 
 
 @dataclass(frozen=True)
@@ -379,9 +526,9 @@ class TruthCollision(Message):
     """A swinging leg touched the terrain before touchdown."""
 
     NAME: ClassVar[str] = "TruthCollision"
-    leg: int
-    link: str
-    position: np.ndarray = arr("<f8", (3,), "m, world contact point")
+    leg: int = integer(*LEG_IDS)
+    link: str = text()
+    position: np.ndarray = arr("<f8", (3,), "m, world contact point", -WORLD_M, WORLD_M)
 
 
 @dataclass(frozen=True)
@@ -389,11 +536,11 @@ class RunInfo(Message):
     """Published once by the sim when a run starts and again when it ends."""
 
     NAME: ClassVar[str] = "RunInfo"
-    scenario: str
-    event: str
-    ticks: int
-    missed_ticks: int
-    details: dict[str, Any]
+    scenario: str = text(256)
+    event: str = text()
+    ticks: int = integer(0)
+    missed_ticks: int = integer(0)
+    details: dict[str, Any] = data()
 
 
 ALL_MESSAGES: tuple[type[Message], ...] = tuple(
@@ -402,3 +549,5 @@ ALL_MESSAGES: tuple[type[Message], ...] = tuple(
     if isinstance(c, type) and issubclass(c, Message) and c is not Message
 )
 BY_NAME: dict[str, type[Message]] = {c.NAME: c for c in ALL_MESSAGES}
+for _cls in ALL_MESSAGES:
+    _schema(_cls)  # a field without its range fails at import, not at the first sample
