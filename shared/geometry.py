@@ -21,6 +21,8 @@ Joint vectors are 18 long: legs 1..6, each (coxa, femur, tibia).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from shared.config import RobotConfig
@@ -140,3 +142,13 @@ def body_ik(cfg: RobotConfig, feet_body: np.ndarray) -> tuple[np.ndarray, np.nda
     """(6, 3) body-frame foot tips -> ((18,) joint angles, (6,) reachable)."""
     q, ok = leg_ik(cfg, body_to_leg(cfg, feet_body))
     return q.reshape(-1), ok
+
+
+def clamp_tilt(cfg: RobotConfig, roll: float, pitch: float) -> tuple[float, float, bool]:
+    """(roll, pitch) within +-tilt.max_deg, and whether that clamped them (rad); a
+    non-finite command is no tilt."""
+    if not (math.isfinite(roll) and math.isfinite(pitch)):
+        return 0.0, 0.0, True
+    limit = math.radians(cfg.tilt.max_deg)
+    r, p = min(max(roll, -limit), limit), min(max(pitch, -limit), limit)
+    return r, p, (r, p) != (roll, pitch)

@@ -53,6 +53,13 @@ def sequence_of(attachment: bytes) -> tuple[int, int] | None:
 DEFAULT_HUB_PORT = 7447
 STATUS_PERIOD_S = 1.0
 _STAMP_EPS = 1e-6
+# s: a message stamped further than this ahead of the node's bus time is dropped and counted
+# (`future_stamps`): it would pass every age check and satisfy every lockstep wait until bus
+# time caught up. In the sim, sensors and outputs run at most one period (20 ms) ahead of the
+# clock a node has handled; on hardware, bus time is wall time and services share one host
+# (NTP-disciplined across hosts: milliseconds). 1 s leaves room for a node whose handler lags
+# by many ticks and still refuses the wild stamps of a careless or crafted publisher.
+FUTURE_WINDOW_S = 1.0
 HISTORY = 8  # messages an input keeps for `Input.at`
 
 
@@ -126,6 +133,8 @@ class Input(Generic[M]):
         self.spec = spec
         self.max_age_s = max_age_s
         self.actuating = actuating
+        # The clock defines bus time (a new epoch starts lower); status is stamped wall time.
+        self.checks_future = spec.message not in (Clock, ServiceStatus)
         self.latest: M | None = None
         self._history: collections.deque[M] = collections.deque(maxlen=HISTORY)
         self.received = 0
@@ -147,6 +156,18 @@ class Input(Generic[M]):
         except DecodeError as exc:
             node.counters.add("decode_errors")
             node.log_limited(f"decode:{self.suffix}", f"dropped a malformed {self.suffix}: {exc}")
+            return
+        if (
+            self.checks_future
+            and node.bus_time_known
+            and msg.stamp > node.bus_time + FUTURE_WINDOW_S
+        ):
+            node.counters.add("future_stamps")
+            node.log_limited(
+                f"future:{self.suffix}",
+                f"dropped a {self.suffix} stamped {msg.stamp:.3f} s, "
+                f"{msg.stamp - node.bus_time:.3f} s ahead of bus time",
+            )
             return
         # Listeners first: whoever sees the message as `latest` may rely on them having run.
         for fn in self._listeners:
@@ -254,7 +275,8 @@ class Node:
         self.counters = Counters()
         self.state = "starting"
         self.details: dict[str, Any] = {}
-        self.bus_time = 0.0
+        self._bus_time = 0.0
+        self.bus_time_known = False  # no future-stamp checks before the first bus time
         self.alive: set[str] = set()
         self._stop = threading.Event()
         self._started = time.monotonic()
@@ -275,6 +297,16 @@ class Node:
             keys.status_key(name, self.robot),
             encoding=zenoh.Encoding("application/msgpack").with_schema(ServiceStatus.NAME),
         )
+
+    @property
+    def bus_time(self) -> float:
+        """The latest bus time (s) this node handled: its clock's, or the sim's own."""
+        return self._bus_time
+
+    @bus_time.setter
+    def bus_time(self, stamp: float) -> None:
+        self._bus_time = stamp
+        self.bus_time_known = True
 
     # --- bus wiring -----------------------------------------------------------------------
 

@@ -14,12 +14,21 @@ from services.legs.core import (
     LegController,
     LegState,
     clamp_to_reach,
+    clip_to_limits,
     rate_limit,
     solve_joints,
     tilt_feet,
 )
 from shared.config import RobotConfig
-from shared.geometry import body_fk, joint_limits, leg_fk, leg_to_body, neutral_feet, rot_rpy
+from shared.geometry import (
+    body_fk,
+    clamp_tilt,
+    joint_limits,
+    leg_fk,
+    leg_to_body,
+    neutral_feet,
+    rot_rpy,
+)
 
 CFG = RobotConfig()
 LEG = CFG.leg
@@ -245,3 +254,62 @@ def test_legs_non_finite_targets_never_reach_a_servo(bad: float) -> None:
         out.joints[6:9][out.nonfinite[6:9]], good[6:9][out.nonfinite[6:9]]
     )
     np.testing.assert_array_equal(out.joints[:6], good[:6])
+
+
+# --- the core defends its own invariants (issue 9): dt, tilt, the final command -------------
+
+
+def test_legs_negative_dt_does_not_jump_past_the_limits() -> None:
+    """Defect 1: `period_s = -1` made `rate_limit` step by a negative amount, which np.clip
+    turned into a jump: 8.45 rad published against limits of +-2.62."""
+    ctrl = LegController(CFG)
+    held = settle(ctrl, NEUTRAL, None).joints
+    target = NEUTRAL + np.array([0.03, 0.0, 0.04])
+    for _ in range(5):
+        out = ctrl.update(-1.0, target, None)
+        assert np.all((out.joints >= LO) & (out.joints <= HI))
+        np.testing.assert_array_equal(out.joints, held)  # no time passed: no motion
+
+
+@pytest.mark.parametrize("dt", [1e6, math.inf, math.nan])
+def test_legs_huge_or_non_finite_dt_moves_at_most_two_periods(dt: float) -> None:
+    ctrl = LegController(CFG)
+    held = settle(ctrl, NEUTRAL, None).joints
+    out = ctrl.update(dt, NEUTRAL + np.array([0.0, 0.0, 0.05]), None)
+    step = math.radians(CFG.servo.max_speed_dps) * 2 * DT
+    assert np.all(np.abs(out.joints - held) <= step + 1e-12)
+
+
+def test_legs_clamp_tilt_commands_to_the_tilt_limit() -> None:
+    """Defect 8: legs applied tilt commands unclamped."""
+    limit = math.radians(CFG.tilt.max_deg)
+    wild = settle(LegController(CFG), NEUTRAL, (1.2, -1.4))
+    capped = settle(LegController(CFG), NEUTRAL, (limit, -limit))
+    np.testing.assert_array_equal(wild.joints, capped.joints)
+    assert wild.tilt_clamped and not capped.tilt_clamped
+    assert clamp_tilt(CFG, math.nan, 0.1) == (0.0, 0.0, True)
+
+
+def test_legs_final_command_is_clipped_to_the_limits_and_flagged() -> None:
+    q = (LO + HI) / 2
+    q[[0, 7]] = LO[0] - 0.5, HI[7] + 0.1
+    out, clipped = clip_to_limits(CFG, q)
+    assert np.flatnonzero(clipped).tolist() == [0, 7]
+    assert out[0] == LO[0] and out[7] == HI[7]
+
+
+ANY = st.floats(allow_nan=True, allow_infinity=True)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    dt=ANY,
+    shift=st.lists(st.floats(-0.5, 0.5), min_size=3, max_size=3),
+    tilt=st.none() | st.tuples(ANY, ANY),
+)
+def test_legs_any_input_gives_finite_joints_within_the_limits(dt, shift, tilt) -> None:
+    ctrl = LegController(CFG)
+    for _ in range(3):
+        out = ctrl.update(dt, NEUTRAL + np.array(shift), tilt)
+        assert np.all(np.isfinite(out.joints))
+        assert np.all((out.joints >= LO) & (out.joints <= HI))

@@ -163,3 +163,19 @@ def test_imu_yaw_is_followed_the_short_way(start_deg: float, imu_deg: float) -> 
 )
 def test_filter_gain(dt: float, tau: float, k: float) -> None:
     assert filter_gain(dt, tau) == pytest.approx(k)
+
+
+@pytest.mark.parametrize("dt", [-1.0, 0.0, math.nan, 1e6])
+def test_the_planner_survives_any_period_and_keeps_its_feet_finite(dt: float) -> None:
+    """Defect 1: a clock with `period_s = -1` crashed the planner; whatever the period, the
+    core walks on with finite feet (dt is clamped to [0, 2 periods])."""
+    cfg = RobotConfig()
+    core = FootPlanner(cfg)
+    walk = MotionCommand(stamp=0.0, speed=0.1, crab=0.0, yaw_rate=0.0)
+    for k in range(60):
+        t = k * cfg.control_period_s
+        imu = Imu(stamp=t, roll=0.0, pitch=0.0, yaw=0.0, gyro=np.zeros(3), accel=np.zeros(3))
+        fix = LpsFix(stamp=t, position=np.array([0.0, 0.0, 0.1]), valid=True)
+        core.advance(t, cfg.control_period_s if k < 30 else dt, walk, fix, imu, (2.0, -2.0))
+        out = core.output()
+        assert np.all(np.isfinite(out.feet)) and np.all(np.isfinite(out.body_pose))

@@ -132,3 +132,13 @@ def test_ramp_turns_the_velocity_vector_smoothly() -> None:
 def test_yaw_acceleration_limits_the_outer_foot_to_accel() -> None:
     alpha = gait.yaw_acceleration(G.accel_mps2, FEET)
     assert alpha * np.max(np.linalg.norm(FEET, axis=1)) == pytest.approx(G.accel_mps2)
+
+
+@pytest.mark.parametrize("dt", [-1.0, math.nan, math.inf, -math.inf])
+def test_ramp_twist_with_a_bad_dt_keeps_the_twist(dt: float) -> None:
+    """Defect 1: `period_s = -1` crashed the planner here (a negative step over a zero
+    velocity change divided by zero)."""
+    twist = np.array([0.05, 0.0, 0.1])
+    for target in (twist.copy(), np.array([0.1, 0.0, 0.0])):
+        new = gait.ramp_twist(twist, target, dt, G.accel_mps2, 1.0)
+        np.testing.assert_array_equal(new, twist)

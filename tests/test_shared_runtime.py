@@ -15,7 +15,7 @@ from conftest import wait_until
 
 from shared import messages as m
 from shared.config import RobotConfig
-from shared.runtime import REPLAY_ATTACHMENT, Node, zenoh_config
+from shared.runtime import FUTURE_WINDOW_S, REPLAY_ATTACHMENT, Node, zenoh_config
 
 
 @pytest.fixture
@@ -70,6 +70,27 @@ def test_malformed_payload_is_counted_and_dropped(nodes: list[Node]) -> None:
     out.put(feet(0.5))
     assert wait_until(lambda: inp.latest.stamp == 0.5)
     assert sub.status().counters["decode_errors"] == 2
+
+
+def test_far_future_stamps_are_counted_and_dropped_once_bus_time_is_known(
+    nodes: list[Node],
+) -> None:
+    """A message stamped 1000 s ahead would be fresh and satisfy every lockstep wait for
+    1000 s of bus time; one within FUTURE_WINDOW_S (a lockstep sensor) is taken."""
+    sub = make(nodes, "legs")
+    pub = make(nodes, "planner")
+    inp = sub.subscribe("control/feet")
+    out = pub.publisher("control/feet")
+    assert wait_until(lambda: (out.put(feet(1000.0)), inp.latest is not None)[1])
+    assert sub.counters["future_stamps"] == 0  # no bus time yet: nothing to compare with
+    sub.bus_time = 2.0
+    out.put(feet(2000.0))
+    out.put(feet(2.0 + FUTURE_WINDOW_S - 0.1))
+    assert wait_until(lambda: inp.latest.stamp == 2.0 + FUTURE_WINDOW_S - 0.1)
+    # (a straggler of the 1000 s puts may land after bus time is known: counted too)
+    assert sub.counters["future_stamps"] >= 1
+    stamps = {msg.stamp for msg in inp._history}
+    assert 2000.0 not in stamps and 1000.0 in stamps
 
 
 def test_sync_waits_only_while_the_publisher_is_alive(nodes: list[Node]) -> None:

@@ -9,7 +9,11 @@ Per tick, with fresh foot targets (body frame, before tilt, from the planner):
 4. time: the paper interpolates the planned path points in time; the planner already sends one
    target per tick, so what is left is to keep each joint within the servo speed
    (`rate_limit`), which also smooths jumps (a restarted planner, the end of a hold);
-5. a final guard: no non-finite value ever reaches a servo (`guard_finite`).
+5. final guards: no non-finite value (`guard_finite`) and no angle outside the joint limits
+   (`clip_to_limits`, counted) ever reaches a servo, whatever the steps before computed.
+
+The inputs are bus data and defended here too: `dt` is clamped (`shared.timestep.clamp_dt`),
+the tilt command to +-tilt.max_deg (`clamp_tilt`).
 """
 
 from __future__ import annotations
@@ -23,11 +27,13 @@ import numpy as np
 from shared.config import RobotConfig
 from shared.geometry import (
     body_to_leg,
+    clamp_tilt,
     joint_limits,
     leg_ik,
     neutral_feet,
     wrap_angle,
 )
+from shared.timestep import clamp_dt
 
 # Excesses this small are rounding (a straight leg, a joint exactly at its limit), not faults:
 # they are clipped like the others but not flagged.
@@ -103,7 +109,9 @@ def rate_limit(
     previous: np.ndarray, target: np.ndarray, max_step: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Move each joint from `previous` towards `target` by at most `max_step` (rad): the servo
-    speed over one tick (sec. 3.2, interpolation in time). Returns (joints, limited)."""
+    speed over one tick (sec. 3.2, interpolation in time). A negative `max_step` is none.
+    Returns (joints, limited)."""
+    max_step = max(max_step, 0.0)
     step = target - previous
     limited = np.abs(step) > max_step
     return previous + np.clip(step, -max_step, max_step), limited
@@ -114,6 +122,13 @@ def guard_finite(joints: np.ndarray, last_good: np.ndarray) -> tuple[np.ndarray,
     Returns (joints, replaced)."""
     bad = ~np.isfinite(joints)
     return np.where(bad, last_good, joints), bad
+
+
+def clip_to_limits(cfg: RobotConfig, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The command within the joint limits, whatever computed it. Returns (joints, clipped)."""
+    lo, hi = joint_limits(cfg)
+    clipped = (joints < lo - LIMIT_TOL_RAD) | (joints > hi + LIMIT_TOL_RAD)
+    return np.clip(joints, lo, hi), clipped
 
 
 class LegState(Enum):
@@ -132,6 +147,8 @@ class LegOutput:
     limited: np.ndarray  # (18,) joints clipped to their limits
     rate_limited: np.ndarray  # (18,) joints slowed to the servo speed
     nonfinite: np.ndarray  # (18,) joints replaced by the last good command
+    clipped: np.ndarray  # (18,) joints of the final command clipped to their limits
+    tilt_clamped: bool  # the tilt command exceeded tilt.max_deg
 
 
 class LegController:
@@ -153,11 +170,21 @@ class LegController:
         if feet is None:
             # Before any targets, _last is the neutral stance; after, the last command.
             state = LegState.HOLDING if self._tracked else LegState.WAITING
-            return LegOutput(self._last.copy(), state, none6, none18, none18, none18)
-        roll, pitch = tilt if tilt is not None else (0.0, 0.0)
+            return LegOutput(self._last.copy(), state, none6, none18, none18, none18, none18, False)
+        roll, pitch, tilt_clamped = clamp_tilt(self._cfg, *(tilt or (0.0, 0.0)))
         target, unreachable, limited = solve_joints(self._cfg, tilt_feet(feet, roll, pitch))
-        q, slowed = rate_limit(self._last, target, self._max_speed * dt)
+        q, slowed = rate_limit(self._last, target, self._max_speed * clamp_dt(self._cfg, dt))
         q, replaced = guard_finite(q, self._last)
+        q, clipped = clip_to_limits(self._cfg, q)
         self._last = q
         self._tracked = True
-        return LegOutput(q.copy(), LegState.TRACKING, unreachable, limited, slowed, replaced)
+        return LegOutput(
+            q.copy(),
+            LegState.TRACKING,
+            unreachable,
+            limited,
+            slowed,
+            replaced,
+            clipped,
+            tilt_clamped,
+        )

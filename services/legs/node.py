@@ -4,8 +4,9 @@ publishes cmd/joints every tick (stamp and tick of the clock).
 
 Counters (status/legs): `unreachable` (leg-ticks clamped onto the reachable annulus), `limited`
 (joint-ticks clipped to a limit), `rate_limited` (joint-ticks slowed to the servo speed),
-`nonfinite` (joint-ticks replaced by the last good command). `details` names the legs and
-joints of the latest tick.
+`nonfinite` (joint-ticks replaced by the last good command), `clipped` (joint-ticks of the final
+command clipped to the limits: 0 unless a step before misbehaved), `tilt_clamped` (ticks whose
+tilt command exceeded tilt.max_deg). `details` names the legs and joints of the latest tick.
 
 Both inputs are actuating: a replayed control/feet or control/tilt must not turn into a live,
 unmarked joint command.
@@ -30,6 +31,8 @@ def report(node: Node, out: LegOutput) -> None:
         ("limited", out.limited),
         ("rate_limited", out.rate_limited),
         ("nonfinite", out.nonfinite),
+        ("clipped", out.clipped),
+        ("tilt_clamped", np.array([out.tilt_clamped])),
     ):
         n = int(np.count_nonzero(mask))
         if n:

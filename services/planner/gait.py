@@ -94,10 +94,11 @@ def ramp_twist(
     current: np.ndarray, target: np.ndarray, dt: float, accel: float, yaw_accel: float
 ) -> np.ndarray:
     """Move the twist toward `target` for a smooth start and stop: the velocity vector by at
-    most accel dt (so a change of crab angle is ramped too), the yaw rate by yaw_accel dt."""
+    most accel dt (so a change of crab angle is ramped too), the yaw rate by yaw_accel dt.
+    A negative or non-finite step is none (the twist stays)."""
     dv = target[:2] - current[:2]
     n = float(np.linalg.norm(dv))
-    step = accel * dt
+    step, yaw_step = (max(x * dt, 0.0) if np.isfinite(x * dt) else 0.0 for x in (accel, yaw_accel))
     v = target[:2] if n <= step else current[:2] + dv * (step / n)
-    w = current[2] + float(np.clip(target[2] - current[2], -yaw_accel * dt, yaw_accel * dt))
+    w = current[2] + float(np.clip(target[2] - current[2], -yaw_step, yaw_step))
     return np.array([v[0], v[1], w])

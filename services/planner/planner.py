@@ -85,8 +85,9 @@ from services.planner.reach import ReachCeiling
 from services.planner.stride import stride_points, support_motion
 from services.planner.swing import SwingPath, plan_swing
 from shared.config import RobotConfig
-from shared.geometry import N_LEGS, neutral_feet
+from shared.geometry import N_LEGS, clamp_tilt, neutral_feet
 from shared.messages import HeightReply, Imu, LpsFix, MotionCommand
+from shared.timestep import clamp_dt
 
 ZERO_COMMAND = 1e-6  # |speed| (m/s) and |yaw rate| (rad/s) below this are a zero command
 GROUND_REF = np.array([[0.0, 0.0], [1.0, 0.0]])  # origin and x axis of a step's ground frame
@@ -225,8 +226,11 @@ class FootPlanner:
     ) -> FootholdRequest | None:
         """Advance one tick; returns the foothold request when a swing starts. `command`
         None (stale) is a zero command; `lps`/`imu` None means none fresh; `tilt` is the
-        (roll, pitch) command the legs apply (rad), None when there is none."""
-        self._tilt = tilt if tilt is not None else (0.0, 0.0)
+        (roll, pitch) command the legs apply (rad, clamped as they clamp it), None when there is
+        none. `dt` comes from
+        the bus: clamped (`clamp_dt`) before anything integrates over it."""
+        dt = clamp_dt(self.cfg, dt)
+        self._tilt = clamp_tilt(self.cfg, *tilt)[:2] if tilt is not None else (0.0, 0.0)
         if self.state is PlannerState.INITIALISING:
             if lps is None or not lps.valid or imu is None or not self._initialise(lps, imu):
                 return None
