@@ -11,8 +11,9 @@ is any length, up to `max_len`), `stamps()` for a map of key suffixes to stamps,
 for a map of counter names to counts, `data()` for free plain data. `decode(cls, payload)`
 raises `DecodeError` naming the message and field for anything outside the schema: unknown or
 missing fields, wrong types, values out of range (NaN and infinity always are), array bytes
-that do not match dtype and shape. Constructing a message checks nothing: the publisher is
-trusted with its own output, the receiver never with its input.
+that do not match dtype and shape, per-item arrays of different lengths (`SAME_LENGTH`).
+Constructing a message checks nothing: the publisher is trusted with its own output, the
+receiver never with its input.
 """
 
 from __future__ import annotations
@@ -245,6 +246,8 @@ class Message:
     """Base of every bus message; `stamp` is bus time in seconds."""
 
     NAME: ClassVar[str] = "Message"
+    # Groups of array fields that hold one entry per item: their first axes must agree.
+    SAME_LENGTH: ClassVar[tuple[tuple[str, ...], ...]] = ()
     stamp: float = stamp_field()
 
     def encode(self) -> bytes:
@@ -302,7 +305,12 @@ def decode(cls: type[M], payload: bytes | bytearray | memoryview) -> M:
         if extra:
             raise DecodeError(f"{cls.NAME}: unknown field {sorted(map(str, extra))[0][:MAX_TEXT]}")
         raise DecodeError(f"{cls.NAME}: missing field {sorted(missing)[0]}")
-    return cls(**{name: check(where, raw[name]) for name, where, check in schema})
+    values = {name: check(where, raw[name]) for name, where, check in schema}
+    for group in cls.SAME_LENGTH:
+        if len({len(values[name]) for name in group}) > 1:
+            lengths = ", ".join(f"{name} {len(values[name])}" for name in group)
+            raise DecodeError(f"{cls.NAME}: one entry per item expected, got {lengths}")
+    return cls(**values)
 
 
 # --- Clock and sensors (published by services/sim and services/hw_gateway alike) -----------
@@ -424,6 +432,7 @@ class Footholds(Message):
     """Predicted world footholds of the next swing (eqs. 6-10); also the height request."""
 
     NAME: ClassVar[str] = "Footholds"
+    SAME_LENGTH = (("legs", "world_xy"), ("support_legs", "support_world", "support_body"))
     step_index: int = integer(0)
     legs: np.ndarray = arr("<i8", (-1,), "leg ids 1..6 of the swing feet", *LEG_IDS, MAX_LEGS)
     world_xy: np.ndarray = arr(
@@ -446,6 +455,7 @@ class HeightReply(Message):
     """Terrain heights at requested footholds (eqs. 11-14); `valid` false = unknown."""
 
     NAME: ClassVar[str] = "HeightReply"
+    SAME_LENGTH = (("legs", "height", "valid", "snapshot", "snapshot_age_s"),)
     step_index: int = integer(0)
     legs: np.ndarray = arr("<i8", (-1,), "leg ids", *LEG_IDS, MAX_LEGS)
     height: np.ndarray = arr("<f8", (-1,), "m, world z (0 where unknown)", -1e3, 1e3, MAX_LEGS)

@@ -86,9 +86,14 @@ def _value(rng: np.random.Generator, tp: Any, meta: typing.Mapping[str, Any]) ->
 
 
 def random_message(cls: type[m.Message], rng: np.random.Generator) -> m.Message:
-    """A valid message of `cls`: every field within its declared range, often at an edge."""
+    """A valid message of `cls`: every field within its declared range, often at an edge;
+    the arrays of a `SAME_LENGTH` group cut to one length."""
     hints = typing.get_type_hints(cls)
-    return cls(**{f.name: _value(rng, hints[f.name], f.metadata) for f in dataclasses.fields(cls)})
+    values = {f.name: _value(rng, hints[f.name], f.metadata) for f in dataclasses.fields(cls)}
+    for group in cls.SAME_LENGTH:
+        n = min(len(values[name]) for name in group)
+        values.update({name: values[name][:n] for name in group})
+    return cls(**values)
 
 
 def mutated(cls: type[m.Message], rng: np.random.Generator) -> bytes:
@@ -141,6 +146,8 @@ def junk(cls: type[m.Message], rng: np.random.Generator) -> bytes:
 def within_declared_ranges(msg: m.Message) -> bool:
     """True when every field of a decoded message holds what its schema declares."""
     hints = typing.get_type_hints(type(msg))
+    if any(len({len(getattr(msg, n)) for n in group}) > 1 for group in msg.SAME_LENGTH):
+        return False
     for f in dataclasses.fields(msg):
         v, meta, tp = getattr(msg, f.name), f.metadata, hints[f.name]
         limits = meta.get("range") or meta.get("values")

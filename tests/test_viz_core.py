@@ -4,10 +4,16 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from message_gen import random_message
 from recorder_support import imu
 
+from services.viz import foxglove_msgs as fx
 from services.viz.core import (
     BODY,
     CAMERA_OPTICAL,
@@ -22,9 +28,11 @@ from services.viz.core import (
     quat_rpy,
 )
 from services.viz.layout import layout
+from services.viz.node import guarded
 from shared import messages as m
 from shared.config import RobotConfig, load_config
 from shared.geometry import body_fk, joint_limits, rot_rpy
+from shared.runtime import Counters
 
 CFG = RobotConfig()
 
@@ -121,3 +129,66 @@ def test_shipped_layout_is_current() -> None:
     ]
     assert [p["panelType"] for p in panels] == ["ThreeDee", "Image", "Plot", "Plot"]
     assert panels[1]["config"]["imageMode"]["imageTopic"] == "hexapod/hx1/viz/depth"
+
+
+# --- nothing a valid message holds crashes the viz (issue 9) --------------------------------
+
+
+def viz_messages(seed: int) -> list[object]:
+    """What the viz handlers build from generated valid messages (`services/viz/node.py`)."""
+    rng = np.random.default_rng(seed)
+    js, feet, att, fix = (
+        random_message(c, rng) for c in (m.JointState, m.FootTargets, m.Imu, m.LpsFix)
+    )
+    footholds, track = random_message(m.Footholds, rng), random_message(m.Mission, rng)
+    pose = body_pose(feet if rng.integers(2) else None, att, fix)
+    frames = ([body_frame(*pose)] if pose else []) + leg_frames(CFG, js.position)
+    return [
+        fx.transforms(frames + camera_frames(CFG), js.stamp),
+        fx.robot_scene(CFG, leg_points(CFG, js.position), js.stamp),
+        fx.joint_states(js),
+        fx.plan_scene(footholds, track.waypoints[1:], track.waypoints, footholds.stamp),
+        fx.depth_image(random_message(m.DepthImage, rng)),
+    ]
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_valid_messages_never_crash_the_viz(seed: int) -> None:
+    for msg in viz_messages(seed):
+        assert msg.encode()
+
+
+def test_footholds_with_one_foothold_per_leg_missing_are_decode_errors() -> None:
+    """A Footholds with 3 legs and 2 footholds crashed the viz's plan (zip strict)."""
+    good = m.Footholds(
+        stamp=1.0,
+        step_index=1,
+        legs=np.array([1, 3, 5]),
+        world_xy=np.zeros((2, 2)),
+        support_legs=np.array([2, 4, 6]),
+        support_world=np.zeros((3, 3)),
+        support_body=np.zeros((3, 3)),
+        body_pose=np.zeros(4),
+    )
+    with pytest.raises(m.DecodeError, match="legs 3, world_xy 2"):
+        m.decode(m.Footholds, good.encode())
+
+
+@pytest.mark.parametrize("stamp", [1e18, 5e9, -1.0])
+def test_foxglove_timestamps_of_any_stamp(stamp: float) -> None:
+    """Defect 3: a stamp of 1e18 overflowed the uint32 seconds and killed the viz."""
+    assert fx.timestamp(stamp).sec <= 2**32 - 1
+
+
+def test_a_failing_viz_handler_is_counted_and_dropped() -> None:
+    node = SimpleNamespace(counters=Counters(), log_limited=lambda tag, text: None)
+    seen = []
+
+    def handler(msg: int) -> None:
+        seen.append(1 / msg)
+
+    run = guarded(node, "sensors/joints", handler)  # type: ignore[arg-type]
+    for msg in (1, 0, 2):
+        run(msg)
+    assert seen == [1.0, 0.5] and node.counters["handler_errors"] == 1

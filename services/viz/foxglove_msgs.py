@@ -9,7 +9,7 @@ from foxglove.messages import Timestamp
 
 from services.viz.core import BODY, CAMERA_OPTICAL, WORLD, Frame, joint_names
 from shared.config import RobotConfig
-from shared.messages import DepthImage, Footholds, JointState
+from shared.messages import MAX_STAMP_S, DepthImage, Footholds, JointState
 
 LEG_COLORS = (  # legs 1..6, RGBA 0..1
     (0.12, 0.47, 0.71),
@@ -22,7 +22,8 @@ LEG_COLORS = (  # legs 1..6, RGBA 0..1
 
 
 def timestamp(stamp: float) -> Timestamp:
-    return Timestamp.from_epoch_secs(max(stamp, 0.0))
+    """A Foxglove timestamp (uint32 seconds): decode bounds stamps to fit, this again."""
+    return Timestamp.from_epoch_secs(min(max(stamp, 0.0), MAX_STAMP_S))
 
 
 def _vec(v: np.ndarray) -> fm.Vector3:

@@ -13,14 +13,17 @@ same name, the full key `hexapod/<robot>/viz/<topic>`, so one layout serves both
 - `depth` (foxglove.RawImage): the depth frame, 16UC1 millimetres, at most `--depth-hz`;
 - `joints` (foxglove.JointStates): the measured joint states.
 
-The viz only observes: it is never part of the lockstep and drives nothing.
+The viz only observes: it is never part of the lockstep and drives nothing. So a handler that
+fails on one message (`guarded`) counts it in `handler_errors`, logs it and drops it, instead
+of ending the process as the runtime does for the controllers.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import foxglove
 import numpy as np
@@ -38,6 +41,7 @@ from shared import keys
 from shared.messages import DepthImage, Footholds, JointState, Mission
 from shared.runtime import Node, service_main
 
+M = TypeVar("M")
 PLAN_REFRESH_S = 1.0  # the plan again for clients that connect later
 
 
@@ -79,6 +83,19 @@ class VizOut:
         out[0].log(data, log_time=time.time_ns())
         out[1].put(data)
         self.node.counters.add("msgs_out")
+
+
+def guarded(node: Node, name: str, handler: Callable[[M], None]) -> Callable[[M], None]:
+    """`handler` with its errors counted (`handler_errors`), logged and the message dropped."""
+
+    def run(msg: M) -> None:
+        try:
+            handler(msg)
+        except Exception as exc:  # one bad message must not stop the viz
+            node.counters.add("handler_errors")
+            node.log_limited(f"handler:{name}", f"dropped a {name} message: {exc!r:.200}")
+
+    return run
 
 
 class Plan:
@@ -132,10 +149,13 @@ def build(node: Node, args: argparse.Namespace) -> None:
             last_depth = msg.stamp
             out.put("depth", fx.depth_image(msg))
 
-    node.on(node.subscribe("sensors/joints"), on_joints)
-    node.on(node.subscribe("control/footholds"), on_footholds)
-    node.on(node.subscribe("guidance/mission"), on_track)
-    node.on(node.subscribe("sensors/depth"), on_depth)
+    for suffix, handler in (
+        ("sensors/joints", on_joints),
+        ("control/footholds", on_footholds),
+        ("guidance/mission", on_track),
+        ("sensors/depth", on_depth),
+    ):
+        node.on(node.subscribe(suffix), guarded(node, suffix, handler))
 
 
 def main() -> int:
