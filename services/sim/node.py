@@ -199,8 +199,8 @@ class Sim:
             self.node.counters.add("missed_ticks")
         t0 = time.perf_counter()
         held = self.cmd.fresh(stamp)  # None when stale: the servos hold their last target
-        if held is not None:
-            self.world.set_targets(held.position)
+        if held is not None and (clipped := self.world.set_targets(held.position)):
+            self.node.counters.add("clipped_targets", clipped)
         self.world.step()
         self.tick += 1
         self.physics_s += time.perf_counter() - t0

@@ -175,12 +175,14 @@ class World:
         pos, orn = p.getBasePositionAndOrientation(self.robot, physicsClientId=self.c)
         return np.array(pos), np.array(orn)
 
-    def set_targets(self, joints: np.ndarray) -> None:
+    def set_targets(self, joints: np.ndarray) -> int:
         """Servo targets (18 rad, clipped to the limits): position control with the servo's
-        stall torque, no-load speed and the configured gain."""
+        stall torque, no-load speed and the configured gain. Returns how many were clipped
+        (a command is untrusted bus input: legs never send one out of the limits)."""
         s = self.cfg.servo
         max_speed = math.radians(s.max_speed_dps)
         targets = np.clip(joints, self.lower, self.upper)
+        clipped = int(np.count_nonzero(targets != joints))
         for j, q in zip(self.joints, targets, strict=True):
             p.setJointMotorControl2(
                 self.robot,
@@ -192,6 +194,7 @@ class World:
                 positionGain=self.cfg.sim.servo_gain,
                 physicsClientId=self.c,
             )
+        return clipped
 
     def step(self) -> None:
         """One control tick of physics."""
