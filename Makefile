@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup run test lint format unit integration bench clean docs
+.PHONY: setup run test lint format unit integration bench fuzz clean docs
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -33,6 +33,10 @@ integration: $(STAMP)
 
 test: lint $(STAMP) ## lint, unit and integration tests: one gate
 	$(BIN)/pytest -q
+
+fuzz: $(STAMP) ## decoder property tests with 20,000 examples each, then 100,000 payloads at `hexapod up`
+	HYPOTHESIS_PROFILE=fuzz $(BIN)/pytest -q tests/test_shared_messages.py
+	$(BIN)/python -m tests.fuzz_bus --payloads 100000
 
 bench: $(STAMP) ## benchmarks (reported, never asserted)
 	$(BIN)/hexapod bench height

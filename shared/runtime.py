@@ -58,7 +58,8 @@ _STAMP_EPS = 1e-6
 # time caught up. In the sim, sensors and outputs run at most one period (20 ms) ahead of the
 # clock a node has handled; on hardware, bus time is wall time and services share one host
 # (NTP-disciplined across hosts: milliseconds). 1 s leaves room for a node whose handler lags
-# by many ticks and still refuses the wild stamps of a careless or crafted publisher.
+# by many ticks and still refuses the wild stamps of a careless or crafted publisher. A clock
+# far ahead of the highest clock so far is dropped as well: it would be a tick of the far future.
 FUTURE_WINDOW_S = 1.0
 HISTORY = 8  # messages an input keeps for `Input.at`
 
@@ -133,8 +134,6 @@ class Input(Generic[M]):
         self.spec = spec
         self.max_age_s = max_age_s
         self.actuating = actuating
-        # The clock defines bus time (a new epoch starts lower); status is stamped wall time.
-        self.checks_future = spec.message not in (Clock, ServiceStatus)
         self.latest: M | None = None
         self._history: collections.deque[M] = collections.deque(maxlen=HISTORY)
         self.received = 0
@@ -157,16 +156,12 @@ class Input(Generic[M]):
             node.counters.add("decode_errors")
             node.log_limited(f"decode:{self.suffix}", f"dropped a malformed {self.suffix}: {exc}")
             return
-        if (
-            self.checks_future
-            and node.bus_time_known
-            and msg.stamp > node.bus_time + FUTURE_WINDOW_S
-        ):
+        if node.from_the_future(msg):
             node.counters.add("future_stamps")
             node.log_limited(
                 f"future:{self.suffix}",
-                f"dropped a {self.suffix} stamped {msg.stamp:.3f} s, "
-                f"{msg.stamp - node.bus_time:.3f} s ahead of bus time",
+                f"dropped a {self.suffix} stamped {msg.stamp:.3f} s, ahead of bus time "
+                f"{node.bus_time:.3f} s",
             )
             return
         # Listeners first: whoever sees the message as `latest` may rely on them having run.
@@ -277,6 +272,8 @@ class Node:
         self.details: dict[str, Any] = {}
         self._bus_time = 0.0
         self.bus_time_known = False  # no future-stamp checks before the first bus time
+        self._clock_high: float | None = None  # s, highest clock stamp taken
+        self._clock_lock = threading.Lock()
         self.alive: set[str] = set()
         self._stop = threading.Event()
         self._started = time.monotonic()
@@ -296,6 +293,23 @@ class Node:
         self._status_pub = self.session.declare_publisher(
             keys.status_key(name, self.robot),
             encoding=zenoh.Encoding("application/msgpack").with_schema(ServiceStatus.NAME),
+        )
+
+    def from_the_future(self, msg: Message) -> bool:
+        """True for a message stamped more than FUTURE_WINDOW_S ahead: of the bus time for
+        any input but the clock; for a clock, of the highest clock stamp taken so far (a
+        lower one is a new epoch, a restarted sim, and taken). Status is wall time: never."""
+        if isinstance(msg, Clock):
+            with self._clock_lock:  # clocks may arrive on several Zenoh threads
+                high = self._clock_high
+                if high is not None and msg.stamp > high + FUTURE_WINDOW_S:
+                    return True
+                self._clock_high = msg.stamp if high is None else max(high, msg.stamp)
+                return False
+        return (
+            self.bus_time_known
+            and not isinstance(msg, ServiceStatus)
+            and msg.stamp > self._bus_time + FUTURE_WINDOW_S
         )
 
     @property

@@ -14,10 +14,15 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from shared.runtime import Node
 
 ROOT = Path(__file__).resolve().parent.parent
+
+# `make fuzz` runs the property tests with HYPOTHESIS_PROFILE=fuzz: many more examples.
+settings.register_profile("fuzz", max_examples=20_000, deadline=None)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 
 def free_port() -> int:

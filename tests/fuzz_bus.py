@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -40,6 +39,7 @@ from shared import messages as m
 from shared.config import RobotConfig
 from shared.geometry import joint_limits
 from shared.runtime import SEQUENCE, STATUS_PERIOD_S, zenoh_config
+from tests.conftest import free_port, wait_until
 from tests.message_gen import junk
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -79,7 +79,7 @@ class Watch:
         ]
 
     @staticmethod
-    def _ours(sample: zenoh.Sample) -> bool:
+    def ours(sample: zenoh.Sample) -> bool:
         a = sample.attachment
         return a is not None and len(a.to_bytes()) == SEQUENCE.size
 
@@ -93,14 +93,14 @@ class Watch:
             self.counters[st.service] = st.counters
 
     def _truth(self, sample: zenoh.Sample) -> None:
-        if self._ours(sample):
+        if self.ours(sample):
             pos = m.decode(m.TruthState, sample.payload.to_bytes()).position
             self.start = pos if self.start is None else self.start
             self.position = pos
             self.lowest_z = min(self.lowest_z, float(pos[2]))
 
     def _command(self, sample: zenoh.Sample) -> None:
-        if not self._ours(sample):
+        if not self.ours(sample):
             return
         self.commands += 1
         try:
@@ -134,21 +134,6 @@ def throw(
         if ahead > 0:
             time.sleep(ahead)
     return sent
-
-
-def wait(cond, timeout_s: float) -> bool:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.05)
-    return False
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @dataclass(frozen=True)
@@ -211,17 +196,21 @@ def fuzz_up(payloads: int, seed: int, rate_hz: float, workdir: Path) -> Result:
     session = zenoh.open(zenoh_config("peer"))
     subs = watch.attach(session, robot)
     try:
-        if not wait(lambda: set(SERVICES) <= set(watch.pids) and watch.position is not None, 90):
+        if not wait_until(
+            lambda: set(SERVICES) <= set(watch.pids) and watch.position is not None, 90
+        ):
             raise RuntimeError(f"services not up: {sorted(watch.pids)}; {''.join(report)[-500:]}")
         started = watch.position.copy()
-        if not wait(lambda: np.linalg.norm(watch.position[:2] - started[:2]) > 0.02, 30):
+        if not wait_until(lambda: np.linalg.norm(watch.position[:2] - started[:2]) > 0.02, 30):
             raise RuntimeError("the robot does not walk before the fuzz")
         watch.lowest_z = np.inf
         before = watch.position.copy()
         throw(session, robot, payloads, seed, rate_hz)
         moved = float(np.linalg.norm(watch.position[:2] - before[:2]))
         after = watch.position.copy()
-        walks_on = wait(lambda: np.linalg.norm(watch.position[:2] - after[:2]) > WALK_ON_M, 20)
+        walks_on = wait_until(
+            lambda: np.linalg.norm(watch.position[:2] - after[:2]) > WALK_ON_M, 20
+        )
         time.sleep(2.0 * STATUS_PERIOD_S)  # the last status counters
     finally:
         for s in subs:

@@ -93,6 +93,25 @@ def test_far_future_stamps_are_counted_and_dropped_once_bus_time_is_known(
     assert 2000.0 not in stamps and 1000.0 in stamps
 
 
+def test_a_clock_far_ahead_of_the_highest_is_dropped_a_lower_one_is_a_new_epoch(
+    nodes: list[Node],
+) -> None:
+    sub = make(nodes, "legs")
+    pub = make(nodes, "sim")
+    inp = sub.subscribe("clock")
+    out = pub.publisher("clock")
+
+    def clock(stamp: float) -> m.Clock:
+        return m.Clock(stamp=stamp, tick=0, period_s=0.02, lockstep=False, sources={})
+
+    assert wait_until(lambda: (out.put(clock(30.0)), inp.latest is not None)[1])
+    for stamp in (4e9, 30.0 + FUTURE_WINDOW_S + 0.1, 0.0, 30.5):
+        out.put(clock(stamp))
+    assert wait_until(lambda: inp.latest.stamp == 30.5)
+    assert sub.counters["future_stamps"] == 2
+    assert 0.0 in {msg.stamp for msg in inp._history}  # a restarted sim's first tick
+
+
 def test_sync_waits_only_while_the_publisher_is_alive(nodes: list[Node]) -> None:
     sub = make(nodes, "legs")
     inp = sub.subscribe("control/feet")

@@ -16,6 +16,8 @@ import numpy as np
 import pytest
 import zenoh
 from conftest import ROOT, free_port
+from fuzz_bus import Watch as FuzzWatch
+from fuzz_bus import throw
 
 from shared import keys
 from shared import messages as m
@@ -42,12 +44,19 @@ class Watch:
         self.session.declare_subscriber(keys.key("truth/state", robot), self._truth)
 
     def _status(self, sample: zenoh.Sample) -> None:
-        st = m.decode(m.ServiceStatus, sample.payload.to_bytes())
+        try:  # the fuzz puts junk on status keys too
+            st = m.decode(m.ServiceStatus, sample.payload.to_bytes())
+        except m.DecodeError:
+            return
+        if not str(sample.key_expr).endswith(f"/{st.service}"):
+            return
         self.pids[st.service] = st.pid
         self.states[st.service] = st.state
         self.decode_errors[st.service] = st.counters.get("decode_errors", 0)
 
     def _truth(self, sample: zenoh.Sample) -> None:
+        if not FuzzWatch.ours(sample):  # the sim's, not the fuzz's
+            return
         self.position = m.decode(m.TruthState, sample.payload.to_bytes()).position
         self.lowest_z = min(self.lowest_z, float(self.position[2]))
 
@@ -119,7 +128,9 @@ def test_junk_on_every_key_is_counted_and_dropped(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Random bytes and valid messages of the wrong type on every key of the table: each
-    subscriber counts them in `decode_errors`, no service dies, the robot walks on."""
+    subscriber counts them in `decode_errors`; then 2,000 generated payloads (`fuzz_bus`, the
+    short version of `make fuzz`): no service dies, legs never publish a NaN or out-of-limit
+    joint command, the robot walks on."""
     robot = f"junk{os.getpid()}"
     env = dict(os.environ, HEXAPOD_ZENOH_PORT=str(free_port()), HEXAPOD_ROBOT=robot)
     for k in ("HEXAPOD_ZENOH_PORT", "HEXAPOD_ROBOT"):
@@ -147,6 +158,13 @@ def test_junk_on_every_key_is_counted_and_dropped(
         want = {s for spec in keys.KEYS.values() for s in spec.subscribers} & controllers
         errors = watch.decode_errors
         assert watch.wait(lambda: all(errors.get(s, 0) >= 2 for s in want), 10), errors
+        commands = FuzzWatch(RobotConfig())
+        subs = commands.attach(watch.session, robot)
+        throw(watch.session, robot, 2000, seed=3, rate_hz=2000.0)
+        assert watch.wait(lambda: commands.commands > 50, 10)
+        for sub in subs:
+            sub.undeclare()  # type: ignore[attr-defined]
+        assert commands.bad_commands == []
         assert watch.wait(lambda: np.linalg.norm(watch.position[:2] - start[:2]) > 0.1, 20)
         assert watch.pids == pids, "a service restarted"
     finally:
