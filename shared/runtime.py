@@ -5,7 +5,8 @@ multicast off; `ZENOH_CONFIG` or `--zenoh-config` replaces all of that with a co
 It declares
 
 - inputs (`node.subscribe`): decoded and schema-checked on arrival; a malformed payload is
-  counted in `decode_errors`, logged and dropped. Each input keeps its latest message, knows
+  counted in `decode_errors`, logged and dropped, and so is one stamped far ahead of the
+  node's bus time (`future_stamps`, `FUTURE_WINDOW_S`). Each input keeps its latest message, knows
   its maximum age and can wait, in lockstep, until a message of the current tick has arrived;
 - outputs (`node.publisher`): msgpack with encoding `application/msgpack;<MessageName>`;
 - triggers (`node.on(input, handler)`): the handler runs on the node's main thread for each
@@ -53,12 +54,12 @@ def sequence_of(attachment: bytes) -> tuple[int, int] | None:
 DEFAULT_HUB_PORT = 7447
 STATUS_PERIOD_S = 1.0
 _STAMP_EPS = 1e-6
-# s: a message stamped further than this ahead of the node's bus time is dropped and counted
-# (`future_stamps`): it would pass every age check and satisfy every lockstep wait until bus
-# time caught up. In the sim, sensors and outputs run at most one period (20 ms) ahead of the
-# clock a node has handled; on hardware, bus time is wall time and services share one host
-# (NTP-disciplined across hosts: milliseconds). 1 s leaves room for a node whose handler lags
-# by many ticks and still refuses the wild stamps of a careless or crafted publisher. A clock
+# s: a message stamped further than this ahead of the bus (the highest clock stamp received) is
+# dropped and counted (`future_stamps`): it would pass every age check and satisfy every
+# lockstep wait until bus time caught up. In the sim, sensors and outputs run at most one
+# period (20 ms) ahead of the clock that arrives; on hardware, bus time is wall time and the
+# services share one host (NTP-disciplined across hosts: milliseconds). 1 s leaves room for
+# delivery jitter and still refuses the wild stamps of a careless or crafted publisher. A clock
 # far ahead of the highest clock so far is dropped as well: it would be a tick of the far future.
 FUTURE_WINDOW_S = 1.0
 HISTORY = 8  # messages an input keeps for `Input.at`
@@ -272,7 +273,7 @@ class Node:
         self.details: dict[str, Any] = {}
         self._bus_time = 0.0
         self.bus_time_known = False  # no future-stamp checks before the first bus time
-        self._clock_high: float | None = None  # s, highest clock stamp taken
+        self._clock_high: float | None = None  # s, highest clock stamp received
         self._clock_lock = threading.Lock()
         self.alive: set[str] = set()
         self._stop = threading.Event()
@@ -296,9 +297,14 @@ class Node:
         )
 
     def from_the_future(self, msg: Message) -> bool:
-        """True for a message stamped more than FUTURE_WINDOW_S ahead: of the bus time for
-        any input but the clock; for a clock, of the highest clock stamp taken so far (a
-        lower one is a new epoch, a restarted sim, and taken). Status is wall time: never."""
+        """True for a message stamped more than FUTURE_WINDOW_S ahead of the bus: of the
+        highest clock stamp received so far (on arrival, not as handled: a node busy with a
+        depth frame lags many ticks behind its clock) or, with no clock input, of the bus time
+        the node set itself (the sim). A clock below the highest is a new epoch (a restarted
+        sim) and taken. Status is wall time: never from the future."""
+        if isinstance(msg, ServiceStatus):
+            return False
+        high = self._clock_high
         if isinstance(msg, Clock):
             with self._clock_lock:  # clocks may arrive on several Zenoh threads
                 high = self._clock_high
@@ -306,11 +312,10 @@ class Node:
                     return True
                 self._clock_high = msg.stamp if high is None else max(high, msg.stamp)
                 return False
-        return (
-            self.bus_time_known
-            and not isinstance(msg, ServiceStatus)
-            and msg.stamp > self._bus_time + FUTURE_WINDOW_S
-        )
+        if high is None and not self.bus_time_known:
+            return False
+        now = max(self._bus_time, high) if high is not None else self._bus_time
+        return msg.stamp > now + FUTURE_WINDOW_S
 
     @property
     def bus_time(self) -> float:

@@ -110,6 +110,13 @@ def test_a_clock_far_ahead_of_the_highest_is_dropped_a_lower_one_is_a_new_epoch(
     assert wait_until(lambda: inp.latest.stamp == 30.5)
     assert sub.counters["future_stamps"] == 2
     assert 0.0 in {msg.stamp for msg in inp._history}  # a restarted sim's first tick
+    # A node whose handler lags far behind its clock (height, busy with a depth frame) still
+    # takes what is stamped near the clock that arrived: 1249 footholds were lost that way.
+    sub.bus_time = 2.0
+    feet_in = sub.subscribe("control/feet")
+    feet_out = pub.publisher("control/feet")
+    assert wait_until(lambda: (feet_out.put(feet(30.5)), feet_in.latest is not None)[1])
+    assert sub.counters["future_stamps"] == 2
 
 
 def test_sync_waits_only_while_the_publisher_is_alive(nodes: list[Node]) -> None:

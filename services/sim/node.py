@@ -6,6 +6,8 @@ node publishes sensors/imu, sensors/joints, sensors/lps (at timing.lps_rate_hz),
 sensors/depth (at camera.rate_hz), truth/state, truth/touchdown and truth/collision events,
 then clock(k) last. It then waits for cmd/joints stamped at or after tick k (at most
 timing.lockstep_timeout_s, else a missed tick with the last command), applies it and steps.
+A command is bus input: targets outside the joint limits are clipped and counted
+(`clipped_targets`; legs never send one).
 """
 
 from __future__ import annotations
