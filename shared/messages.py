@@ -46,6 +46,7 @@ LEG_IDS = (1, 6)  # leg ids, legs 1..6
 MAX_LEGS = 6  # entries of a per-leg list
 MAX_WAYPOINTS = 10_000  # points of a mission
 MAX_DEPTH_PX = 4096  # rows or columns of a depth frame
+MIN_DEPTH_PX = 16  # rows or columns of a depth frame (camera.width_px, height_px: >= 16)
 
 SMALL_ARRAY = 64  # elements: range-checked in Python below this, by numpy above
 
@@ -89,15 +90,18 @@ def arr(
     lo: float | None = None,
     hi: float | None = None,
     max_len: int = MAX_WAYPOINTS,
+    min_len: int = 0,
 ) -> Any:
-    """An ndarray field with a fixed dtype and shape (-1 = any length up to `max_len` on that
-    axis) and, for numbers, every element within [lo, hi] (floats are always finite)."""
+    """An ndarray field with a fixed dtype and shape (-1 = any length from `min_len` to
+    `max_len` on that axis) and, for numbers, every element within [lo, hi] (floats are
+    always finite)."""
     return field(
         metadata={
             "dtype": np.dtype(dtype).str,
             "shape": shape,
             "range": None if lo is None else (lo, hi),
             "max_len": max_len,
+            "min_len": min_len,
             "doc": doc,
         }
     )
@@ -114,7 +118,7 @@ def _encode_array(a: np.ndarray) -> dict[str, Any]:
 
 def _array_check(meta: typing.Mapping[str, Any]) -> Check:
     want_dtype, want_shape, limits = meta["dtype"], meta["shape"], meta["range"]
-    max_len = meta["max_len"]
+    min_len, max_len = meta["min_len"], meta["max_len"]
     dtype = np.dtype(want_dtype)
     floats = dtype.kind == "f"
 
@@ -129,7 +133,7 @@ def _array_check(meta: typing.Mapping[str, Any]) -> Check:
             or len(shape) != len(want_shape)
             or not all(type(n) is int for n in shape)
             or any(
-                not (w == s or (w == -1 and 0 <= s <= max_len))
+                not (w == s or (w == -1 and min_len <= s <= max_len))
                 for w, s in zip(want_shape, shape, strict=True)
             )
         ):
@@ -368,7 +372,9 @@ class DepthImage(Message):
     """A Z16 depth frame: uint16 millimetres of perpendicular depth, 0 = no return."""
 
     NAME: ClassVar[str] = "DepthImage"
-    depth: np.ndarray = arr("<u2", (-1, -1), "mm, rows x columns", max_len=MAX_DEPTH_PX)
+    depth: np.ndarray = arr(
+        "<u2", (-1, -1), "mm, rows x columns", max_len=MAX_DEPTH_PX, min_len=MIN_DEPTH_PX
+    )
     fx: float = num(1.0, 1e5, "px")
     fy: float = num(1.0, 1e5, "px")
     cx: float = num(-1e5, 1e5, "px")

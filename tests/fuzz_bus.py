@@ -175,9 +175,11 @@ class Result:
         ]
 
 
-def fuzz_up(payloads: int, seed: int, rate_hz: float, workdir: Path) -> Result:
+def fuzz_up(
+    payloads: int, seed: int, rate_hz: float, workdir: Path, log: Path | None = None
+) -> Result:
     """Start `hexapod up`, throw the payloads once every service is up and walking, settle,
-    stop everything and tell what held."""
+    stop everything and tell what held; `log` keeps what the services wrote to stderr."""
     robot, record = f"fuzz{os.getpid()}", workdir / "fuzz.mcap"
     env = dict(os.environ, HEXAPOD_ZENOH_PORT=str(free_port()), HEXAPOD_ROBOT=robot)
     os.environ.update({k: env[k] for k in ("HEXAPOD_ZENOH_PORT", "HEXAPOD_ROBOT")})
@@ -219,6 +221,8 @@ def fuzz_up(payloads: int, seed: int, rate_hz: float, workdir: Path) -> Result:
         up.send_signal(signal.SIGINT)
         up.wait(60)
         reader.join(5)
+    if log is not None:
+        log.write_text("".join(report))
     deaths = [ln.strip() for ln in report if " died " in ln or "restarted " in ln]
     return Result(
         payloads=payloads,
@@ -243,9 +247,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--rate", type=float, default=2000.0, help="payloads per second at most (default 2000)"
     )
+    p.add_argument("--log", type=Path, help="write the services' stderr to this file")
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="hexapod-fuzz-") as tmp:
-        result = fuzz_up(args.payloads, args.seed, args.rate, Path(tmp))
+        result = fuzz_up(args.payloads, args.seed, args.rate, Path(tmp), args.log)
     for line in result.lines():
         print(line)
     print("fuzz: " + ("held" if result.ok() else "FAILED"))

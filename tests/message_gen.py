@@ -54,7 +54,7 @@ def _number(rng: np.random.Generator, lo: float, hi: float, integer: bool) -> An
 
 def _array(rng: np.random.Generator, meta: typing.Mapping[str, Any]) -> np.ndarray:
     shape = tuple(
-        int(rng.integers(0, min(meta["max_len"], 7), endpoint=True)) if n == -1 else n
+        int(rng.integers(meta["min_len"], max(meta["min_len"], 7), endpoint=True)) if n == -1 else n
         for n in meta["shape"]
     )
     dtype = np.dtype(meta["dtype"])
@@ -153,6 +153,11 @@ def within_declared_ranges(msg: m.Message) -> bool:
         limits = meta.get("range") or meta.get("values")
         if tp is np.ndarray:
             if v.dtype.str != meta["dtype"] or v.ndim != len(meta["shape"]):
+                return False
+            if any(
+                w == -1 and not meta["min_len"] <= n <= meta["max_len"]
+                for w, n in zip(meta["shape"], v.shape, strict=True)
+            ):
                 return False
             if limits is not None and v.size and not (limits[0] <= v.min() <= v.max() <= limits[1]):
                 return False

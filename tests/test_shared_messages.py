@@ -142,6 +142,15 @@ def test_stamp_1e18_is_refused_by_every_decoder() -> None:
             m.decode(cls, _mutate(sample(cls).encode(), stamp=1e18))
 
 
+@pytest.mark.parametrize("shape", [[0, 0], [1, 1], [15, 424], [240, 4097]])
+def test_depth_frames_too_small_or_too_big_are_decode_errors(shape: list[int]) -> None:
+    """A 1 x 1 depth frame (valid before) crashed the height node's terrain search (the
+    bus fuzz found it)."""
+    raw = {"dtype": "<u2", "shape": shape, "data": bytes(2 * shape[0] * shape[1])}
+    with pytest.raises(m.DecodeError, match=r"DepthImage\.depth: shape"):
+        m.decode(m.DepthImage, _mutate(sample(m.DepthImage).encode(), depth=raw))
+
+
 def test_array_lengths_are_bounded() -> None:
     legs = np.arange(7, dtype="<i8") % 6 + 1
     raw = {"dtype": "<i8", "shape": [7], "data": legs.tobytes()}
