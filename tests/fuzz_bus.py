@@ -3,8 +3,8 @@ generated payloads on every key of the key table, then what held:
 
 - no service died or restarted (status pids, the supervisor's report);
 - every joint command legs published decoded, finite and within the joint limits;
-- the robot walked on: the true body moved on after the fuzz (WALK_ON_M) and never sank below
-  STANDING_Z of its height;
+- the robot walked on: the true body moved on after the fuzz (WALK_ON_M) and did not fall
+  (`hexapod.metrics`: the body touched the ground or tipped over); its lowest height is shown;
 - how many payloads each service refused (`decode_errors`), found in the future
   (`future_stamps`), and how many joint targets the sim clipped (`clipped_targets`: valid
   commands from the fuzzer itself, which the sim obeys within the limits; issue 12 adds
@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
+from hexapod.metrics import FALL_TILT_DEG
 from shared import keys
 from shared import messages as m
 from shared.config import RobotConfig
@@ -43,7 +44,6 @@ from tests.conftest import free_port, wait_until
 from tests.message_gen import junk
 
 ROOT = Path(__file__).resolve().parent.parent
-STANDING_Z = 0.8  # of gait.body_height_m: below this the robot fell
 WALK_ON_M = 0.05  # m the body must move within 20 s after the fuzz
 LIMIT_TOL_RAD = 1e-9
 SERVICES = ("sim", "guidance", "tilt", "planner", "legs", "height", "recorder")
@@ -66,9 +66,9 @@ class Watch:
     counters: dict[str, dict[str, int]] = field(default_factory=dict)
     commands: int = 0
     bad_commands: list[str] = field(default_factory=list)
-    start: np.ndarray | None = None
     position: np.ndarray | None = None
     lowest_z: float = np.inf
+    fell: bool = False  # as hexapod.metrics has it: the body touched down or tipped over
 
     def attach(self, session: zenoh.Session, robot: str) -> list[object]:
         self._lo, self._hi = joint_limits(self.cfg)
@@ -94,10 +94,11 @@ class Watch:
 
     def _truth(self, sample: zenoh.Sample) -> None:
         if self.ours(sample):
-            pos = m.decode(m.TruthState, sample.payload.to_bytes()).position
-            self.start = pos if self.start is None else self.start
-            self.position = pos
-            self.lowest_z = min(self.lowest_z, float(pos[2]))
+            state = m.decode(m.TruthState, sample.payload.to_bytes())
+            self.position = state.position
+            self.lowest_z = min(self.lowest_z, float(state.position[2]))
+            tilted = np.any(np.abs(np.degrees(state.rpy[:2])) > FALL_TILT_DEG)
+            self.fell = self.fell or state.body_ground_contact or bool(tilted)
 
     def _command(self, sample: zenoh.Sample) -> None:
         if not self.ours(sample):
@@ -205,7 +206,7 @@ def fuzz_up(
         started = watch.position.copy()
         if not wait_until(lambda: np.linalg.norm(watch.position[:2] - started[:2]) > 0.02, 30):
             raise RuntimeError("the robot does not walk before the fuzz")
-        watch.lowest_z = np.inf
+        watch.lowest_z, watch.fell = np.inf, False
         before = watch.position.copy()
         throw(session, robot, payloads, seed, rate_hz)
         moved = float(np.linalg.norm(watch.position[:2] - before[:2]))
@@ -233,7 +234,7 @@ def fuzz_up(
         moved_m=moved,
         walks_on=walks_on,
         lowest_z_m=watch.lowest_z,
-        fell=watch.lowest_z < STANDING_Z * cfg.gait.body_height_m,
+        fell=watch.fell,
         decode_errors=watch.total("decode_errors"),
         future_stamps=watch.total("future_stamps"),
         clipped_targets=watch.total("clipped_targets").get("sim", 0),
