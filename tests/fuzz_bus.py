@@ -242,7 +242,11 @@ def fuzz_up(
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m tests.fuzz_bus", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(
+        prog="python -m tests.fuzz_bus",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--payloads", type=int, default=100_000, help="how many (default 100000)")
     p.add_argument("--seed", type=int, default=1, help="generator seed (default 1)")
     p.add_argument(
