@@ -5,7 +5,8 @@ multicast off; `ZENOH_CONFIG` or `--zenoh-config` replaces all of that with a co
 It declares
 
 - inputs (`node.subscribe`): decoded and schema-checked on arrival; a malformed payload is
-  counted in `decode_errors`, logged and dropped. Each input keeps its latest message, knows
+  counted in `decode_errors`, logged and dropped, and so is one stamped far ahead of the
+  node's bus time (`future_stamps`, `FUTURE_WINDOW_S`). Each input keeps its latest message, knows
   its maximum age and can wait, in lockstep, until a message of the current tick has arrived;
 - outputs (`node.publisher`): msgpack with encoding `application/msgpack;<MessageName>`;
 - triggers (`node.on(input, handler)`): the handler runs on the node's main thread for each
@@ -61,6 +62,14 @@ def sequence_of(attachment: bytes) -> tuple[int, int] | None:
 DEFAULT_HUB_PORT = 7447
 STATUS_PERIOD_S = 1.0
 _STAMP_EPS = 1e-6
+# s: a message stamped further than this ahead of the bus (the highest clock stamp received) is
+# dropped and counted (`future_stamps`): it would pass every age check and satisfy every
+# lockstep wait until bus time caught up. In the sim, sensors and outputs run at most one
+# period (20 ms) ahead of the clock that arrives; on hardware, bus time is wall time and the
+# services share one host (NTP-disciplined across hosts: milliseconds). 1 s leaves room for
+# delivery jitter and still refuses the wild stamps of a careless or crafted publisher. A clock
+# far ahead of the highest clock so far is dropped as well: it would be a tick of the far future.
+FUTURE_WINDOW_S = 1.0
 HISTORY = 8  # messages an input keeps for `Input.at`
 # Clocks a service must have been alive for before a lockstep wait waits for it: one that joins
 # a running chain answers from the first clock it receives, and the clock under way when it
@@ -160,6 +169,14 @@ class Input(Generic[M]):
             node.counters.add("decode_errors")
             node.log_limited(f"decode:{self.suffix}", f"dropped a malformed {self.suffix}: {exc}")
             return
+        if node.from_the_future(msg):
+            node.counters.add("future_stamps")
+            node.log_limited(
+                f"future:{self.suffix}",
+                f"dropped a {self.suffix} stamped {msg.stamp:.3f} s, ahead of bus time "
+                f"{node.bus_time:.3f} s",
+            )
+            return
         # Listeners first: whoever sees the message as `latest` may rely on them having run.
         for fn in self._listeners:
             fn(msg)
@@ -230,14 +247,16 @@ class Input(Generic[M]):
         self._listeners.append(fn)
 
     def at(self, stamp: float, timeout_s: float | None = None) -> M | None:
-        """The newest message stamped at or before `stamp`, once one stamped at or after it
-        has arrived (see `wait_stamp`): the same message whatever the arrival timing."""
+        """The message with the highest stamp at or before `stamp` (of equal stamps the last to
+        arrive), once one stamped at or after it has arrived (see `wait_stamp`): the same
+        message whatever the arrival timing, and a late one stamped in the past hides nothing."""
         self.wait_stamp(stamp, timeout_s)
+        best = None
         with self._cond:
             for msg in reversed(self._history):
-                if msg.stamp <= stamp + _STAMP_EPS:
-                    return msg
-        return None
+                if msg.stamp <= stamp + _STAMP_EPS and (best is None or msg.stamp > best.stamp):
+                    best = msg
+        return best
 
 
 class Output(Generic[M]):
@@ -297,7 +316,10 @@ class Node:
         self.counters = Counters()
         self.state = "starting"
         self.details: dict[str, Any] = {}
-        self.bus_time = 0.0
+        self._bus_time = 0.0
+        self.bus_time_known = False  # no future-stamp checks before the first bus time
+        self._clock_high: float | None = None  # s, highest clock stamp received
+        self._clock_lock = threading.Lock()
         self.alive: set[str] = set()
         self._clocks_seen = 0  # clock messages this node published or received
         self._joined: dict[str, float] = {}  # service -> _clocks_seen when it went alive
@@ -325,6 +347,37 @@ class Node:
             keys.status_key(name, self.robot),
             encoding=zenoh.Encoding("application/msgpack").with_schema(ServiceStatus.NAME),
         )
+
+    def from_the_future(self, msg: Message) -> bool:
+        """True for a message stamped more than FUTURE_WINDOW_S ahead of the bus: of the
+        highest clock stamp received so far (on arrival, not as handled: a node busy with a
+        depth frame lags many ticks behind its clock) or, with no clock input, of the bus time
+        the node set itself (the sim). A clock below the highest is a new epoch (a restarted
+        sim) and taken. Status is wall time: never from the future."""
+        if isinstance(msg, ServiceStatus):
+            return False
+        high = self._clock_high
+        if isinstance(msg, Clock):
+            with self._clock_lock:  # clocks may arrive on several Zenoh threads
+                high = self._clock_high
+                if high is not None and msg.stamp > high + FUTURE_WINDOW_S:
+                    return True
+                self._clock_high = msg.stamp if high is None else max(high, msg.stamp)
+                return False
+        if high is None and not self.bus_time_known:
+            return False
+        now = max(self._bus_time, high) if high is not None else self._bus_time
+        return msg.stamp > now + FUTURE_WINDOW_S
+
+    @property
+    def bus_time(self) -> float:
+        """The latest bus time (s) this node handled: its clock's, or the sim's own."""
+        return self._bus_time
+
+    @bus_time.setter
+    def bus_time(self, stamp: float) -> None:
+        self._bus_time = stamp
+        self.bus_time_known = True
 
     # --- bus wiring -----------------------------------------------------------------------
 

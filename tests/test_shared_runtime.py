@@ -16,7 +16,7 @@ from conftest import wait_until
 
 from shared import messages as m
 from shared.config import RobotConfig
-from shared.runtime import REPLAY_ATTACHMENT, Node, zenoh_config
+from shared.runtime import FUTURE_WINDOW_S, REPLAY_ATTACHMENT, Node, zenoh_config
 
 
 @pytest.fixture
@@ -71,6 +71,53 @@ def test_malformed_payload_is_counted_and_dropped(nodes: list[Node]) -> None:
     out.put(feet(0.5))
     assert wait_until(lambda: inp.latest.stamp == 0.5)
     assert sub.status().counters["decode_errors"] == 2
+
+
+def test_far_future_stamps_are_counted_and_dropped_once_bus_time_is_known(
+    nodes: list[Node],
+) -> None:
+    """A message stamped 1000 s ahead would be fresh and satisfy every lockstep wait for
+    1000 s of bus time; one within FUTURE_WINDOW_S (a lockstep sensor) is taken."""
+    sub = make(nodes, "legs")
+    pub = make(nodes, "planner")
+    inp = sub.subscribe("control/feet")
+    out = pub.publisher("control/feet")
+    assert wait_until(lambda: (out.put(feet(1000.0)), inp.latest is not None)[1])
+    assert sub.counters["future_stamps"] == 0  # no bus time yet: nothing to compare with
+    sub.bus_time = 2.0
+    out.put(feet(2000.0))
+    out.put(feet(2.0 + FUTURE_WINDOW_S - 0.1))
+    assert wait_until(lambda: inp.latest.stamp == 2.0 + FUTURE_WINDOW_S - 0.1)
+    # (a straggler of the 1000 s puts may land after bus time is known: counted too)
+    assert sub.counters["future_stamps"] >= 1
+    stamps = {msg.stamp for msg in inp._history}
+    assert 2000.0 not in stamps and 1000.0 in stamps
+
+
+def test_a_clock_far_ahead_of_the_highest_is_dropped_a_lower_one_is_a_new_epoch(
+    nodes: list[Node],
+) -> None:
+    sub = make(nodes, "legs")
+    pub = make(nodes, "sim")
+    inp = sub.subscribe("clock")
+    out = pub.publisher("clock")
+
+    def clock(stamp: float) -> m.Clock:
+        return m.Clock(stamp=stamp, tick=0, period_s=0.02, lockstep=False, sources={})
+
+    assert wait_until(lambda: (out.put(clock(30.0)), inp.latest is not None)[1])
+    for stamp in (4e9, 30.0 + FUTURE_WINDOW_S + 0.1, 0.0, 30.5):
+        out.put(clock(stamp))
+    assert wait_until(lambda: inp.latest.stamp == 30.5)
+    assert sub.counters["future_stamps"] == 2
+    assert 0.0 in {msg.stamp for msg in inp._history}  # a restarted sim's first tick
+    # A node whose handler lags far behind its clock (height, busy with a depth frame) still
+    # takes what is stamped near the clock that arrived: 1249 footholds were lost that way.
+    sub.bus_time = 2.0
+    feet_in = sub.subscribe("control/feet")
+    feet_out = pub.publisher("control/feet")
+    assert wait_until(lambda: (feet_out.put(feet(30.5)), feet_in.latest is not None)[1])
+    assert sub.counters["future_stamps"] == 2
 
 
 def test_sync_waits_only_while_the_publisher_is_alive(nodes: list[Node]) -> None:
@@ -233,3 +280,17 @@ def test_a_clock_going_back_starts_a_new_epoch(nodes: list[Node]) -> None:
 
 def imu_at(stamp: float) -> m.Imu:
     return m.Imu(stamp=stamp, roll=0.0, pitch=0.0, yaw=0.0, gyro=np.zeros(3), accel=np.zeros(3))
+
+
+def test_at_takes_the_highest_stamp_not_the_last_arrival(nodes: list[Node]) -> None:
+    """A valid message stamped in the past that arrives after this tick's one (a careless or
+    crafted publisher) hid it: the tick read as stale and the legs held their stance."""
+    sub = make(nodes, "legs")
+    inp = sub.subscribe("control/feet")
+    pub = make(nodes, "planner")
+    out = pub.publisher("control/feet")
+    for stamp in (0.98, 1.0, 0.0):  # this tick's message, then a late one from long ago
+        out.put(feet(stamp))
+    assert wait_until(lambda: inp.received == 3)
+    got = inp.at(1.0, timeout_s=1.0)
+    assert got is not None and got.stamp == 1.0

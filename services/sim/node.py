@@ -9,6 +9,8 @@ legs service is alive (at most timing.lockstep_timeout_s, for a frozen one), app
 steps; without it (legs gone or frozen) the tick is missed: counted in `missed_ticks` (status
 and the run's end RunInfo), the servos hold the last command. With --hold-for (an unpaced
 `hexapod run` passes the recorder) no tick is published while that service is gone.
+A command is bus input: targets outside the joint limits are clipped and counted
+(`clipped_targets`; legs never send one).
 """
 
 from __future__ import annotations
@@ -207,8 +209,8 @@ class Sim:
             self.node.log_limited("missed", f"tick {self.tick} missed: legs {why}; holding")
         t0 = time.perf_counter()
         held = self.cmd.fresh(stamp)  # None when stale: the servos hold their last target
-        if held is not None:
-            self.world.set_targets(held.position)
+        if held is not None and (clipped := self.world.set_targets(held.position)):
+            self.node.counters.add("clipped_targets", clipped)
         self.world.step()
         self.tick += 1
         self.physics_s += time.perf_counter() - t0
