@@ -169,6 +169,10 @@ class Input(Generic[M]):
             node.counters.add("decode_errors")
             node.log_limited(f"decode:{self.suffix}", f"dropped a malformed {self.suffix}: {exc}")
             return
+        if isinstance(msg, Clock) and node.foreign_clock(sample.attachment):
+            node.counters.add("foreign_clocks")
+            node.log_limited("foreign-clock", "dropped a clock from a second clock source")
+            return
         if node.from_the_future(msg):
             node.counters.add("future_stamps")
             node.log_limited(
@@ -211,7 +215,9 @@ class Input(Generic[M]):
         return any(self.node.in_chain(p) for p in self.spec.publishers)
 
     def wait_stamp(self, stamp: float, timeout_s: float | None = None) -> M | None:
-        """Block until a message stamped at or after `stamp` arrived, as long as its publisher
+        """Block until a message stamped at or after `stamp` is among the last HISTORY arrived
+        (not only the latest: a late one stamped in the past would hold the wait until the
+        publisher's next message, which the waiting chain never asks for), as long as its publisher
         is alive and in the chain (`Node.in_chain`), however slow a loaded machine makes it; at
         most `timeout_s` (default `timing.sync_timeout_s`, a bound for a frozen-but-alive
         peer only: then a `sync_timeouts` count). Returns the latest. A publisher that is gone
@@ -220,7 +226,7 @@ class Input(Generic[M]):
         timeout_s = self.node.cfg.timing.sync_timeout_s if timeout_s is None else timeout_s
         deadline = time.monotonic() + timeout_s
         with self._cond:
-            while self.latest is None or self.latest.stamp < stamp - _STAMP_EPS:
+            while all(msg.stamp < stamp - _STAMP_EPS for msg in self._history):
                 left = deadline - time.monotonic()
                 if not self.publisher_in_chain() or self.node.settling or self.node.stopping:
                     break
@@ -320,6 +326,8 @@ class Node:
         self.bus_time_known = False  # no future-stamp checks before the first bus time
         self._clock_high: float | None = None  # s, highest clock stamp received
         self._clock_lock = threading.Lock()
+        self._clock_source: int | None = None  # publisher id of the clock followed
+        self._clock_locked = False  # a clock source is followed
         self.alive: set[str] = set()
         self._clocks_seen = 0  # clock messages this node published or received
         self._joined: dict[str, float] = {}  # service -> _clocks_seen when it went alive
@@ -347,6 +355,19 @@ class Node:
             keys.status_key(name, self.robot),
             encoding=zenoh.Encoding("application/msgpack").with_schema(ServiceStatus.NAME),
         )
+
+    def foreign_clock(self, attachment: zenoh.ZBytes | None) -> bool:
+        """True for a clock from another publisher than the one this node follows: one clock
+        source per robot. The first clock heard picks the source, which is followed until its
+        service (sim or hw_gateway) leaves the bus; a clock without a sequence attachment (a
+        replay, a hand-made put) is followed only while no live publisher's clock was heard.
+        A forged clock at 0 made every controller start a new epoch and stalled the chain."""
+        seq = None if attachment is None else sequence_of(attachment.to_bytes())
+        source = None if seq is None else seq[0]
+        with self._clock_lock:
+            if not self._clock_locked or (self._clock_source is None and source is not None):
+                self._clock_source, self._clock_locked = source, True
+            return source != self._clock_source
 
     def from_the_future(self, msg: Message) -> bool:
         """True for a message stamped more than FUTURE_WINDOW_S ahead of the bus: of the
@@ -505,6 +526,9 @@ class Node:
         else:
             self.alive.discard(service)
             self._joined.pop(service, None)
+            if service in keys.CLOCK_SOURCES:
+                with self._clock_lock:  # the next clock source (a restarted sim) is followed
+                    self._clock_locked = False
 
     # --- logging and status ---------------------------------------------------------------
 

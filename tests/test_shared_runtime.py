@@ -284,13 +284,54 @@ def imu_at(stamp: float) -> m.Imu:
 
 def test_at_takes_the_highest_stamp_not_the_last_arrival(nodes: list[Node]) -> None:
     """A valid message stamped in the past that arrives after this tick's one (a careless or
-    crafted publisher) hid it: the tick read as stale and the legs held their stance."""
+    crafted publisher) hid it, and held the wait for this tick until the publisher's next
+    message (which the waiting chain never asks for): the bus fuzz stalled the chain so."""
     sub = make(nodes, "legs")
     inp = sub.subscribe("control/feet")
     pub = make(nodes, "planner")
     out = pub.publisher("control/feet")
+    run_in_thread(pub)  # alive: a wait for it lasts
+    assert wait_until(lambda: "planner" in sub.alive)
     for stamp in (0.98, 1.0, 0.0):  # this tick's message, then a late one from long ago
         out.put(feet(stamp))
     assert wait_until(lambda: inp.received == 3)
-    got = inp.at(1.0, timeout_s=1.0)
+    t0 = time.monotonic()
+    got = inp.at(1.0, timeout_s=2.0)
     assert got is not None and got.stamp == 1.0
+    assert time.monotonic() - t0 < 1.0 and sub.counters["sync_timeouts"] == 0
+
+
+def test_one_clock_source_is_followed_until_it_leaves(nodes: list[Node]) -> None:
+    """A clock from a second source (here a hand-made put at 0, as a careless neighbour or a
+    fuzzer sends) started a new epoch in every controller and stalled the chain; now it is
+    counted and dropped, and only when the followed source (the sim) leaves the bus does the
+    next one (a restarted sim) take over, with a new epoch."""
+    sub, sim = make(nodes, "legs"), make(nodes, "sim")
+    seen: list[float] = []
+    sub.on_clock(lambda clock: seen.append(clock.stamp))
+    run_in_thread(sub)
+    run_in_thread(sim)
+    out = sim.publisher("clock")
+    assert wait_until(lambda: "legs" in sim.alive and "sim" in sub.alive)
+    assert wait_until(lambda: (out.put(recorder_support.clock(5)), bool(seen))[1])
+    forger = zenoh.open(zenoh_config("peer"))
+    try:
+        key = sub.key("clock")
+        assert wait_until(
+            lambda: (
+                forger.put(key, recorder_support.clock(0).encode()),
+                sub.counters["foreign_clocks"] > 0,
+            )[1]
+        )
+        out.put(recorder_support.clock(6))
+        assert wait_until(lambda: seen[-1] == pytest.approx(0.12))
+        assert 0.0 not in seen and sub.counters["clock_epochs"] == 0
+        sim.stop()
+        assert wait_until(lambda: "sim" not in sub.alive)
+        restarted = make(nodes, "sim")
+        new_out = restarted.publisher("clock")
+        run_in_thread(restarted)
+        assert wait_until(lambda: (new_out.put(recorder_support.clock(0)), 0.0 in seen)[1])
+        assert sub.counters["clock_epochs"] == 1
+    finally:
+        forger.close()
