@@ -337,6 +337,7 @@ class Node:
         self._first_tick: int | None = None  # of this node's clock epoch
         self._ticks = 0  # clock ticks handled in this epoch
         self._stop = threading.Event()
+        self._close_lock = threading.Lock()
         self._started = time.monotonic()
         self._events: collections.deque[list[Any]] = collections.deque()  # [slot, fn, msg]
         self._pending: dict[int, list[Any]] = {}  # slot -> its newest queued entry
@@ -613,13 +614,14 @@ class Node:
                 fn()
             except Exception as exc:  # re-raised below, once the session is closed
                 failure = failure or exc
-        try:
-            if self._token is not None:
-                self._token.undeclare()
-                self._token = None
-            self.session.close()
-        except zenoh.ZError:
-            pass
+        with self._close_lock:  # the run loop's end and its owner may close at once
+            token, self._token = self._token, None
+            try:
+                if token is not None:
+                    token.undeclare()
+                self.session.close()
+            except zenoh.ZError:
+                pass
         if failure is not None:
             raise failure
 

@@ -26,8 +26,12 @@ WALL_CLOCK = frozenset(
 
 
 def comparable(summary: dict[str, Any]) -> dict[str, Any]:
-    """The summary without its wall-clock fields (and the test's own `_` keys)."""
-    return {k: v for k, v in summary.items() if k not in WALL_CLOCK and not k.startswith("_")}
+    """The summary without its wall-clock fields, the recording's file names (and the test's
+    own `_` keys)."""
+    out = {k: v for k, v in summary.items() if k not in WALL_CLOCK and not k.startswith("_")}
+    if "recording" in out:
+        out["recording"] = {k: v for k, v in out["recording"].items() if k != "files"}
+    return out
 
 
 def differences(a: dict[str, Any], b: dict[str, Any]) -> list[str]:

@@ -36,15 +36,15 @@ def intrinsics(w: int, h: int) -> SimpleNamespace:
 
 
 def test_frame_data_to_depth_image_round_trip() -> None:
-    data = np.arange(6 * 8, dtype=np.uint16).reshape(6, 8) * 100
-    msg = depth_image(12.5, data, intrinsics(8, 6), 0.001)
+    data = np.arange(16 * 24, dtype=np.uint16).reshape(16, 24) * 100  # the smallest frame
+    msg = depth_image(12.5, data, intrinsics(24, 16), 0.001)
     data[0, 0] = 9999  # the frame buffer is recycled: the message keeps its own copy
     back = decode(DepthImage, msg.encode())
-    assert back.depth[0, 0] == 0 and back.depth[5, 7] == 4700 and back.depth.dtype == "<u2"
+    assert back.depth[0, 0] == 0 and back.depth[15, 23] == 38300 and back.depth.dtype == "<u2"
     assert (back.stamp, back.fx, back.fy, back.cx, back.cy) == (12.5, 427.1, 426.9, 422.5, 234.25)
     assert back.depth_scale_m == 0.001
     with pytest.raises(ValueError, match="intrinsics"):
-        depth_image(0.0, data, intrinsics(6, 8), 0.001)
+        depth_image(0.0, data, intrinsics(16, 24), 0.001)
 
 
 def test_stream_rate_is_the_lowest_offered_at_or_above() -> None:

@@ -119,11 +119,14 @@ def test_back_off_grows_with_quick_crashes_and_resets_after_a_healthy_run(
 
 
 def test_up_exits_2_when_every_service_gives_up(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    """A config error every service rejects: each is reported once, `up` ends with exit 2."""
-    env = dict(os.environ, HEXAPOD_ZENOH_PORT=str(free_port()), HEXAPOD_ROBOT="giveup")
+    """An input every service rejects at start (the launcher checks the robot config itself,
+    not the services' Zenoh config): each is reported once, `up` ends with exit 2."""
+    bad = tmp_path / "zenoh.json5"
+    bad.write_text("{ mode: 'nonsense' }")
+    env = dict(os.environ, HEXAPOD_ZENOH_PORT=str(free_port()), HEXAPOD_ROBOT="giveup",
+               ZENOH_CONFIG=str(bad))  # fmt: skip
     proc = subprocess.run(
-        [sys.executable, "-m", "hexapod", "up", "--only", "tilt", "guidance", "--no-router",
-         "--set", "tilt.kp=-5"],
+        [sys.executable, "-m", "hexapod", "up", "--only", "tilt", "guidance", "--no-router"],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert proc.returncode == 2, proc.stderr[-3000:]
