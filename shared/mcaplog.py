@@ -65,6 +65,23 @@ CHANNEL_ZENOH_ENCODING = "zenoh_encoding"
 _TRUNCATION_ERRORS = (McapError, struct.error, zstandard.ZstdError, ValueError, EOFError)
 
 
+# bytes: no chunk the recorder writes (1 MiB chunks of messages under 1 MiB) comes near it; a
+# damaged size field beyond it is a corrupt chunk, not an allocation of gigabytes.
+MAX_CHUNK_BYTES = 256 * 1024 * 1024
+
+
+class _BoundedReads:
+    """A file whose reads never ask for more than it holds: a damaged length field inside a
+    record made the reader allocate what it said (a flipped byte: MemoryError)."""
+
+    def __init__(self, f: IO[bytes], size: int) -> None:
+        self._f, self._size = f, size
+
+    def read(self, n: int = -1) -> bytes:
+        left = max(0, self._size - self._f.tell())
+        return self._f.read(left if n < 0 else min(n, left))
+
+
 class LogError(ValueError):
     """A file that is no readable recording; the message is one line naming the file."""
 
@@ -163,7 +180,7 @@ class LogFile:
         if not emit_chunks:
             self.findings = found
         size = os.fstat(f.fileno()).st_size
-        records = StreamReader(f, emit_chunks=True).records
+        records = StreamReader(_BoundedReads(f, size), emit_chunks=True).records
         first = True
         while True:
             try:
@@ -182,6 +199,8 @@ class LogFile:
                 yield record
                 continue
             try:
+                if record.uncompressed_size > MAX_CHUNK_BYTES:
+                    raise ValueError(f"a chunk of {record.uncompressed_size} bytes")
                 inner = breakup_chunk(record, validate_crc=True)
             except _TRUNCATION_ERRORS as exc:
                 if f.tell() >= size:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 from recorder_support import clock
@@ -110,6 +110,7 @@ def test_arbitrary_bytes_read_or_raise_log_error(tmp_path: Path, data: bytes) ->
 )
 @given(flips=st.lists(st.tuples(st.floats(0.0, 1.0), st.integers(0, 255)), min_size=1, max_size=8),
        cut=st.floats(0.0, 1.0))  # fmt: skip
+@example(flips=[(0.443359375, 1)], cut=1.0)  # a chunk's data length read as 2^56: MemoryError
 def test_damaged_recordings_read_or_raise_log_error(
     tmp_path: Path, flips: list[tuple[float, int]], cut: float
 ) -> None:
