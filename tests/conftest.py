@@ -20,9 +20,12 @@ from shared.runtime import Node
 
 ROOT = Path(__file__).resolve().parent.parent
 
-# `make fuzz` runs the property tests with HYPOTHESIS_PROFILE=fuzz: many more examples.
+# `make fuzz` runs the property tests with HYPOTHESIS_PROFILE=fuzz: many more examples. CI
+# (`CI` set) takes hypothesis' own "ci" profile: derandomized, so a gate run is repeatable and
+# green stays green; a developer's `make test` explores new examples each run.
 settings.register_profile("fuzz", max_examples=20_000, deadline=None)
-settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
+default_profile = "ci" if os.environ.get("CI") else "default"
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", default_profile))
 
 
 def free_port() -> int:
