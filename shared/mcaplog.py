@@ -50,6 +50,7 @@ from shared import keys
 from shared.messages import DecodeError
 from shared.messages import Message as BusMessage
 from shared.messages import decode as decode_message
+from shared.safeyaml import one_line
 
 MSGPACK = "msgpack"
 PROTOBUF = "protobuf"
@@ -191,7 +192,7 @@ class LogFile:
             except _TRUNCATION_ERRORS as exc:
                 if first:
                     what = "an empty file" if size == 0 else "not an MCAP file"
-                    raise LogError(f"{self.path}: {what} ({_one_line(exc)})") from None
+                    raise LogError(f"{self.path}: {what} ({_reason(exc)})") from None
                 self._note_bad_tail(found, f.tell(), size, exc)
                 return  # the incomplete tail of a crashed recording, or unreadable framing
             first = False
@@ -208,8 +209,7 @@ class LogFile:
                     return
                 found.corrupt_chunks += 1
                 found.problems.append(
-                    f"{self.path}: skipped a corrupt chunk before byte {f.tell()} "
-                    f"({_one_line(exc)})"
+                    f"{self.path}: skipped a corrupt chunk before byte {f.tell()} ({_reason(exc)})"
                 )
                 continue
             yield from inner
@@ -223,7 +223,7 @@ class LogFile:
             found.corrupt_chunks += 1
             found.problems.append(
                 f"{self.path}: unreadable from byte {position} of {size} "
-                f"({_one_line(exc)}); read up to there"
+                f"({_reason(exc)}); read up to there"
             )
 
     def _summary(self) -> Summary | None:
@@ -386,9 +386,9 @@ def _number_of(first: Path, path: Path) -> int:
     return 0 if path == first else int(path.name[len(first.stem) + 1 : -len(first.suffix) or None])
 
 
-def _one_line(exc: BaseException, limit: int = 120) -> str:
-    text = " ".join(str(exc).split()) or type(exc).__name__
-    return text if len(text) <= limit else text[: limit - 3] + "..."
+def _reason(exc: BaseException) -> str:
+    """A reader library's error on one line (`one_line`), its type where it says nothing."""
+    return one_line(str(exc) or type(exc).__name__, 120)
 
 
 def decode_record(rec: Record) -> BusMessage | None:

@@ -28,6 +28,8 @@ from typing import Any, ClassVar
 import msgpack
 import numpy as np
 
+from shared.safeyaml import short_repr
+
 
 class DecodeError(ValueError):
     """A payload that does not match its message schema."""
@@ -126,7 +128,8 @@ def _array_check(meta: typing.Mapping[str, Any]) -> Check:
         if not isinstance(raw, dict) or raw.keys() != {"dtype", "shape", "data"}:
             raise DecodeError(f"{name}: expected an array record {{dtype, shape, data}}")
         if raw["dtype"] != want_dtype:  # the encoder writes numpy's `dtype.str`
-            raise DecodeError(f"{name}: dtype {_short(raw['dtype'])}, expected {want_dtype}")
+            got = short_repr(raw["dtype"], 40)
+            raise DecodeError(f"{name}: dtype {got}, expected {want_dtype}")
         shape = raw["shape"]
         if (
             not isinstance(shape, list)
@@ -137,7 +140,7 @@ def _array_check(meta: typing.Mapping[str, Any]) -> Check:
                 for w, s in zip(want_shape, shape, strict=True)
             )
         ):
-            raise DecodeError(f"{name}: shape {_short(shape)}, expected {list(want_shape)}")
+            raise DecodeError(f"{name}: shape {short_repr(shape, 40)}, expected {list(want_shape)}")
         payload = raw["data"]
         if not isinstance(payload, bytes) or len(payload) != dtype.itemsize * math.prod(shape):
             raise DecodeError(
@@ -163,18 +166,12 @@ def _within(a: np.ndarray, lo: float, hi: float) -> bool:
     return bool(lo <= a.min() and a.max() <= hi)  # numpy's min and max propagate NaN
 
 
-def _short(value: Any, limit: int = 40) -> str:
-    """A bounded repr for an error message: a payload may hold anything."""
-    r = repr(value)
-    return r if len(r) <= limit else r[: limit - 3] + "..."
-
-
 def _float_check(lo: float, hi: float, unit: str) -> Check:
     def check(name: str, value: Any) -> float:
         if type(value) is not float and (type(value) is not int):
             raise DecodeError(f"{name}: expected a number, got {type(value).__name__}")
         if not lo <= value <= hi:  # false for NaN
-            raise DecodeError(f"{name}: {_short(value)} {unit} outside [{lo:g}, {hi:g}]")
+            raise DecodeError(f"{name}: {short_repr(value, 40)} {unit} outside [{lo:g}, {hi:g}]")
         return float(value)
 
     return check
@@ -185,7 +182,7 @@ def _int_check(lo: int, hi: int) -> Check:
         if type(value) is not int:
             raise DecodeError(f"{name}: expected an integer, got {type(value).__name__}")
         if not lo <= value <= hi:
-            raise DecodeError(f"{name}: {_short(value)} outside [{lo}, {hi}]")
+            raise DecodeError(f"{name}: {short_repr(value, 40)} outside [{lo}, {hi}]")
         return value
 
     return check
@@ -214,7 +211,7 @@ def _map_check(value_check: Check | None) -> Check:
             raise DecodeError(f"{name}: expected a mapping, got {type(value).__name__}")
         for k, v in value.items():
             if type(k) is not str or len(k) > MAX_TEXT:
-                raise DecodeError(f"{name}: key {_short(k)} is not a name")
+                raise DecodeError(f"{name}: key {short_repr(k, 40)} is not a name")
             if value_check is not None:
                 value_check(f"{name}[{k}]", v)
         return value
