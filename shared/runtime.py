@@ -273,7 +273,11 @@ class Output(Generic[M]):
         self.spec = spec
         self.key = full_key
         enc = zenoh.Encoding("application/msgpack").with_schema(spec.message.NAME)
-        self._pub = node.session.declare_publisher(full_key, encoding=enc)
+        # Block, not drop, on a full queue: in lockstep one lost sample (a clock seen missing
+        # under load in CI) holds the chain until timing.lockstep_timeout_s.
+        self._pub = node.session.declare_publisher(
+            full_key, encoding=enc, congestion_control=zenoh.CongestionControl.BLOCK
+        )
         self._source = random.getrandbits(32)  # tells this publisher from a restarted one
         self._sn = 0
 
