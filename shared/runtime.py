@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import argparse
 import collections
+import dataclasses
+import enum
 import logging
 import math
 import os
@@ -37,7 +39,7 @@ import struct
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, Generic, TypeVar
 
 import zenoh
@@ -136,17 +138,40 @@ class Counters:
             return self._c[name]
 
 
+class Timing(enum.Enum):
+    """Which message of an input belongs to a tick: declared once, when the input is
+    subscribed (`Node.input`), and resolved by the runtime (`Tick`), never at the call site.
+    Off lockstep (hardware) every timing takes the latest message."""
+
+    # A sensor key: exactly the sample the tick's clock lists in `sources`; any other key: the
+    # message stamped with the tick. Waited for in lockstep.
+    THIS_TICK = "this_tick"
+    # The message stamped with the previous tick: a side input read one tick late keeps its
+    # producer off the tick's critical path and the result deterministic. Waited for.
+    PREVIOUS_TICK = "previous_tick"
+    # The latest message, never waited for: events (missions), replies, what viz draws.
+    LATEST = "latest"
+
+
 class Input(Generic[M]):
-    """One subscribed key: its latest message, its maximum age, lockstep waiting."""
+    """One subscribed key: its latest message, its maximum age, its declared `Timing`."""
 
     def __init__(
-        self, node: Node, suffix: str, spec: keys.KeySpec, max_age_s: float | None, actuating: bool
+        self,
+        node: Node,
+        suffix: str,
+        spec: keys.KeySpec,
+        max_age_s: float | None,
+        actuating: bool,
+        timing: Timing = Timing.LATEST,
     ) -> None:
         self.node = node
         self.suffix = suffix
         self.spec = spec
         self.max_age_s = max_age_s
         self.actuating = actuating
+        self.timing = timing
+        self.sensor = bool(set(spec.publishers) & set(keys.CLOCK_SOURCES))
         self.latest: M | None = None
         self._history: collections.deque[M] = collections.deque(maxlen=HISTORY)
         self.received = 0
@@ -246,6 +271,20 @@ class Input(Generic[M]):
             if self.latest is not None and self.latest.stamp > stamp + _STAMP_EPS:
                 self.latest = kept[-1] if kept else None
 
+    def of_tick(self, clock: Clock, timeout_s: float | None = None) -> M | None:
+        """This input's message of `clock`'s tick by its declared timing (`Timing`), None when
+        there is none or it is stale (design points 4 and 7). Lockstep waits: `at`."""
+        if not clock.lockstep or self.timing is Timing.LATEST:
+            msg = self.latest
+        elif self.timing is Timing.PREVIOUS_TICK:
+            msg = self.at(clock.stamp - clock.period_s, timeout_s)
+        elif self.sensor:
+            stamp = clock.sources.get(self.suffix)  # none listed: none published yet
+            msg = None if stamp is None else self.at(stamp, timeout_s)
+        else:
+            msg = self.at(clock.stamp, timeout_s)
+        return self.check_age(msg, clock.stamp)
+
     def listen(self, fn: Callable[[M], None]) -> None:
         """Call `fn(msg)` on the receiving thread for each message, before the message becomes
         `latest` (so a waiter that sees it knows `fn` has run). `fn` must be quick and
@@ -296,6 +335,94 @@ class Output(Generic[M]):
             self.node.saw_clock()
 
 
+class Exchange(Generic[M]):
+    """A declared request/reply round trip (`Node.exchange`): the request goes out on one key,
+    the reply, stamped with the request's stamp, comes back on another. In lockstep `Tick.ask`
+    waits for the reply within the tick; a reply that comes later (off lockstep, or after a
+    timeout) reaches the service's handler for `replies`, once."""
+
+    def __init__(self, request: Output[Any], replies: Input[M]) -> None:
+        self.request = request
+        self.replies = replies
+        self.answered: Message | None = None  # the reply a tick took: not handled again
+
+
+class Tick:
+    """The inputs of one tick, each resolved by its declared `Timing` on first access (so a
+    handler waits only for what it reads) and then kept: `tick[inp]`. `clock` is the tick's
+    clock: the trigger itself, or for an event the clock stamped with the event (None when
+    there is none). `timeout_s` bounds each lockstep wait (default `timing.sync_timeout_s`)."""
+
+    def __init__(
+        self,
+        node: Node,
+        clock: Clock | None = None,
+        *,
+        stamp: float | None = None,
+        timeout_s: float | None = None,
+    ) -> None:
+        self.node = node
+        self._clock = clock
+        self._stamp = stamp if clock is None else clock.stamp
+        self._timeout_s = timeout_s
+        self._got: dict[int, Any] = {}
+
+    @property
+    def clock(self) -> Clock | None:
+        if self._clock is None and self._stamp is not None and self.node.clock_input is not None:
+            self._clock = self.node.clock_input.at(self._stamp)
+        return self._clock
+
+    def __getitem__(self, inp: Input[M]) -> M | None:
+        if id(inp) not in self._got:
+            clock = self.clock
+            if clock is not None:
+                self._got[id(inp)] = inp.of_tick(clock, self._timeout_s)
+            elif self._stamp is not None:  # no clock heard: as off lockstep
+                self._got[id(inp)] = inp.check_age(inp.latest, self._stamp)
+            else:
+                self._got[id(inp)] = inp.latest
+        return self._got[id(inp)]
+
+    def resolve(self, *inputs: Input[Any]) -> list[Any]:
+        """`[tick[inp] for inp in inputs]`: also a history input's wait until it is complete."""
+        return [self[inp] for inp in inputs]
+
+    def ask(self, exchange: Exchange[M], request: Message) -> M | None:
+        """Publish `request`; in lockstep wait for its reply (while the replier is alive and in
+        the chain, like every lockstep wait) and return it, off lockstep None (the reply
+        reaches the `replies` handler when it comes)."""
+        exchange.request.put(request)
+        clock = self.clock
+        if clock is None or not clock.lockstep:
+            return None
+        reply = exchange.replies.wait_stamp(request.stamp, self._timeout_s)
+        exchange.answered = reply
+        return reply
+
+
+Handler = Callable[[Any, Tick], Iterable[Message] | None]
+
+
+@dataclasses.dataclass
+class Service:
+    """What a node does, in one shape for every service (docs/architecture.md, "A node"):
+
+    - `tick(tick)`: called for each clock tick (lockstep ticks all, in order; others conflated)
+      with the tick's inputs resolved by their declared timing; returns the messages to publish,
+      each on the declared output that carries its type;
+    - `on[input](msg, tick)`: called for each message of an event input (conflated), `tick`
+      resolving inputs at the message's stamp; returns messages to publish too;
+    - `step()`: a clock source's own loop body (sim, gateway, recorder): called until the node
+      stops, does its own waiting, returns the messages to publish.
+    `outputs` are the keys the service publishes (`shared.keys`), one per message type."""
+
+    outputs: Sequence[str] = ()
+    tick: Callable[[Tick], Iterable[Message] | None] | None = None
+    on: Mapping[Input[Any], Handler] = dataclasses.field(default_factory=dict)
+    step: Callable[[], Iterable[Message] | None] | None = None
+
+
 class PerEpoch(Generic[T]):
     """An object that lives for one clock epoch (`Node.per_epoch`): `current`, built anew by
     its factory when the bus clock starts a new epoch."""
@@ -336,6 +463,10 @@ class Node:
         self._clocks_seen = 0  # clock messages this node published or received
         self._joined: dict[str, float] = {}  # service -> _clocks_seen when it went alive
         self._inputs: list[Input[Any]] = []
+        self.clock_input: Input[Clock] | None = None
+        self._routes: dict[type, Output[Any]] = {}
+        self._exchanges: list[Exchange[Any]] = []
+        self._step: Callable[[], Iterable[Message] | None] | None = None
         self._per_epoch: list[PerEpoch[Any]] = []
         self._clock_stamp: float | None = None  # s, of the latest tick handled
         self._first_tick: int | None = None  # of this node's clock epoch
@@ -411,21 +542,68 @@ class Node:
         return keys.key(suffix, self.robot)
 
     def subscribe(
-        self, suffix: str, *, max_age_s: float | None = None, actuating: bool = False
+        self,
+        suffix: str,
+        timing: Timing = Timing.LATEST,
+        *,
+        max_age_s: float | None = None,
+        actuating: bool = False,
     ) -> Input[Any]:
-        """Subscribe to a key of the table; `actuating` inputs ignore replayed samples."""
+        """Subscribe to a key of the table, declaring which of its messages a tick takes
+        (`Timing`) and its maximum age; `actuating` inputs ignore replayed samples."""
         spec = keys.KEYS[suffix]
-        inp: Input[Any] = Input(self, suffix, spec, max_age_s, actuating)
+        inp: Input[Any] = Input(self, suffix, spec, max_age_s, actuating, timing)
         self._inputs.append(inp)
         self._subs.append(self.session.declare_subscriber(self.key(suffix), inp._on_sample))
         if suffix == "clock":
             inp.listen(lambda _: self.saw_clock())
+            self.clock_input = inp
         return inp
 
     def publisher(self, suffix: str) -> Output[Any]:
         return Output(self, suffix, keys.KEYS[suffix], self.key(suffix))
 
-    def on(self, inp: Input[M], handler: Callable[[M], None]) -> None:
+    def exchange(self, request: str, reply: str) -> Exchange[Any]:
+        """Declare a request/reply round trip (`Exchange`, `Tick.ask`)."""
+        x: Exchange[Any] = Exchange(self.publisher(request), self.subscribe(reply))
+        self._exchanges.append(x)
+        return x
+
+    def publish(self, messages: Iterable[Message] | None) -> None:
+        """Publish each message on the declared output (`Service.outputs`) of its type."""
+        for msg in messages or ():
+            out = self._routes.get(type(msg))
+            if out is None:
+                raise TypeError(f"{self.name} declares no output for {type(msg).__name__}")
+            out.put(msg)
+
+    def serve(self, service: Service) -> None:
+        """Wire `service` to the bus: its outputs, its tick on the clock, its event handlers."""
+        for suffix in service.outputs:
+            out = self.publisher(suffix)
+            if out.spec.message in self._routes:
+                raise ValueError(f"{self.name}: two outputs carry {out.spec.message.NAME}")
+            self._routes[out.spec.message] = out
+        if service.tick is not None:
+            tick_fn = service.tick
+            self._on_clock(lambda clock: self.publish(tick_fn(Tick(self, clock))))
+        elif self.clock_input is None and any(i.timing is not Timing.LATEST for i in self._inputs):
+            self.subscribe("clock")  # events resolve their inputs at the clock of their stamp
+        for inp, handler in service.on.items():
+            self._on(inp, self._event(inp, handler))
+        self._step = service.step
+
+    def _event(self, inp: Input[M], handler: Handler) -> Callable[[M], None]:
+        answered = [x for x in self._exchanges if x.replies is inp]
+
+        def run(msg: M) -> None:
+            if any(x.answered is msg for x in answered):
+                return  # the tick that asked took this reply already
+            self.publish(handler(msg, Tick(self, stamp=msg.stamp)))
+
+        return run
+
+    def _on(self, inp: Input[M], handler: Callable[[M], None]) -> None:
         """Run `handler(msg)` on the main thread for each message of `inp` (conflated)."""
         slot = id(inp)
 
@@ -443,9 +621,10 @@ class Node:
 
         inp.listen(enqueue)
 
-    def on_clock(self, handler: Callable[[Clock], None]) -> Input[Clock]:
-        """The usual trigger: the bus clock; also keeps `bus_time` current."""
-        clock: Input[Clock] = self.subscribe("clock")
+    def _on_clock(self, handler: Callable[[Clock], None]) -> Input[Clock]:
+        """The tick trigger: the bus clock; also keeps `bus_time` current and starts a new
+        clock epoch when the clock goes back."""
+        clock: Input[Clock] = self.clock_input or self.subscribe("clock")
 
         def tick(msg: Clock) -> None:
             if self._clock_stamp is not None and msg.stamp < self._clock_stamp - _STAMP_EPS:
@@ -456,7 +635,7 @@ class Node:
             handler(msg)
             self._ticks += 1
 
-        self.on(clock, tick)
+        self._on(clock, tick)
         return clock
 
     def per_epoch(self, factory: Callable[[], T]) -> PerEpoch[T]:
@@ -477,31 +656,6 @@ class Node:
             inp.forget_after(clock.stamp)
         for obj in self._per_epoch:
             obj.renew()
-
-    def sync(self, clock: Clock, *inputs: Input[Any]) -> list[Any]:
-        """Each input's message of this tick, None when there is none or it is stale (design
-        points 4 and 7). In lockstep that is, whatever the delivery order and however far the
-        bus has moved on, for a sensor key the sample the clock lists in `sources` (none
-        listed: none published yet), for a controller's output the one stamped with the tick;
-        `Input.at` waits for it. Off lockstep, the latest."""
-        out = []
-        for inp in inputs:
-            if not clock.lockstep:
-                msg = inp.latest
-            elif set(inp.spec.publishers) & set(keys.CLOCK_SOURCES):
-                stamp = clock.sources.get(inp.suffix)
-                msg = None if stamp is None else inp.at(stamp)
-            else:
-                msg = inp.at(clock.stamp)
-            out.append(inp.check_age(msg, clock.stamp))
-        return out
-
-    def previous(self, clock: Clock, inp: Input[M]) -> M | None:
-        """The input's message of the previous tick (lockstep), else its latest; None when
-        stale. A controller that reads a side input one tick late (a motion or tilt command)
-        keeps its producer off the critical path of the tick and stays deterministic."""
-        msg = inp.at(clock.stamp - clock.period_s) if clock.lockstep else inp.latest
-        return inp.check_age(msg, clock.stamp)
 
     def on_shutdown(self, fn: Callable[[], None]) -> None:
         self._shutdown_hooks.append(fn)
@@ -583,9 +737,10 @@ class Node:
     def stopping(self) -> bool:
         return self._stop.is_set()
 
-    def run(self, step: Callable[[], None] | None = None) -> None:
-        """Handle trigger events until stopped; a node that drives itself (the sim) passes
-        `step`, which is called in a loop instead and does its own waiting."""
+    def run(self) -> None:
+        """Handle trigger events until stopped; a service with a `step` (a clock source)
+        has it called in a loop instead, doing its own waiting."""
+        step = self._step
         # Alive only once built: a peer that waits for us then finds our subscribers declared.
         self._token = self.session.liveliness().declare_token(keys.alive_key(self.name, self.robot))
         threading.Thread(target=self._status_loop, name="status", daemon=True).start()
@@ -594,7 +749,7 @@ class Node:
         try:
             while not self._stop.is_set():
                 if step is not None:
-                    step()
+                    self.publish(step())
                     continue
                 with self._events_cond:
                     if not self._events:
@@ -711,11 +866,12 @@ def _open_node(name: str, cfg: RobotConfig, args: argparse.Namespace) -> Node | 
 def service_main(
     name: str,
     description: str,
-    build: Callable[[Node, argparse.Namespace], Callable[[], None] | None],
+    build: Callable[[Node, argparse.Namespace], Service],
     add_args: Callable[[argparse.ArgumentParser], None] | None = None,
     argv: list[str] | None = None,
 ) -> int:
-    """Entry point of a service: parse args, load config, open the node, `build` it, run.
+    """Entry point of a service: parse args, load config, open the node, `build` its
+    `Service` (declaring inputs on the node), serve it, run.
     A config, scenario or robot id error (in the files or in `build`) is one line and exit 2."""
     parser = base_parser(name, description)
     if add_args:
@@ -739,12 +895,12 @@ def service_main(
     install_signal_handlers(node)
     try:
         try:
-            step = build(node, args)
+            node.serve(build(node, args))
         except INPUT_ERRORS as exc:  # the service's own files (a scenario) or arguments
             print(f"{name}: {exc}", file=sys.stderr)
             node.close()
             return EXIT_INPUT_ERROR
-        node.run(step if callable(step) else None)
+        node.run()
     except ServiceFailure as exc:
         node.close()
         print(f"{name}: {exc}", file=sys.stderr)

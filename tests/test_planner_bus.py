@@ -19,7 +19,7 @@ from shared import messages as m
 from shared.config import RobotConfig
 from shared.geometry import neutral_feet
 from shared.keys import status_key
-from shared.runtime import Node
+from shared.runtime import Node, Service, Tick
 
 ROOT = Path(__file__).resolve().parent.parent
 CFG = RobotConfig()
@@ -72,7 +72,7 @@ class Bench:
         self.feet = sim.subscribe("control/feet")
         self.requests: list[m.Footholds] = []
         self._reply = height.publisher("height/reply")
-        height.on(height.subscribe("control/footholds"), self.answer)
+        height.serve(Service(on={height.subscribe("control/footholds"): self.answer}))
         self.status: list[m.ServiceStatus] = []
         self.position = np.array([0.0, 0.0, 0.1])  # m, what the LPS fixes say
         self._status_sub = sim.session.declare_subscriber(
@@ -80,7 +80,7 @@ class Bench:
             lambda s: self.status.append(m.decode(m.ServiceStatus, s.payload.to_bytes())),
         )
 
-    def answer(self, req: m.Footholds) -> None:
+    def answer(self, req: m.Footholds, _tick: Tick) -> None:
         self.requests.append(req)
         n = len(req.legs)
         self._reply.put(

@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import pytest
@@ -16,7 +16,7 @@ from conftest import wait_until
 
 from shared import messages as m
 from shared.config import RobotConfig
-from shared.runtime import FUTURE_WINDOW_S, REPLAY_ATTACHMENT, Node, zenoh_config
+from shared.runtime import FUTURE_WINDOW_S, REPLAY_ATTACHMENT, Node, Service, zenoh_config
 
 
 @pytest.fixture
@@ -33,6 +33,11 @@ def make(nodes: list[Node], name: str) -> Node:
     node = Node(name, RobotConfig())
     nodes.append(node)
     return node
+
+
+def on_clock(node: Node, fn: Callable[[m.Clock], None]) -> None:
+    """Serve `fn(clock)` as the node's tick."""
+    node.serve(Service(tick=lambda tick: fn(tick.clock)))
 
 
 def run_in_thread(node: Node) -> threading.Thread:
@@ -184,7 +189,7 @@ def test_a_node_that_joins_a_running_chain_waits_on_none_of_its_first_two_ticks(
         feet_in.wait_stamp(clock.stamp, timeout_s=0.3)
         waited.append(time.monotonic() - t0)
 
-    sub.on_clock(on_tick)
+    on_clock(sub, on_tick)
     for n in (sim, planner, sub):
         run_in_thread(n)
     assert wait_until(lambda: {"sim", "planner"} <= sub.alive and "legs" in sim.alive)
@@ -213,7 +218,9 @@ def test_trigger_runs_on_main_thread_and_replay_is_not_actuated(nodes: list[Node
     sim = make(nodes, "sim")
     cmd = sim.subscribe("cmd/joints", actuating=True)
     seen: list[tuple[float, str]] = []
-    sim.on(cmd, lambda msg: seen.append((msg.stamp, threading.current_thread().name)))
+    sim.serve(
+        Service(on={cmd: lambda msg, _: seen.append((msg.stamp, threading.current_thread().name))})
+    )
     runner = run_in_thread(sim)
     legs = make(nodes, "legs")
     out = legs.publisher("cmd/joints")
@@ -257,7 +264,7 @@ def test_a_clock_going_back_starts_a_new_epoch(nodes: list[Node]) -> None:
         latest = imu.latest
         seen.append((clock.stamp, core.current, None if latest is None else latest.stamp))
 
-    sub.on_clock(on_tick)
+    on_clock(sub, on_tick)
     run_in_thread(sub)
     run_in_thread(sim)
     assert wait_until(lambda: "legs" in sim.alive and "sim" in sub.alive)
@@ -308,7 +315,7 @@ def test_one_clock_source_is_followed_until_it_leaves(nodes: list[Node]) -> None
     next one (a restarted sim) take over, with a new epoch."""
     sub, sim = make(nodes, "legs"), make(nodes, "sim")
     seen: list[float] = []
-    sub.on_clock(lambda clock: seen.append(clock.stamp))
+    on_clock(sub, lambda clock: seen.append(clock.stamp))
     run_in_thread(sub)
     run_in_thread(sim)
     out = sim.publisher("clock")

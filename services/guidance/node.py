@@ -1,5 +1,6 @@
-"""Guidance controller node: clock-triggered, syncs sensors/imu, reads sensors/lps and
-`mission`, publishes control/motion and guidance/progress every tick.
+"""Guidance controller node: each tick, this tick's sensors/imu and sensors/lps ->
+control/motion and guidance/progress (and guidance/mission, the ground track, when a mission
+starts); a `mission` message is an event.
 
 `--scenario` loads a scenario: its `commands` drive script mode, its `waypoints` are the first
 mission. A Mission message replaces the current mission at any time.
@@ -13,8 +14,8 @@ import math
 import numpy as np
 
 from services.guidance.core import Guidance, GuidanceOutput, GuidanceState
-from shared.messages import Clock, GuidanceProgress, LpsFix, Mission, MotionCommand
-from shared.runtime import Node, service_main
+from shared.messages import GuidanceProgress, LpsFix, Message, Mission, MotionCommand
+from shared.runtime import Node, Service, Tick, Timing, service_main
 from shared.scenario import Scenario, ScenarioError, load_scenario
 
 
@@ -54,14 +55,11 @@ def progress(stamp: float, out: GuidanceOutput) -> GuidanceProgress:
     )
 
 
-def build(node: Node, args: argparse.Namespace) -> None:
+def build(node: Node, args: argparse.Namespace) -> Service:
     cfg = node.cfg
-    imu = node.subscribe("sensors/imu", max_age_s=cfg.timing.max_age_imu_s)
-    lps = node.subscribe("sensors/lps", max_age_s=cfg.timing.max_age_lps_s)
+    imu = node.subscribe("sensors/imu", Timing.THIS_TICK, max_age_s=cfg.timing.max_age_imu_s)
+    lps = node.subscribe("sensors/lps", Timing.THIS_TICK, max_age_s=cfg.timing.max_age_lps_s)
     mission = node.subscribe("mission")
-    motion_out = node.publisher("control/motion")
-    progress_out = node.publisher("guidance/progress")
-    track_out = node.publisher("guidance/mission")
     published: list[np.ndarray | None] = [None]
     missions: list[np.ndarray] = []  # the latest Mission's waypoints, kept over clock epochs
 
@@ -78,26 +76,29 @@ def build(node: Node, args: argparse.Namespace) -> None:
 
     guidance = node.per_epoch(new_guidance)
 
-    def on_mission(msg: Mission) -> None:
+    def on_mission(msg: Mission, _tick: Tick) -> None:
         missions[:] = [msg.waypoints]
         guidance.current.set_mission(msg.waypoints)
 
-    node.on(mission, on_mission)
-
-    def on_tick(clock: Clock) -> None:
-        attitude, fix = node.sync(clock, imu, lps)  # this tick's samples
+    def on_tick(tick: Tick) -> list[Message]:
+        attitude, fix, stamp = tick[imu], tick[lps], tick.clock.stamp
         core = guidance.current
-        out = core.update(clock.stamp, fix_xy(fix), None if attitude is None else attitude.yaw)
+        out = core.update(stamp, fix_xy(fix), None if attitude is None else attitude.yaw)
         node.state = out.state.value
-        motion_out.put(
-            MotionCommand(stamp=clock.stamp, speed=out.speed, crab=out.crab, yaw_rate=out.yaw_rate)
-        )
-        progress_out.put(progress(clock.stamp, out))
+        sent: list[Message] = [
+            MotionCommand(stamp=stamp, speed=out.speed, crab=out.crab, yaw_rate=out.yaw_rate),
+            progress(stamp, out),
+        ]
         if core.track_points is not None and core.track_points is not published[0]:
             published[0] = core.track_points  # the ground track of a mission, once at its start
-            track_out.put(Mission(stamp=clock.stamp, waypoints=core.track_points))
+            sent.append(Mission(stamp=stamp, waypoints=core.track_points))
+        return sent
 
-    node.on_clock(on_tick)
+    return Service(
+        outputs=["control/motion", "guidance/progress", "guidance/mission"],
+        tick=on_tick,
+        on={mission: on_mission},
+    )
 
 
 def main() -> int:

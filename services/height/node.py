@@ -1,13 +1,15 @@
 """The height node: at each tripod touchdown, a depth snapshot and the terrain heights of the
 next footholds (paper sec. 3.1.3).
 
-Inputs: sensors/depth (at most timing.max_age_depth_s old at the touchdown), clock,
-control/feet (the planner's per-tick world body pose estimate, kept as a short history),
-sensors/imu (the body's roll and pitch, likewise) and control/footholds, the trigger. Each
-Footholds message (1) stores a snapshot of the depth frame of its tick (in lockstep exactly
-the one that tick's clock lists in `sources`, so the choice does not depend on delivery
-order), (2) computes the heights of the requested footholds, (3) publishes height/reply
-stamped with the request's stamp, which the planner waits for.
+Inputs: control/footholds, the trigger (an event, its inputs resolved at the clock of its
+stamp); sensors/depth of that tick (`Timing.THIS_TICK`: in lockstep exactly the frame that
+tick's clock lists in `sources`, so the choice does not depend on delivery order; at most
+timing.max_age_depth_s old); control/feet (the planner's per-tick world body pose estimate)
+and sensors/imu (the body's roll and pitch), both kept as short histories, complete up to the
+previous tick's feet and this tick's IMU sample (the depth frame is older than both). Each
+request (1) stores a snapshot of its tick's depth frame, (2) computes the heights of the
+requested footholds, (3) publishes height/reply stamped with the request's stamp, which the
+planner waits for.
 
 The snapshot's pose is the planner's estimate interpolated at the depth frame's own stamp
 (the frame is older than the touchdown). Not the raw LPS: it comes at ~10 Hz with ~5 mm noise
@@ -33,7 +35,7 @@ from services.height.frames import CameraMount
 from services.height.ring import LEVEL, PoseHistory, SnapshotRing
 from services.height.search import Heights, Sweep, terrain_heights
 from shared.messages import DepthImage, Footholds, FootTargets, HeightReply, Imu
-from shared.runtime import Node, service_main
+from shared.runtime import Node, Service, Tick, Timing, service_main
 
 PLANNER_INITIALISING = "initialising"  # FootTargets.state while the planner has no pose
 
@@ -72,16 +74,20 @@ class HeightNode:
         self.pose_tolerance_s = cfg.timing.max_age_feet_s
         self.query = Latency()
         self.reply = Latency()
-        self.depth = node.subscribe("sensors/depth", max_age_s=cfg.timing.max_age_depth_s)
-        self.clock = node.subscribe("clock")
-        self.feet = node.subscribe("control/feet")
-        self.imu = node.subscribe("sensors/imu")
+        self.depth = node.subscribe(
+            "sensors/depth", Timing.THIS_TICK, max_age_s=cfg.timing.max_age_depth_s
+        )
+        # The planner publishes this tick's feet only after the reply: the previous tick's.
+        self.feet = node.subscribe("control/feet", Timing.PREVIOUS_TICK)
+        self.imu = node.subscribe("sensors/imu", Timing.THIS_TICK)
         self._poses_lock = threading.Lock()
         self.feet.listen(self.on_feet)  # on the receiving thread: the history is never behind
         self.imu.listen(self.on_imu)
-        self.out = node.publisher("height/reply")
-        node.on(node.subscribe("control/footholds"), self.on_footholds)
+        self.requests = node.subscribe("control/footholds")
         node.state = "waiting_depth"
+
+    def service(self) -> Service:
+        return Service(outputs=["height/reply"], on={self.requests: self.on_footholds})
 
     def on_feet(self, msg: FootTargets | Footholds) -> None:
         if isinstance(msg, FootTargets) and msg.state == PLANNER_INITIALISING:
@@ -93,22 +99,15 @@ class HeightNode:
         with self._poses_lock:
             self.attitudes.add(msg.stamp, np.array([msg.roll, msg.pitch]))
 
-    def frame_of(self, req: Footholds) -> DepthImage | None:
-        """The depth frame of the touchdown's tick: in lockstep exactly the one the clock of
-        that tick lists (Zenoh may deliver it after the request), with the poses and attitudes
-        up to its stamp; off lockstep the latest. None when there is none fresh."""
-        clock = self.clock.at(req.stamp)
-        if clock is not None and clock.lockstep:
-            stamp = clock.sources.get("sensors/depth")
-            image = None if stamp is None else self.depth.at(stamp)
-            if image is not None:
-                self.feet.wait_stamp(image.stamp)
-                self.imu.wait_stamp(image.stamp)
-        else:
-            image = self.depth.latest
-        return self.depth.check_age(image, req.stamp)
+    def frame_of(self, req: Footholds, tick: Tick) -> DepthImage | None:
+        """The depth frame of the touchdown's tick, with the pose and attitude histories
+        complete up to its stamp; None when there is none fresh."""
+        image = tick[self.depth]
+        if image is not None:
+            tick.resolve(self.feet, self.imu)  # the histories are complete up to the frame
+        return image
 
-    def on_footholds(self, req: Footholds) -> None:
+    def on_footholds(self, req: Footholds, tick: Tick) -> list[HeightReply]:
         t0 = time.perf_counter()
         node = self.node
         node.bus_time = req.stamp
@@ -116,7 +115,7 @@ class HeightNode:
         self.on_feet(req)  # the request carries the pose at its own stamp too
         if len(self.ring) and self.ring.view().stamp[-1] > req.stamp:  # time went back
             self.ring.clear()
-        image = self.frame_of(req)
+        image = self.frame_of(req, tick)
         if image is not None:
             self.take_snapshot(image)
         if len(req.world_xy) == len(req.legs):
@@ -127,16 +126,14 @@ class HeightNode:
             node.counters.add("bad_requests")
             node.log_limited("bad_request", f"footholds step {req.step_index}: legs != world_xy")
             heights = Heights.unknown(len(req.legs))
-        self.out.put(
-            HeightReply(
-                stamp=req.stamp,
-                step_index=req.step_index,
-                legs=req.legs.astype(np.int64),
-                height=heights.height,
-                valid=heights.valid,
-                snapshot=heights.seq,
-                snapshot_age_s=np.where(heights.valid, req.stamp - heights.stamp, 0.0),
-            )
+        reply = HeightReply(
+            stamp=req.stamp,
+            step_index=req.step_index,
+            legs=req.legs.astype(np.int64),
+            height=heights.height,
+            valid=heights.valid,
+            snapshot=heights.seq,
+            snapshot_age_s=np.where(heights.valid, req.stamp - heights.stamp, 0.0),
         )
         node.counters.add("footholds_valid", int(heights.valid.sum()))
         node.counters.add("footholds_unknown", int((~heights.valid).sum()))
@@ -147,6 +144,7 @@ class HeightNode:
             snapshots=len(self.ring),
         )
         node.state = "running" if len(self.ring) else "waiting_depth"
+        return [reply]
 
     def take_snapshot(self, image: DepthImage) -> None:
         """Store the frame with the pose and attitude at its stamp, unless it is already the
@@ -189,14 +187,14 @@ def add_args(p: argparse.ArgumentParser) -> None:
         p.add_argument(f"--sweep-{name}-m", type=_positive, default=default, help=what)
 
 
-def build(node: Node, args: argparse.Namespace) -> None:
+def build(node: Node, args: argparse.Namespace) -> Service:
     sweep = Sweep(
         ground_m=-node.cfg.gait.body_height_m,
         below_m=args.sweep_below_m,
         above_m=args.sweep_above_m,
         step_m=args.sweep_step_m,
     )
-    HeightNode(node, sweep)
+    return HeightNode(node, sweep).service()
 
 
 def main() -> int:

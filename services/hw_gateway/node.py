@@ -43,7 +43,7 @@ from services.hw_gateway.servo_link import (
     TeensyStatus,
 )
 from shared.messages import Clock, Imu, JointState, LpsFix
-from shared.runtime import Node, service_main
+from shared.runtime import Node, Service, service_main
 
 READ_TIMEOUT_S = 0.1
 CAMERA_TIMEOUT_S = 1.0
@@ -304,8 +304,8 @@ def add_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--lps-baud", type=int, help="Marvelmind baud (default hardware.lps_baud)")
 
 
-def build(node: Node, args: argparse.Namespace) -> Callable[[], None]:
-    return Gateway(node, args).step
+def build(node: Node, args: argparse.Namespace) -> Service:
+    return Service(step=Gateway(node, args).step)
 
 
 def main() -> int:

@@ -1,6 +1,6 @@
-"""Leg motion controller node: clock-triggered, syncs control/feet of this tick and takes
-control/tilt of the previous tick (so the tilt service is not on the tick's critical path),
-publishes cmd/joints every tick (stamp and tick of the clock).
+"""Leg motion controller node: each tick, control/feet of this tick and control/tilt of the
+previous tick (so the tilt service is not on the tick's critical path) -> cmd/joints (stamp
+and tick of the clock).
 
 Counters (status/legs): `unreachable` (leg-ticks clamped onto the reachable annulus), `limited`
 (joint-ticks clipped to a limit), `rate_limited` (joint-ticks slowed to the servo speed),
@@ -19,8 +19,8 @@ import argparse
 import numpy as np
 
 from services.legs.core import LegController, LegOutput
-from shared.messages import Clock, JointCommand
-from shared.runtime import Node, service_main
+from shared.messages import JointCommand
+from shared.runtime import Node, Service, Tick, Timing, service_main
 
 
 def report(node: Node, out: LegOutput) -> None:
@@ -41,25 +41,27 @@ def report(node: Node, out: LegOutput) -> None:
     node.details["limited_joints"] = [int(i) for i in np.flatnonzero(out.limited)]
 
 
-def build(node: Node, args: argparse.Namespace) -> None:
+def build(node: Node, args: argparse.Namespace) -> Service:
     timing = node.cfg.timing
-    feet_in = node.subscribe("control/feet", max_age_s=timing.max_age_feet_s, actuating=True)
-    tilt_in = node.subscribe("control/tilt", max_age_s=timing.max_age_command_s, actuating=True)
-    out = node.publisher("cmd/joints")
+    feet_in = node.subscribe(
+        "control/feet", Timing.THIS_TICK, max_age_s=timing.max_age_feet_s, actuating=True
+    )
+    tilt_in = node.subscribe(
+        "control/tilt", Timing.PREVIOUS_TICK, max_age_s=timing.max_age_command_s, actuating=True
+    )
     legs = node.per_epoch(lambda: LegController(node.cfg))  # a restarted sim stands neutral
 
-    def on_tick(clock: Clock) -> None:
-        (feet,) = node.sync(clock, feet_in)
-        tilt = node.previous(clock, tilt_in)  # one tick late: tilt stays off the tick's path
+    def on_tick(tick: Tick) -> list[JointCommand]:
+        clock, feet, tilt = tick.clock, tick[feet_in], tick[tilt_in]
         result = legs.current.update(
             clock.period_s,
             None if feet is None else feet.feet,
             None if tilt is None else (tilt.roll, tilt.pitch),
         )
         report(node, result)
-        out.put(JointCommand(stamp=clock.stamp, tick=clock.tick, position=result.joints))
+        return [JointCommand(stamp=clock.stamp, tick=clock.tick, position=result.joints)]
 
-    node.on_clock(on_tick)
+    return Service(outputs=["cmd/joints"], tick=on_tick)
 
 
 def main() -> int:

@@ -1,15 +1,14 @@
-"""Foot trajectory planner node: clock-triggered, in lockstep with the sim.
+"""Foot trajectory planner node, in lockstep with the sim.
 
-Per tick k: take control/motion of tick k-1 (`Node.previous`: deterministic, and guidance
-stays off the tick's critical path sim -> planner -> legs; stale beyond
-timing.max_age_command_s = zero command, i.e. a halt) and control/tilt of tick k-1 (the
-command the legs apply with this tick's targets: it defines the plan frame, see
-`heights`), the latest fresh sensors/lps and sensors/imu, advance the core, publish
-control/feet (stamp and tick of the clock).
-At the start of every swing the core's foothold request goes out as control/footholds; in
-lockstep the node then waits for the height/reply of that request (only while the height
-service is alive) and plans the swing with it. Off lockstep, or when the reply comes late,
-the reply is applied when it arrives by re-solving the rest of the swing.
+Per tick k: control/motion of tick k-1 (`Timing.PREVIOUS_TICK`: guidance stays off the tick's
+critical path sim -> planner -> legs; stale beyond timing.max_age_command_s = zero command,
+i.e. a halt) and control/tilt of tick k-1 (the command the legs apply with this tick's
+targets: it defines the plan frame, see `heights`), this tick's sensors/lps and sensors/imu
+-> the core -> control/feet (stamp and tick of the clock).
+At the start of every swing the core's foothold request is a round trip (`Node.exchange`):
+control/footholds out, height/reply back within the tick in lockstep (while the height service
+is alive), and the swing is planned with it. Off lockstep, or when the reply comes late, the
+reply is applied when it arrives by re-solving the rest of the swing.
 
 Status: state = gait state; details = step index and frequency, `unknown_heights` (swings
 that landed without a known terrain height), `late_height_replies`.
@@ -23,8 +22,8 @@ import argparse
 
 from services.planner.estimator import INITIAL_AVERAGE_S
 from services.planner.planner import FootholdRequest, FootPlanner
-from shared.messages import Clock, Footholds, FootTargets, HeightReply
-from shared.runtime import Node, service_main
+from shared.messages import Footholds, FootTargets, HeightReply
+from shared.runtime import Node, Service, Tick, Timing, service_main
 
 
 def footholds_message(req: FootholdRequest) -> Footholds:
@@ -40,44 +39,42 @@ def footholds_message(req: FootholdRequest) -> Footholds:
     )
 
 
-def build(node: Node, args: argparse.Namespace) -> None:
+def build(node: Node, args: argparse.Namespace) -> Service:
     timing = node.cfg.timing
-    motion = node.subscribe("control/motion", max_age_s=timing.max_age_command_s, actuating=True)
-    lps = node.subscribe("sensors/lps", max_age_s=timing.max_age_lps_s)
-    imu = node.subscribe("sensors/imu", max_age_s=timing.max_age_imu_s)
-    tilt = node.subscribe("control/tilt", max_age_s=timing.max_age_command_s)
-    replies = node.subscribe("height/reply")
-    feet_out = node.publisher("control/feet")
-    footholds_out = node.publisher("control/footholds")
+    motion = node.subscribe(
+        "control/motion", Timing.PREVIOUS_TICK, max_age_s=timing.max_age_command_s, actuating=True
+    )
+    lps = node.subscribe("sensors/lps", Timing.THIS_TICK, max_age_s=timing.max_age_lps_s)
+    imu = node.subscribe("sensors/imu", Timing.THIS_TICK, max_age_s=timing.max_age_imu_s)
+    tilt = node.subscribe("control/tilt", Timing.PREVIOUS_TICK, max_age_s=timing.max_age_command_s)
+    heights = node.exchange("control/footholds", "height/reply")
     # A steady first pose; a new one after a sim restart (its fixes start again at 0 s).
     planner = node.per_epoch(lambda: FootPlanner(node.cfg, initial_average_s=INITIAL_AVERAGE_S))
 
-    def on_reply(reply: HeightReply) -> None:
-        planner.current.apply_heights(reply)  # a repeat of what the tick applied is ignored
+    def on_late_reply(reply: HeightReply, _tick: Tick) -> None:
+        planner.current.apply_heights(reply)
 
-    def on_tick(clock: Clock) -> None:
-        fix, attitude = node.sync(clock, lps, imu)  # this tick's samples
-        now, core = clock.stamp, planner.current
-        command = node.previous(clock, motion)  # one tick late: see the module docstring
-        tilted = node.previous(clock, tilt)  # what the legs apply this tick, as they take it
+    def on_tick(tick: Tick) -> list[FootTargets]:
+        clock, core = tick.clock, planner.current
+        tilted = tick[tilt]  # what the legs apply this tick, as they take it
         request = core.advance(
-            now,
+            clock.stamp,
             clock.period_s,
-            command,
-            fix,
-            attitude,
+            tick[motion],
+            tick[lps],
+            tick[imu],
             None if tilted is None else (tilted.roll, tilted.pitch),
         )
         if request is not None:
-            footholds_out.put(footholds_message(request))
-            if clock.lockstep:
-                reply = replies.wait_stamp(now)
-                if reply is not None:
-                    core.apply_heights(reply)
+            reply = tick.ask(heights, footholds_message(request))
+            if reply is not None:
+                core.apply_heights(reply)
         out = core.output()
-        feet_out.put(
+        node.state = out.state.value
+        node.details.update(core.details())
+        return [
             FootTargets(
-                stamp=now,
+                stamp=clock.stamp,
                 tick=clock.tick,
                 feet=out.feet,
                 swing=out.swing,
@@ -87,12 +84,9 @@ def build(node: Node, args: argparse.Namespace) -> None:
                 step_index=out.step_index,
                 state=out.state.value,
             )
-        )
-        node.state = out.state.value
-        node.details.update(core.details())
+        ]
 
-    node.on(replies, on_reply)
-    node.on_clock(on_tick)
+    return Service(outputs=["control/feet"], tick=on_tick, on={heights.replies: on_late_reply})
 
 
 def main() -> int:

@@ -28,7 +28,7 @@ from services.recorder.core import BoundedQueue, DropTracker, Sample, Stamp
 from services.recorder.writer import LogSet
 from shared import keys, mcaplog
 from shared.config import as_dict
-from shared.runtime import Node, ServiceFailure, sequence_of, service_main
+from shared.runtime import Node, Service, ServiceFailure, sequence_of, service_main
 from shared.scenario import load_scenario, scenario_path
 
 REPO = Path(__file__).resolve().parents[2]
@@ -154,7 +154,7 @@ class BadStampLog:
         self._since = 0
 
 
-def build(node: Node, args: argparse.Namespace) -> Callable[[], None]:
+def build(node: Node, args: argparse.Namespace) -> Service:
     queue = BoundedQueue(int(args.queue_mb * 1024 * 1024))
     drops = DropTracker()
     bad_stamps = BadStampLog(node)
@@ -226,7 +226,7 @@ def build(node: Node, args: argparse.Namespace) -> Callable[[], None]:
         node.log.info("finished %s (%d messages)", log.file.path, node.counters["recorded"])
 
     node.on_shutdown(finish)
-    return step
+    return Service(step=step)
 
 
 def main() -> int:

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import math
 import time
-from collections.abc import Callable
 
 import numpy as np
 
@@ -31,7 +30,7 @@ from shared import keys
 from shared import messages as m
 from shared.config import RobotConfig, load_config
 from shared.geometry import body_ik, body_to_world, neutral_feet
-from shared.runtime import Node, parse_overrides, service_main
+from shared.runtime import Node, Service, parse_overrides, service_main
 from shared.scenario import Scenario, load_scenario
 
 SETTLE_S = 0.2  # physics time the robot stands in its start pose before tick 0
@@ -382,14 +381,14 @@ def add_args(p: argparse.ArgumentParser) -> None:
     )
 
 
-def build(node: Node, args: argparse.Namespace) -> Callable[[], None]:
+def build(node: Node, args: argparse.Namespace) -> Service:
     scenario = load_scenario(args.scenario)
     # The scenario's config overrides, then --set (the launcher passes the same as --set).
     node.cfg = load_config(args.config, {**scenario.config, **parse_overrides(args.set)})
     sim = Sim(node, node.cfg, scenario, args)
     node.on_shutdown(sim.close)
     sim.place_robot()
-    return sim.step
+    return Service(step=sim.step)
 
 
 def main() -> int:

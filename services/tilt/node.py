@@ -1,5 +1,5 @@
-"""Body tilt controller node: clock-triggered, syncs sensors/imu, publishes control/tilt every
-tick with the controller state."""
+"""Body tilt controller node: each tick, this tick's sensors/imu -> control/tilt with the
+controller state."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import argparse
 import numpy as np
 
 from services.tilt.core import TiltController
-from shared.messages import Clock, TiltCommand
-from shared.runtime import Node, service_main
+from shared.messages import TiltCommand
+from shared.runtime import Node, Service, Tick, Timing, service_main
 
 
 def add_args(p: argparse.ArgumentParser) -> None:
@@ -21,23 +21,22 @@ def add_args(p: argparse.ArgumentParser) -> None:
     )
 
 
-def build(node: Node, args: argparse.Namespace) -> None:
-    imu = node.subscribe("sensors/imu", max_age_s=node.cfg.timing.max_age_imu_s)
-    out = node.publisher("control/tilt")
+def build(node: Node, args: argparse.Namespace) -> Service:
+    imu = node.subscribe("sensors/imu", Timing.THIS_TICK, max_age_s=node.cfg.timing.max_age_imu_s)
     desired = np.radians([args.roll_deg, args.pitch_deg])
     tilt = node.per_epoch(
         lambda: TiltController(node.cfg.tilt, desired, max_dt_s=node.cfg.timing.max_age_imu_s)
     )
     node.details["desired_deg"] = [args.roll_deg, args.pitch_deg]
 
-    def on_tick(clock: Clock) -> None:
-        (msg,) = node.sync(clock, imu)
-        result = tilt.current.update(clock.stamp, None if msg is None else (msg.roll, msg.pitch))
+    def on_tick(tick: Tick) -> list[TiltCommand]:
+        msg, stamp = tick[imu], tick.clock.stamp
+        result = tilt.current.update(stamp, None if msg is None else (msg.roll, msg.pitch))
         node.state = result.state.value
         roll, pitch = (float(v) for v in result.command)
-        out.put(TiltCommand(stamp=clock.stamp, roll=roll, pitch=pitch, state=node.state))
+        return [TiltCommand(stamp=stamp, roll=roll, pitch=pitch, state=node.state)]
 
-    node.on_clock(on_tick)
+    return Service(outputs=["control/tilt"], tick=on_tick)
 
 
 def main() -> int:

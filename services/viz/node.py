@@ -39,7 +39,7 @@ from services.viz.core import (
 )
 from shared import keys
 from shared.messages import DepthImage, Footholds, JointState, Mission
-from shared.runtime import Node, service_main
+from shared.runtime import Handler, Node, Service, Tick, service_main
 
 M = TypeVar("M")
 PLAN_REFRESH_S = 1.0  # the plan again for clients that connect later
@@ -85,10 +85,11 @@ class VizOut:
         self.node.counters.add("msgs_out")
 
 
-def guarded(node: Node, name: str, handler: Callable[[M], None]) -> Callable[[M], None]:
-    """`handler` with its errors counted (`handler_errors`), logged and the message dropped."""
+def guarded(node: Node, name: str, handler: Callable[[M], None]) -> Handler:
+    """`handler` as an event handler, its errors counted (`handler_errors`), logged and the
+    message dropped."""
 
-    def run(msg: M) -> None:
+    def run(msg: M, _tick: Tick) -> None:
         try:
             handler(msg)
         except Exception as exc:  # one bad message must not stop the viz
@@ -107,7 +108,7 @@ class Plan:
         self.sent = -np.inf
 
 
-def build(node: Node, args: argparse.Namespace) -> None:
+def build(node: Node, args: argparse.Namespace) -> Service:
     cfg, timing = node.cfg, node.cfg.timing
     server = foxglove.start_server(name=f"hexapod {node.robot}", host=args.host, port=args.port)
     node.on_shutdown(server.stop)
@@ -149,13 +150,17 @@ def build(node: Node, args: argparse.Namespace) -> None:
             last_depth = msg.stamp
             out.put("depth", fx.depth_image(msg))
 
-    for suffix, handler in (
-        ("sensors/joints", on_joints),
-        ("control/footholds", on_footholds),
-        ("guidance/mission", on_track),
-        ("sensors/depth", on_depth),
-    ):
-        node.on(node.subscribe(suffix), guarded(node, suffix, handler))
+    return Service(
+        on={
+            node.subscribe(suffix): guarded(node, suffix, handler)
+            for suffix, handler in (
+                ("sensors/joints", on_joints),
+                ("control/footholds", on_footholds),
+                ("guidance/mission", on_track),
+                ("sensors/depth", on_depth),
+            )
+        }
+    )
 
 
 def main() -> int:
