@@ -6,14 +6,15 @@ It declares
 
 - inputs (`node.subscribe`): decoded and schema-checked on arrival; a malformed payload is
   counted in `decode_errors`, logged and dropped, and so is one stamped far ahead of the
-  node's bus time (`future_stamps`, `FUTURE_WINDOW_S`). Each input keeps its latest message, knows
-  its maximum age and can wait, in lockstep, until a message of the current tick has arrived;
-- outputs (`node.publisher`): msgpack with encoding `application/msgpack;<MessageName>`;
-- triggers (`node.on(input, handler)`): the handler runs on the node's main thread for each
-  message of that input, never on a Zenoh thread, so it may block on synced inputs. If a
-  newer message of the same trigger arrives before the handler took the older one, the older
-  is dropped and counted in `overruns`, except lockstep clock ticks, which are all handled in
-  order;
+  node's bus time (`future_stamps`, `FUTURE_WINDOW_S`). Each input keeps its latest messages,
+  knows its maximum age and declares its `Timing`: which of its messages a tick takes;
+- outputs and handlers: one `Service` (`Node.serve`), whose tick, event and step handlers run
+  on the node's main thread, never on a Zenoh thread, get their tick's inputs resolved by
+  their declared timing (`Tick`, waiting in lockstep) and return the messages to publish
+  (msgpack with encoding `application/msgpack;<MessageName>`). If a newer message of the same
+  trigger arrives before the handler took the older one, the older is dropped and counted in
+  `overruns`, except lockstep clock ticks, which are all handled in order; a request/reply
+  round trip is declared (`Node.exchange`, `Tick.ask`);
 - a liveliness token `alive/<service>` and a status message about once a second;
 - clock epochs: when the bus clock goes back (a restarted sim starts again at 0), every input
   forgets the messages of the old epoch and every `node.per_epoch` object (a core that keeps
