@@ -24,7 +24,7 @@ import zenoh
 from shared import keys
 from shared.config import ConfigError, load_config
 from shared.mcaplog import LogError, Record, Recording, suffix_of
-from shared.runtime import REPLAY_ATTACHMENT, zenoh_config
+from shared.runtime import REPLAY_ATTACHMENT, BusOptions, zenoh_config
 
 DEFAULT_EXCLUDED = ("status/*", "viz/**")
 MATCH_TIMEOUT_S = 1.0
@@ -145,7 +145,7 @@ def replay(args: argparse.Namespace) -> int:
         progress.draw(log_s, total_s, text, final)
 
     channels = log.channels()
-    session = zenoh.open(zenoh_config("peer"))
+    session = zenoh.open(zenoh_config("peer", BusOptions.from_env()))
     publishers = declare_publishers(session, robot, channels, wanted)
 
     def put(rec: Record) -> None:

@@ -53,7 +53,7 @@ from shared.mcaplog import (
     suffix_of,
 )
 from shared.messages import DecodeError, Message, ServiceStatus, decode
-from shared.runtime import zenoh_config
+from shared.runtime import BusOptions, zenoh_config
 from shared.scenario import ScenarioError, scenario_from_text
 
 CLOCK_SOURCES = ("sim", "hw_gateway")
@@ -268,7 +268,7 @@ class PrivateBus:
         into `outputs`; return once every service is up and linked."""
         names = {c.name for c in self.sup.children} - {"router"}
         self.sup.start_all()
-        self.session = zenoh.open(zenoh_config("peer"))
+        self.session = zenoh.open(zenoh_config("peer", BusOptions.from_env()))
         seen: set[str] = set()
 
         def on_status(sample: zenoh.Sample) -> None:

@@ -6,13 +6,15 @@ router of the same version (`zenohd`) takes this place."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import signal
 import sys
 import threading
 
 import zenoh
 
-from shared.runtime import hub_endpoint, orphaned, zenoh_config
+from shared.config import ConfigError
+from shared.runtime import BusOptions, zenoh_config
 
 
 def run_router(config_file: str | None = None) -> int:
@@ -20,12 +22,18 @@ def run_router(config_file: str | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     try:
-        session = zenoh.open(zenoh_config("router", config_file))
+        bus = BusOptions.from_env()
+    except ConfigError as exc:
+        print(f"router: {exc}", file=sys.stderr)
+        return 2
+    bus = dataclasses.replace(bus, zenoh_config=config_file or bus.zenoh_config)
+    try:
+        session = zenoh.open(zenoh_config("router", bus))
     except zenoh.ZError as exc:
-        print(f"router: cannot listen on {hub_endpoint()}: {exc}", file=sys.stderr)
+        print(f"router: cannot listen on {bus.hub}: {exc}", file=sys.stderr)
         return 1
-    print(f"router: listening on {hub_endpoint()}", flush=True)
-    while not stop.wait(1.0) and not orphaned():
+    print(f"router: listening on {bus.hub}", flush=True)
+    while not stop.wait(1.0) and not bus.orphaned():
         pass
     session.close()
     return 0

@@ -34,7 +34,7 @@ from hexapod.up import (
 from shared import keys
 from shared.mcaplog import LogError, set_paths
 from shared.messages import Clock, DecodeError, decode
-from shared.runtime import zenoh_config
+from shared.runtime import BusOptions, zenoh_config
 
 START_TIMEOUT_S = 90.0
 RUN_FAILS = (ChildState.FAILED, ChildState.GAVE_UP)  # a child in one of them ends the run
@@ -119,7 +119,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
 
     os.environ["HEXAPOD_ZENOH_PORT"] = port
-    session = zenoh.open(zenoh_config("peer"))
+    session = zenoh.open(zenoh_config("peer", BusOptions.from_env()))
     session.declare_subscriber(keys.key("clock", env["HEXAPOD_ROBOT"]), progress.on_clock)
     print(
         f"hexapod run {scenario.name}: {duration:g} s sim, services and logs in {workdir}",

@@ -80,10 +80,40 @@ HISTORY = 8  # messages an input keeps for `Input.at`
 JOIN_CLOCKS = 2
 
 
-def hub_endpoint() -> str:
-    """The local hub every peer connects to (`HEXAPOD_ZENOH_PORT` moves it, for tests)."""
-    port = int(os.environ.get("HEXAPOD_ZENOH_PORT", DEFAULT_HUB_PORT))
-    return f"tcp/127.0.0.1:{port}"
+@dataclasses.dataclass(frozen=True)
+class BusOptions:
+    """Where a process meets the bus. Read from the environment once, at the entry point
+    (`from_env`: `service_main`, the CLI), and passed down; nothing below reads it."""
+
+    hub_port: int = DEFAULT_HUB_PORT  # the local hub (`hexapod router`) every peer connects to
+    robot: str | None = None  # robot id in the key space (None: the config's name)
+    zenoh_config: str | None = None  # a Zenoh config file replacing the loopback defaults
+    supervisor_pid: int | None = None  # the supervisor this process ends with
+
+    @classmethod
+    def from_env(cls, env: Mapping[str, str] = os.environ) -> BusOptions:
+        """`HEXAPOD_ZENOH_PORT`, `HEXAPOD_ROBOT`, `ZENOH_CONFIG`, `HEXAPOD_SUPERVISOR_PID`."""
+        port, pid = env.get("HEXAPOD_ZENOH_PORT"), env.get("HEXAPOD_SUPERVISOR_PID")
+        for var, text in (("HEXAPOD_ZENOH_PORT", port), ("HEXAPOD_SUPERVISOR_PID", pid)):
+            if text is not None and not (text.isdigit() and 0 < int(text) < 2**31):
+                raise ConfigError(f"${var}: expected a positive integer, got {short_repr(text)}")
+        if port is not None and int(port) > 65535:
+            raise ConfigError(f"$HEXAPOD_ZENOH_PORT: expected a port 1-65535, got {port}")
+        return cls(
+            hub_port=DEFAULT_HUB_PORT if port is None else int(port),
+            robot=env.get("HEXAPOD_ROBOT") or None,
+            zenoh_config=env.get("ZENOH_CONFIG") or None,
+            supervisor_pid=None if pid is None else int(pid),
+        )
+
+    @property
+    def hub(self) -> str:
+        return f"tcp/127.0.0.1:{self.hub_port}"
+
+    def orphaned(self) -> bool:
+        """True when this process was started by a supervisor that is gone: supervised
+        processes end with their supervisor instead of lingering."""
+        return self.supervisor_pid is not None and os.getppid() != self.supervisor_pid
 
 
 def _in_order(msg: Message) -> bool:
@@ -93,25 +123,17 @@ def _in_order(msg: Message) -> bool:
     return isinstance(msg, Clock) and msg.lockstep
 
 
-def orphaned() -> bool:
-    """True when this process was started by a supervisor (`HEXAPOD_SUPERVISOR_PID`) that is
-    gone: supervised processes end with their supervisor instead of lingering."""
-    pid = os.environ.get("HEXAPOD_SUPERVISOR_PID")
-    return pid is not None and os.getppid() != int(pid)
-
-
-def zenoh_config(mode: str = "peer", config_file: str | None = None) -> zenoh.Config:
-    """Zenoh config: a file if given (or `$ZENOH_CONFIG`), else loopback defaults."""
-    path = config_file or os.environ.get("ZENOH_CONFIG")
-    if path:
-        return zenoh.Config.from_file(path)
+def zenoh_config(mode: str, bus: BusOptions) -> zenoh.Config:
+    """Zenoh config: `bus.zenoh_config` if given, else loopback defaults around its hub."""
+    if bus.zenoh_config:
+        return zenoh.Config.from_file(bus.zenoh_config)
     c = zenoh.Config()
     c.insert_json5("mode", f'"{mode}"')
     c.insert_json5("scouting/multicast/enabled", "false")
     if mode == "router":
-        c.insert_json5("listen/endpoints", f'["{hub_endpoint()}"]')
+        c.insert_json5("listen/endpoints", f'["{bus.hub}"]')
     else:
-        c.insert_json5("connect/endpoints", f'["{hub_endpoint()}"]')
+        c.insert_json5("connect/endpoints", f'["{bus.hub}"]')
         c.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
         c.insert_json5("scouting/gossip/enabled", "true")
     # A frozen peer is declared gone after ~0.9 x lease (REFERENCE.md); 2 s, not 10 s.
@@ -443,13 +465,12 @@ class Node:
         self,
         name: str,
         cfg: RobotConfig,
-        *,
-        zenoh_config_file: str | None = None,
-        robot: str | None = None,
+        bus: BusOptions = BusOptions(),
     ) -> None:
         self.name = name
         self.cfg = cfg
-        self.robot = robot or os.environ.get("HEXAPOD_ROBOT") or cfg.name
+        self.bus = bus
+        self.robot = bus.robot or cfg.name
         self.log = logging.getLogger(name)
         self.counters = Counters()
         self.state = "starting"
@@ -480,7 +501,7 @@ class Node:
         self._events_cond = threading.Condition()
         self._limited: dict[str, float] = {}
         self._shutdown_hooks: list[Callable[[], None]] = []
-        self.session = zenoh.open(zenoh_config("peer", zenoh_config_file))
+        self.session = zenoh.open(zenoh_config("peer", bus))
         self._subs: list[Any] = []
         self._subs.append(
             self.session.liveliness().declare_subscriber(
@@ -718,7 +739,7 @@ class Node:
 
     def _status_loop(self) -> None:
         while not self._stop.wait(STATUS_PERIOD_S):
-            if orphaned():
+            if self.bus.orphaned():
                 self.log.warning("supervisor gone: stopping")
                 self.stop()
                 return
@@ -850,15 +871,15 @@ EXIT_INPUT_ERROR = 2  # usage, config or input-file error (contract with hexapod
 EXIT_RUNTIME_ERROR = 1
 
 
-def _open_node(name: str, cfg: RobotConfig, args: argparse.Namespace) -> Node | int:
+def _open_node(name: str, cfg: RobotConfig, bus: BusOptions) -> Node | int:
     """The service's node, or the exit code after a one-line error."""
     try:
-        return Node(name, cfg, zenoh_config_file=args.zenoh_config, robot=args.robot)
+        return Node(name, cfg, bus)
     except keys.RobotIdError as exc:
         print(f"{name}: {exc}", file=sys.stderr)
         return EXIT_INPUT_ERROR
     except zenoh.ZError as exc:
-        zenoh_file = args.zenoh_config or os.environ.get("ZENOH_CONFIG")
+        zenoh_file = bus.zenoh_config
         where = zenoh_file or "default config"
         print(f"{name}: cannot open the bus ({where}): {one_line(str(exc))}", file=sys.stderr)
         return EXIT_INPUT_ERROR if zenoh_file else EXIT_RUNTIME_ERROR
@@ -890,7 +911,15 @@ def service_main(
     except ConfigError as exc:
         print(f"{name}: config error: {exc}", file=sys.stderr)
         return EXIT_INPUT_ERROR
-    node = _open_node(name, cfg, args)
+    try:
+        env = BusOptions.from_env()
+    except ConfigError as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
+        return EXIT_INPUT_ERROR
+    bus = dataclasses.replace(
+        env, robot=args.robot or env.robot, zenoh_config=args.zenoh_config or env.zenoh_config
+    )
+    node = _open_node(name, cfg, bus)
     if isinstance(node, int):
         return node
     install_signal_handlers(node)

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
-from shared.runtime import Node
+from shared.runtime import BusOptions, Node
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -96,7 +96,7 @@ def running_nodes(
 
     for k in ("HEXAPOD_ZENOH_PORT", "HEXAPOD_ROBOT"):
         monkeypatch.setenv(k, bus_env[k])
-    nodes = {name: Node(name, RobotConfig()) for name in names}
+    nodes = {name: Node(name, RobotConfig(), BusOptions.from_env()) for name in names}
     threads = [threading.Thread(target=n.run, daemon=True) for n in nodes.values()]
     for t in threads:
         t.start()

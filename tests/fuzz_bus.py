@@ -39,7 +39,7 @@ from shared import keys
 from shared import messages as m
 from shared.config import RobotConfig
 from shared.geometry import joint_limits
-from shared.runtime import SEQUENCE, STATUS_PERIOD_S, zenoh_config
+from shared.runtime import SEQUENCE, STATUS_PERIOD_S, BusOptions, zenoh_config
 from tests.conftest import free_port, wait_until
 from tests.message_gen import junk
 
@@ -196,7 +196,7 @@ def fuzz_up(
     reader.start()
     cfg = RobotConfig()
     watch = Watch(cfg)
-    session = zenoh.open(zenoh_config("peer"))
+    session = zenoh.open(zenoh_config("peer", BusOptions.from_env()))
     subs = watch.attach(session, robot)
     try:
         if not wait_until(

@@ -76,7 +76,7 @@ def run_killing_recorder(
     """`hexapod run` with SIGKILL to its recorder at each sim time of `kill_at_s`."""
     import zenoh
 
-    from shared.runtime import zenoh_config
+    from shared.runtime import BusOptions, zenoh_config
 
     port, robot = str(_free_port()), f"k{uuid.uuid4().hex[:8]}"
     env = dict(os.environ, HEXAPOD_ZENOH_PORT=port, HEXAPOD_ROBOT=robot, PYTHONUNBUFFERED="1")
@@ -115,7 +115,7 @@ def run_killing_recorder(
                 kills.append((stamp, time.monotonic() - wall0))
 
     os.environ.update(HEXAPOD_ZENOH_PORT=port, HEXAPOD_ROBOT=robot)
-    session = zenoh.open(zenoh_config("peer"))
+    session = zenoh.open(zenoh_config("peer", BusOptions.from_env()))
     session.declare_subscriber(keys.key("clock", robot), on_clock)
     try:
         proc.wait(600)

@@ -3,6 +3,7 @@ service processes, and message factories."""
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 import time
@@ -14,7 +15,7 @@ import numpy as np
 
 from shared import messages as m
 from shared.config import RobotConfig
-from shared.runtime import Node
+from shared.runtime import BusOptions, Node
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -57,7 +58,7 @@ class StatusWatch:
 
 def bus_node(robot: str) -> Node:
     """A node for the test process itself (the caller sets the bus environment)."""
-    return Node("tester", RobotConfig(), robot=robot)
+    return Node("tester", RobotConfig(), dataclasses.replace(BusOptions.from_env(), robot=robot))
 
 
 def imu(stamp: float) -> m.Imu:

@@ -16,7 +16,7 @@ from conftest import ROOT, running_nodes, wait_until
 
 from shared import messages as m
 from shared.config import RobotConfig
-from shared.runtime import Node
+from shared.runtime import BusOptions, Node
 
 pytestmark = pytest.mark.integration
 
@@ -38,7 +38,7 @@ def test_the_documented_node_serves_every_tick(
     exec(compile(example_source(), "docs/architecture.md", "exec"), example)
     with running_nodes(bus_env, monkeypatch, ("sim",)) as nodes:
         sim = nodes["sim"]
-        tilt = Node("tilt", RobotConfig())
+        tilt = Node("tilt", RobotConfig(), BusOptions.from_env())
         tilt.serve(example["build"](tilt, SimpleNamespace()))  # type: ignore[operator]
         threading.Thread(target=tilt.run, daemon=True).start()
         try:

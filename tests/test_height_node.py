@@ -21,7 +21,7 @@ from services.height.synthetic import Intrinsics, box_on_floor, render_depth
 from shared import messages as m
 from shared.config import RobotConfig
 from shared.keys import status_key
-from shared.runtime import Node
+from shared.runtime import BusOptions, Node
 
 ROOT = Path(__file__).resolve().parent.parent
 CFG = RobotConfig()
@@ -56,7 +56,7 @@ def bus(bus_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[No
     for k in ("HEXAPOD_ZENOH_PORT", "HEXAPOD_ROBOT"):
         monkeypatch.setenv(k, bus_env[k])
     service = subprocess.Popen([sys.executable, "-m", "services.height"], env=bus_env, cwd=ROOT)
-    node = Node("height_test", CFG)
+    node = Node("height_test", CFG, BusOptions.from_env())
     try:
         yield node
     finally:

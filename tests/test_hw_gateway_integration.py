@@ -35,7 +35,7 @@ from services.hw_gateway.servo_link import (
 from shared import messages as m
 from shared.config import RobotConfig
 from shared.keys import key, status_key
-from shared.runtime import REPLAY_ATTACHMENT, zenoh_config
+from shared.runtime import REPLAY_ATTACHMENT, BusOptions, zenoh_config
 
 ROOT = Path(__file__).resolve().parent.parent
 CFG = RobotConfig()
@@ -133,7 +133,7 @@ class Bus:
 
     def __init__(self, robot: str) -> None:
         self.robot = robot
-        self.session = zenoh.open(zenoh_config("peer"))
+        self.session = zenoh.open(zenoh_config("peer", BusOptions.from_env()))
         self.got: dict[str, list[tuple[float, Any]]] = {}
         self._subs: list[Any] = []
         self.cmd = self.session.declare_publisher(key("cmd/joints", robot))

@@ -16,7 +16,14 @@ from conftest import wait_until
 
 from shared import messages as m
 from shared.config import RobotConfig
-from shared.runtime import FUTURE_WINDOW_S, REPLAY_ATTACHMENT, Node, Service, zenoh_config
+from shared.runtime import (
+    FUTURE_WINDOW_S,
+    REPLAY_ATTACHMENT,
+    BusOptions,
+    Node,
+    Service,
+    zenoh_config,
+)
 
 
 @pytest.fixture
@@ -30,7 +37,7 @@ def nodes(bus_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[
 
 
 def make(nodes: list[Node], name: str) -> Node:
-    node = Node(name, RobotConfig())
+    node = Node(name, RobotConfig(), BusOptions.from_env())
     nodes.append(node)
     return node
 
@@ -235,7 +242,7 @@ def test_trigger_runs_on_main_thread_and_replay_is_not_actuated(nodes: list[Node
 def test_status_is_published_about_once_a_second(nodes: list[Node]) -> None:
     node = make(nodes, "tilt")
     got: list[m.ServiceStatus] = []
-    listener = zenoh.open(zenoh_config("peer"))
+    listener = zenoh.open(zenoh_config("peer", BusOptions.from_env()))
     try:
         listener.declare_subscriber(
             f"hexapod/{node.robot}/status/tilt",
@@ -321,7 +328,7 @@ def test_one_clock_source_is_followed_until_it_leaves(nodes: list[Node]) -> None
     out = sim.publisher("clock")
     assert wait_until(lambda: "legs" in sim.alive and "sim" in sub.alive)
     assert wait_until(lambda: (out.put(recorder_support.clock(5)), bool(seen))[1])
-    forger = zenoh.open(zenoh_config("peer"))
+    forger = zenoh.open(zenoh_config("peer", BusOptions.from_env()))
     try:
         key = sub.key("clock")
         assert wait_until(

@@ -20,7 +20,7 @@ from shared import messages as m
 from shared.config import load_config
 from shared.geometry import body_ik, neutral_feet
 from shared.keys import KEYS
-from shared.runtime import Node
+from shared.runtime import BusOptions, Node
 
 ROOT = Path(__file__).resolve().parent.parent
 CFG = load_config()
@@ -34,7 +34,7 @@ class Bus:
     each clock with a hold-stance joint command. Alive (liveliness token) once made."""
 
     def __init__(self, name: str) -> None:
-        self.node = Node(name, CFG)
+        self.node = Node(name, CFG, BusOptions.from_env())
         self.got: dict[str, list[Any]] = collections.defaultdict(list)
         self.ended = threading.Event()
         self.ticked = threading.Event()  # 20 clocks seen

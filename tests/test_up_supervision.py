@@ -24,7 +24,7 @@ from hexapod.metrics import read_log
 from shared import keys
 from shared import messages as m
 from shared.config import RobotConfig
-from shared.runtime import zenoh_config
+from shared.runtime import BusOptions, zenoh_config
 
 pytestmark = pytest.mark.integration
 
@@ -41,7 +41,7 @@ class Watch:
         self.decode_errors: dict[str, int] = {}
         self.position: np.ndarray | None = None
         self.lowest_z = np.inf
-        self.session = zenoh.open(zenoh_config("peer"))
+        self.session = zenoh.open(zenoh_config("peer", BusOptions.from_env()))
         self.session.declare_subscriber(f"hexapod/{robot}/status/*", self._status)
         self.session.declare_subscriber(keys.key("truth/state", robot), self._truth)
 
