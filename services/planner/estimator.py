@@ -1,44 +1,9 @@
 """The planner's world body pose estimate (x, y, z, yaw), published with every FootTargets.
 
-Legged odometry: a planted foot does not move in the world. Its world position is stored
-when it touches down (the paper's drift correction, sec. 3.1.2: recomputed from the body pose
-estimate and the planner's body-frame foot position, not taken from the prediction), and
-while it supports, the body pose is the rigid 2-D transform that maps the support feet's
-body-frame positions onto their world positions (a least-squares fit over the 3 or 6 planted
-feet; exact when they move rigidly, as the planner moves them); z = mean(support world z -
-support body z).
-
-Corrections, complementary-filter style: each new valid LPS fix pulls x, y toward it and
-each IMU sample pulls yaw toward the IMU yaw, with the time constant
-guidance.lps_filter_tau_s; z is pulled with the longer LPS_Z_TAU_S. x, y and yaw are corrected
-by moving the stored world positions of the planted feet rigidly with the pose (so the next
-fit returns the corrected pose); z by an offset that the planner's foot heights never see (an
-LPS jitter must not bounce the body).
-
-Decision (z). The height service answers in the estimate's world (eq. 14 with the snapshot's
-pose z) and the planner turns that back with the pose z of the request, so every change of
-the z offset between a snapshot and its use lands on a foot's height. At 0.3 s the 5 mm LPS
-noise moved it ~3 mm from one step to the next: a tripod landed that much high or low, the
-body rocked between the tripods and the late tripod slipped. The odometry's z drifts only
-when a foot lands off its planned height, but then (rubble) by up to 1-2 cm, and every
-terrain height read meanwhile is off by as much. LPS_Z_TAU_S = 1 s halves the step-to-step
-noise (1.2 mm) and still takes such a drift out within a step or two (measured: flat
-foothold error rms 3.8 -> 3.2 mm, rubble terrain height error rms 6.4 -> 5.6 mm; 3 s: 3.0
-and 8.0).
-
-Initial pose (decision): the mean of the valid fixes of the first INITIAL_AVERAGE_S, taken
-standing (`StandingFixes`; the planner node's setting): one fix is off by the LPS noise (the
-sim's first one by 13 mm), and the first step's footholds are predicted from it.
-
-Latency: in the sim a fix (and an IMU sample) published before clock k measures the body
-after the targets of tick k-1, so the estimate trails the body by about one tick of motion
-(v dt: 2 mm at 0.1 m/s, below the LPS noise); no compensation is attempted.
-
-      world                 odometry: pose = fit(body xy of support -> world xy of support)
-        ^   o    o          LPS/IMU:  pose' = pose + k (measurement - pose)
-        |     []            planted feet: world' = pose' . pose^-1 . world
-        |   o    o
-        +-------->          Initialised from the mean of the first fixes and the IMU yaw.
+Legged odometry (a rigid 2-D fit of the support feet's body positions onto their stored world
+positions, stored at touchdown: the drift correction of sec. 3.1.2), pulled toward LPS fixes
+and the IMU yaw by complementary filters. Derivation: README.md, "Pose estimate"; the z
+filter and initial pose decisions: docs/decisions.md.
 """
 
 from __future__ import annotations
@@ -51,13 +16,13 @@ from services.planner.plane import move_rigidly, to_world
 from shared.geometry import N_LEGS, wrap_angle
 from shared.messages import LpsFix
 
-LPS_Z_TAU_S = 1.0  # s, z filter (see the module docstring)
+LPS_Z_TAU_S = 1.0  # s, time constant of the z filter (docs/decisions.md)
 INITIAL_AVERAGE_S = 0.4  # s of fixes averaged for the initial pose: 5 at 10 Hz, noise / sqrt(5)
 
 
 def fit_rigid_2d(body_xy: np.ndarray, world_xy: np.ndarray) -> np.ndarray:
-    """Planar pose (x, y, yaw) that best maps (n, 2) body points onto world points, n >= 2
-    (least squares; the 2-D Kabsch solution in closed form)."""
+    """Planar pose (x, y m, yaw rad) that best maps the (n, 2) `body_xy` onto `world_xy` (m),
+    n >= 2: least squares, the closed-form 2-D Kabsch solution (README.md)."""
     pb, pw = body_xy - body_xy.mean(axis=0), world_xy - world_xy.mean(axis=0)
     yaw = np.arctan2(np.sum(pb[:, 0] * pw[:, 1] - pb[:, 1] * pw[:, 0]), np.sum(pb * pw))
     c, s = np.cos(yaw), np.sin(yaw)
@@ -69,7 +34,7 @@ def fit_rigid_2d(body_xy: np.ndarray, world_xy: np.ndarray) -> np.ndarray:
 @dataclass
 class StandingFixes:
     """The valid LPS fixes of a robot standing before it first walks, averaged over
-    `window_s` from the first one (a repeated fix counts once)."""
+    `window_s` (s) from the first one (a repeated stamp counts once)."""
 
     window_s: float
     first: float | None = None
@@ -92,7 +57,8 @@ class StandingFixes:
 
 
 def filter_gain(dt: float, tau: float) -> float:
-    """Complementary-filter gain of one measurement dt apart: 1 - exp(-dt / tau)."""
+    """Complementary-filter gain of one measurement `dt` s apart: 1 - exp(-dt / tau), tau in
+    s (1 for tau <= 0)."""
     return 1.0 if tau <= 0.0 else float(1.0 - np.exp(-dt / tau))
 
 
@@ -104,7 +70,8 @@ class PoseEstimator:
         self.z_offset = 0.0  # estimate z - planner (odometry) z
 
     def initialise(self, pose: np.ndarray, feet_xy: np.ndarray) -> None:
-        """All feet planted at `feet_xy` (body) under the planar pose (x, y, yaw)."""
+        """All feet planted at the (6, 2) body-frame `feet_xy` (m) under the planar pose
+        (x, y m, yaw rad)."""
         self.world_xy = to_world(pose, feet_xy)
         self.z_offset = 0.0
 

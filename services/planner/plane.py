@@ -1,13 +1,5 @@
-"""Planar rigid transforms: footholds, strides and the pose estimate are all 2-D.
-
-A planar pose (x, y, yaw) maps body-frame points to the world:
-
-      world y                          p_w = R(yaw) p_b + (x, y)
-        ^        body x
-        |       /                      R(a) = [[cos a, -sin a],
-        |      /  yaw (CCW)                    [sin a,  cos a]]
-        |     o (x, y)
-        +-------------> world x
+"""Planar rigid transforms: a pose (x, y, yaw) maps body points to the world,
+p_w = R(yaw) p_b + (x, y) (README.md, "Planar transforms").
 """
 
 from __future__ import annotations
@@ -22,7 +14,7 @@ def rot2(angle: float) -> np.ndarray:
 
 
 def to_world(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """(n, 2) body-frame points -> world, with the planar pose (x, y, yaw)."""
+    """(n, 2) body-frame points (m) -> world, with the planar pose (x, y m, yaw rad)."""
     return points @ rot2(pose[2]).T + pose[:2]
 
 
@@ -32,6 +24,6 @@ def to_body(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
 
 
 def move_rigidly(points: np.ndarray, old_pose: np.ndarray, new_pose: np.ndarray) -> np.ndarray:
-    """World points carried along when a body pose is moved from `old_pose` to `new_pose`:
-    their body-frame coordinates stay the same."""
+    """(n, 2) world points carried along when a pose moves from `old_pose` to `new_pose`
+    (x, y, yaw): their body-frame coordinates stay the same."""
     return to_world(new_pose, to_body(old_pose, points))

@@ -1,29 +1,8 @@
-"""Swing path (paper eq. 5): one sixth-order polynomial per axis, in normalised time.
+"""Swing path (paper eq. 5): one sixth-order polynomial per axis in u = t / T_swing in [0, 1].
 
-    q(u) = a0 + a1 u + ... + a6 u^6,   u = t / T_swing in [0, 1]
-
-Seven conditions fix the seven coefficients (decision on the paper's open point: the paper
-lists six, q(0), q(1/2), q(1), q'(0) = q'(1) = 0 and q''(1/2) = 0; we replace q''(1/2) = 0 by
-zero acceleration at lift-off and touchdown, so the foot leaves and meets the ground without
-a jerk in the servo command):
-
-    q(0) = lift-off   q(1/2) = mid   q(1) = touchdown
-    q'(0) = q'(1) = 0                q''(0) = q''(1) = 0
-
-In closed form q = a + (b - a) g(u) + (m - (a + b)/2) h(u), with the minimum-jerk quintic
-g = 10u^3 - 15u^4 + 6u^5 and the bump h = 64 u^3 (1 - u)^3; so q''(1/2) = 0 still holds when
-the mid point is the average of the ends (x and y, see `plan_swing`), not for z.
-
-      z ^           apex (mid, u = 1/2)
-        |          .-*-.
-        |        .'     '.
-        |       /         \\          x, y: a = L, b = T, mid = (L + T)/2: a straight
-        |      |           |               line in the body frame (one shape g for both)
-        |  L __/           \\__ T    z:    a = lift-off height, b = touchdown height
-        +--------------------------> u
-
-The path is evaluated against the step progress s (not wall time), so the step frequency may
-change during a swing: dq/dt = q'(s) ds/dt still vanishes wherever q'(s) and q''(s) do.
+Conditions: q(0) = lift-off, q(1/2) = mid, q(1) = touchdown, q'(0) = q'(1) = 0 and (our
+choice for the paper's open seventh) q''(0) = q''(1) = 0. Closed form, step up/down paths and
+re-solving: README.md, "Swing path".
 """
 
 from __future__ import annotations
@@ -42,8 +21,8 @@ B = 64.0 * np.array([0.0, 0.0, 0.0, 1.0, -3.0, 3.0, -1.0])  # h(u) = 64 u^3 (1 -
 
 
 def boundary_polynomial(conditions: Sequence[Condition]) -> np.ndarray:
-    """Coefficients (n, axes), lowest order first, of the degree n-1 polynomial meeting n
-    conditions q^(k)(u) = value: one n x n solve (u within [0, 1] keeps it well conditioned)."""
+    """(n, axes) coefficients, lowest order first, of the degree n-1 polynomial meeting the n
+    `conditions` q^(k)(u) = value: one n x n solve (u in [0, 1] keeps it well conditioned)."""
     n = len(conditions)
     a = np.zeros((n, n))
     for row, (u, k, _) in enumerate(conditions):
@@ -53,7 +32,8 @@ def boundary_polynomial(conditions: Sequence[Condition]) -> np.ndarray:
 
 
 def swing_coefficients(start: np.ndarray, mid: np.ndarray, end: np.ndarray) -> np.ndarray:
-    """(7, axes) coefficients of eq. 5 with our seven conditions (module docstring)."""
+    """(7, axes) coefficients of eq. 5 through `start`, `mid` (u = 1/2) and `end` (m), with
+    zero velocity and acceleration at both ends."""
     zero = np.zeros_like(np.atleast_1d(np.asarray(start, float)))
     return boundary_polynomial(
         [(0.0, 0, start), (0.5, 0, mid), (1.0, 0, end)]
@@ -62,20 +42,22 @@ def swing_coefficients(start: np.ndarray, mid: np.ndarray, end: np.ndarray) -> n
 
 
 def smooth_step(u: float) -> float:
-    """g(u), the minimum-jerk quintic 0 -> 1 (what eq. 5 gives for start 0, mid 1/2, end 1)."""
+    """g(u) = 10u^3 - 15u^4 + 6u^5, the minimum-jerk quintic 0 -> 1 (eq. 5 through 0, 1/2, 1),
+    with u clamped to [0, 1]."""
     return float(P.polyval(min(max(u, 0.0), 1.0), G))
 
 
 @dataclass(frozen=True)
 class Segment:
-    """One polynomial piece over the step progress [s0, s1], in u = (s - s0) / (s1 - s0)."""
+    """One polynomial piece over the step progress [s0, s1], in u = (s - s0) / (s1 - s0);
+    coefficients (n, 3) m: x, y in the body frame, z in the plan frame."""
 
     s0: float
     s1: float
     coeffs: np.ndarray  # (n, 3): x, y (body frame), z (planner world frame)
 
     def at(self, s: float, order: int = 0) -> np.ndarray:
-        """(3,) position (order 0) or its order-th derivative with respect to s."""
+        """(3,) position (m, order 0) or its order-th derivative with respect to s."""
         span = self.s1 - self.s0
         c = P.polyder(self.coeffs, order) if order else self.coeffs
         return P.polyval((s - self.s0) / span, c) / span**order
@@ -83,8 +65,8 @@ class Segment:
 
 @dataclass(frozen=True)
 class SwingPath:
-    """A swing as consecutive polynomial pieces over s in [0, 1], plus corrections that add
-    to it from their own s0 on (that is how `resolved` changes the rest of a swing)."""
+    """A swing as consecutive polynomial pieces over the step progress s in [0, 1], plus
+    corrections that add to it from their own s0 on (`resolved`)."""
 
     segments: tuple[Segment, ...]
     apex_s: float  # where the path passes its mid point (the apex)
@@ -98,18 +80,9 @@ class SwingPath:
         )
 
     def resolved(self, s_now: float, end_z: float, apex_z: float) -> SwingPath:
-        """The rest of the swing from `s_now` re-solved for new end and apex heights, by
-        adding dz(u) = (end change) g(u) + (apex rise) h(u) over u = (s - s_now)/(1 - s_now):
-
-            z ^        new   .-.          g and h start with zero value, velocity and
-              |           .'    '.         acceleration: no jerk at s_now; g ends at 1
-              |  old  .-'--.      '.       and h at 0, both with zero slope: the new
-              |   ..-'      '-.     '.     end is met as a touchdown should be.
-              +---|--------------'----*--> s
-                s_now                 new end
-
-        x and y stay as they are; the apex is only ever raised (a drop needs no more
-        clearance); the result stays between the old path and the new ends, never wild."""
+        """The rest of the swing from `s_now` re-solved for new `end_z` and `apex_z` (m): adds
+        dz(u) = (end change) g(u) + (apex rise) h(u), u = (s - s_now) / (1 - s_now), with no
+        jerk at s_now (README.md). x and y are kept; the apex is only ever raised."""
         end_change = end_z - self.at(1.0)[2]
         apex_rise = max(0.0, apex_z - self.at(self.apex_s)[2])
         dz = np.zeros((7, 3))
@@ -127,25 +100,11 @@ def plan_swing(
     apex_z: float,
     end_z: float,
 ) -> SwingPath:
-    """The swing from the lift-off point to the touchdown point with the heights of sec. 3.1.3
-    (`heights.StepHeights`), in the ground frame of the step (see `planner`).
-
-    Mid point: the average of the ends in x and y (equal to the neutral point, eq. 3, in steady
-    straight walking, and never a detour when a step starts elsewhere, e.g. from standing), and
-    the apex height in z. Stepping up (start_z above the ground the foot stands on): the foot
-    first rises straight up to start_z, then travels. Stepping down (end_z below start_z): the
-    mirror image, the paper's "start height kept until the step ends" applied to the foot: it
-    travels at the start height and only then goes straight down onto the lower foothold, so it
-    never cuts the edge it steps off. The swing time is shared in proportion to the distances,
-    so the foot keeps about the same pace.
-
-         z ^     .-*-.                         .-*-.
-           |   .'     '.                     .'     '.
-    start_z|  +         '-- T       start_z --'         +   (straight down)
-           |  | rise                                    |
-    lift_z |  L                           end_z       T +
-           +--------------------->  x   +------------------>  x
-    """
+    """The swing (eq. 5) from `lift_off_xy` to `touchdown_xy` (body frame, m) with the heights
+    of sec. 3.1.3 (`heights.StepHeights`, plan frame, m). Mid point: the ends' average in x, y
+    (eq. 3's neutral point in steady walking), apex_z in z. A step up rises straight to start_z
+    first, a step down travels at start_z and then drops straight onto end_z; the pieces share
+    the swing in proportion to their lengths (README.md, "Swing path")."""
     lo = np.append(lift_off_xy, lift_z)
     start = np.append(lift_off_xy, start_z)
     end = np.append(touchdown_xy, end_z)
