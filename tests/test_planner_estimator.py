@@ -101,8 +101,10 @@ def test_the_slower_z_filter_keeps_lps_noise_off_the_foot_heights() -> None:
             est.correct_lps(pose, fix, 0.0, filter_gain(0.1, tau))
             offsets.append(est.z_offset)
         spread[tau] = float(np.std(np.diff(np.array(offsets[100:])[::10])))  # 1 s apart
-    assert spread[0.3] > 0.0025  # ~2.8 mm: a tripod lands that much high or low
-    assert spread[LPS_Z_TAU_S] < 0.5 * spread[0.3]  # ~1.2 mm
+    # docs/decisions.md D9: ~2.8 mm at 0.3 s (3.1 with this seed), ~1.2 mm at 1 s
+    assert 0.0025 < spread[0.3] < 0.0033  # a tripod lands that much high or low
+    assert 0.0010 < spread[LPS_Z_TAU_S] < 0.0015
+    assert spread[LPS_Z_TAU_S] < 0.5 * spread[0.3]
 
 
 def test_standing_fixes_average_over_the_window_and_count_a_repeat_once() -> None:
