@@ -40,6 +40,8 @@ fuzz: $(STAMP) ## decoder property tests with 20,000 examples each, then 100,000
 
 bench: $(STAMP) ## benchmarks (reported, never asserted)
 	$(BIN)/hexapod bench height
+	$(BIN)/hexapod bench chain
+	$(BIN)/hexapod bench chain --realtime --viz  # `hexapod up`: paced, recorder and viz running
 
 determinism: $(STAMP) ## flat-straight and rubble as is and under two busy loops: same summary
 	PYTHONPATH=. $(BIN)/python tests/determinism_support.py flat-straight rubble
