@@ -130,7 +130,6 @@ def service_cpu(log: ChainLog) -> dict[str, dict[str, float]]:
         return {}
     first, last = log.clock_log_ns[0], log.clock_log_ns[-1]
     out: dict[str, dict[str, float]] = {}
-    sums = np.zeros(3)  # cpu s, sim s, wall s
     for service, statuses in sorted(log.status.items()):
         inside = [(t, s) for t, s in statuses if first <= t <= last]
         cpu = sim = wall = 0.0
@@ -141,7 +140,6 @@ def service_cpu(log: ChainLog) -> dict[str, dict[str, float]]:
                 wall += (t1 - t0) / NS_PER_S
         if sim > 0:
             out[service] = _cpu_figures(cpu, sim, wall, log.period_s)
-            sums += (cpu, sim, wall)
     if out:
         # Each service's own window: the total is the sum of the per-service rates.
         out["total"] = {
@@ -253,39 +251,37 @@ def cmd_chain(args: argparse.Namespace) -> int:
     return 0 if all(r.get("exit_code") == 0 for r in results.values()) else 1
 
 
+# The table's rows: label and the path to the figure in each rate's result.
+TABLE_ROWS = (
+    ("control rate (Hz)", ("control_rate_hz",)),
+    ("sim time (s)", ("sim_time_s",)),
+    ("real-time factor", ("real_time_factor",)),
+    ("missed ticks", ("missed_ticks",)),
+    ("latency p50 (ms)", ("latency_ms", "p50")),
+    ("latency p99 (ms)", ("latency_ms", "p99")),
+    ("latency max (ms)", ("latency_ms", "max")),
+    ("cpu s/sim s, services", ("cpu", "total", "s_per_sim_s")),
+    ("cpu s/sim s, process tree", ("process_tree_cpu", "s_per_sim_s")),
+    ("exit code", ("exit_code",)),
+)
+
+
+def _at(result: Any, path: tuple[str, ...]) -> Any:
+    for key in path:
+        result = result.get(key) if isinstance(result, dict) else None
+    return result
+
+
 def chain_table(doc: dict[str, Any]) -> str:
     """The readable form of a chain benchmark: one column per control rate."""
-    rates = doc["rates"]
-    services = sorted({s for r in rates.values() for s in r.get("cpu", {})} - {"total"})
-    rows: list[tuple[str, list[Any]]] = [
-        ("control rate (Hz)", [r.get("control_rate_hz") for r in rates.values()]),
-        ("sim time (s)", [r.get("sim_time_s") for r in rates.values()]),
-        ("real-time factor", [r.get("real_time_factor") for r in rates.values()]),
-        ("missed ticks", [r.get("missed_ticks") for r in rates.values()]),
-        *(
-            (f"latency {q} (ms)", [(r.get("latency_ms") or {}).get(q) for r in rates.values()])
-            for q in ("p50", "p99", "max")
-        ),
-        *(
-            (
-                f"cpu ms/tick {s}",
-                [r.get("cpu", {}).get(s, {}).get("ms_per_tick") for r in rates.values()],
-            )
-            for s in [*services, "total"]
-        ),
-        (
-            "cpu s/sim s, services",
-            [r.get("cpu", {}).get("total", {}).get("s_per_sim_s") for r in rates.values()],
-        ),
-        (
-            "cpu s/sim s, process tree",
-            [r.get("process_tree_cpu", {}).get("s_per_sim_s") for r in rates.values()],
-        ),
-        ("exit code", [r.get("exit_code") for r in rates.values()]),
-    ]
+    results = list(doc["rates"].values())
+    services = sorted({s for r in results for s in r.get("cpu", {})} - {"total"})
+    cpu_rows = [(f"cpu ms/tick {s}", ("cpu", s, "ms_per_tick")) for s in [*services, "total"]]
+    rows = [*TABLE_ROWS[:7], *cpu_rows, *TABLE_ROWS[7:]]
     mode = ("paced, " if doc["realtime"] else "lockstep, ") + ("viz" if doc["viz"] else "no viz")
     lines = [f"hexapod bench chain: {doc['scenario']} ({mode})"]
-    lines += [f"  {name:<28}" + "".join(f"{_cell(v):>12}" for v in values) for name, values in rows]
+    for label, path in rows:
+        lines.append(f"  {label:<28}" + "".join(f"{_cell(_at(r, path)):>12}" for r in results))
     return "\n".join(lines)
 
 
