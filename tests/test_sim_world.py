@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from services.sim import sensors
-from services.sim.node import start_height
+from services.sim.stepper import start_height
 from services.sim.terrain import build_terrain, terrain_height
 from services.sim.truth import ContactTracker, classify_contacts
 from services.sim.world import CONTACT_SLOP_M, World

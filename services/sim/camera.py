@@ -4,9 +4,10 @@ TinyRenderer costs ~22 ms a frame at 424x240, longer than a whole control tick a
 speed. So the sim captures the robot's pose at tick k, a worker process holding its own copy of
 the world (same terrain, same generated robot) renders it on the other core, and the sim
 publishes the frame, stamped with tick k's time, at tick k + `LATENCY_TICKS`, waiting for it
-there if it is late. The frame therefore shows the world exactly as it was at its stamp, and it
-reaches the bus at a fixed tick, so lockstep runs stay deterministic (the delay is also what a
-real camera has: ~60 ms here, RealSense ~30-70 ms).
+there if it is late (paced to the wall clock, it publishes it once `ready` instead). The frame
+therefore shows the world exactly as it was at its stamp, and in lockstep it reaches the bus at
+a fixed tick, so those runs stay deterministic (the delay is also what a real camera has: ~60 ms
+here, RealSense ~30-70 ms).
 
       sim (main)                         render worker (spawned)
    tick k:   pose, joints  --request-->  reset its robot to them, render, noise, Z16
@@ -89,6 +90,11 @@ class DepthCamera:
     def due(self, tick: int) -> bool:
         """A frame is to be published at this tick."""
         return bool(self._pending) and self._pending[0] + LATENCY_TICKS <= tick
+
+    def ready(self) -> bool:
+        """The worker has rendered the oldest requested frame and is sending it (`collect` waits
+        for no rendering)."""
+        return bool(self._pending) and self._conn.poll()
 
     def collect(self) -> tuple[int, np.ndarray]:
         """The oldest requested frame (capture tick, Z16 image); blocks until rendered."""
