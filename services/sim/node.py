@@ -58,7 +58,7 @@ class Sim:
         self.node.state = "running"
         self._publish([self.stepper.run_start()])
         self.pace0 = time.monotonic()
-        self._publish(self.stepper.begin())
+        self._publish_tick(self.stepper.begin())
 
     def _wait_for_services(self) -> None:
         node = self.node
@@ -114,7 +114,7 @@ class Sim:
         # A stale command is none: the servos hold their last target.
         out = stepper.advance(self.cmd.check_age(msg, stamp), missed=missed)
         self._hold_for_services()
-        self._publish(out)
+        self._publish_tick(out)
         if stepper.done:
             self.finish(completed=True)
             self.node.stop()
@@ -138,9 +138,13 @@ class Sim:
         self.held_s += time.monotonic() - t0
 
     def _publish(self, out: Outbox) -> None:
-        """Put the stepper's messages in order; the status follows the current tick."""
+        """Put the stepper's messages, in order."""
         for suffix, msg in out:
             self.out[suffix].put(msg)
+
+    def _publish_tick(self, out: Outbox) -> None:
+        """Publish a tick's messages; the bus time and status follow it."""
+        self._publish(out)
         self.node.bus_time = self.stepper.stamp
         self.node.details.update({**self.stepper.stats(), "held_s": self.held_s})
 
