@@ -6,8 +6,9 @@ After publishing tick k (clock last) the node takes cmd/joints of tick k (declar
 `Timing.THIS_TICK`: waited for as long as the legs service is alive, at most
 timing.lockstep_timeout_s for a frozen one), then has the stepper apply it and step;
 without it (legs gone or frozen) the tick is missed: counted in `missed_ticks` (status and the
-run's end RunInfo), the servos hold the last command. With --realtime the ticks are paced to the wall clock; with --hold-for (an unpaced
-`hexapod run` passes the recorder) no tick is published while that service is gone.
+run's end RunInfo), the servos hold the last command. With --realtime the ticks are paced to
+the wall clock; with --hold-for (an unpaced `hexapod run` passes the recorder) no tick is
+published while that service is gone.
 """
 
 from __future__ import annotations
