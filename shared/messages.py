@@ -118,28 +118,36 @@ def _encode_array(a: np.ndarray) -> dict[str, Any]:
     return {"dtype": a.dtype.str, "shape": list(a.shape), "data": a.tobytes()}
 
 
+ARRAY_RECORD = frozenset(("dtype", "shape", "data"))
+
+
 def _array_check(meta: typing.Mapping[str, Any]) -> Check:
     want_dtype, want_shape, limits = meta["dtype"], meta["shape"], meta["range"]
     min_len, max_len = meta["min_len"], meta["max_len"]
     dtype = np.dtype(want_dtype)
     floats = dtype.kind == "f"
+    # A fixed shape (every message's but a few) is checked by one list comparison.
+    fixed = list(want_shape) if -1 not in want_shape else None
+    ints = [int] * len(want_shape)
+
+    def shape_ok(shape: Any) -> bool:
+        if not isinstance(shape, list) or list(map(type, shape)) != ints:
+            return False
+        if fixed is not None:
+            return shape == fixed
+        return all(
+            w == s or (w == -1 and min_len <= s <= max_len)
+            for w, s in zip(want_shape, shape, strict=True)
+        )
 
     def check(name: str, raw: Any) -> np.ndarray:
-        if not isinstance(raw, dict) or raw.keys() != {"dtype", "shape", "data"}:
+        if not isinstance(raw, dict) or raw.keys() != ARRAY_RECORD:
             raise DecodeError(f"{name}: expected an array record {{dtype, shape, data}}")
         if raw["dtype"] != want_dtype:  # the encoder writes numpy's `dtype.str`
             got = short_repr(raw["dtype"], 40)
             raise DecodeError(f"{name}: dtype {got}, expected {want_dtype}")
         shape = raw["shape"]
-        if (
-            not isinstance(shape, list)
-            or len(shape) != len(want_shape)
-            or not all(type(n) is int for n in shape)
-            or any(
-                not (w == s or (w == -1 and min_len <= s <= max_len))
-                for w, s in zip(want_shape, shape, strict=True)
-            )
-        ):
+        if not shape_ok(shape):
             raise DecodeError(f"{name}: shape {short_repr(shape, 40)}, expected {list(want_shape)}")
         payload = raw["data"]
         if not isinstance(payload, bytes) or len(payload) != dtype.itemsize * math.prod(shape):
@@ -159,10 +167,16 @@ def _array_check(meta: typing.Mapping[str, Any]) -> Check:
 
 
 def _within(a: np.ndarray, lo: float, hi: float) -> bool:
-    """Every element in [lo, hi]; false for NaN (comparisons with NaN are false). A Python loop
-    is faster than two numpy reductions up to a few dozen elements (every message's arrays)."""
+    """Every element in [lo, hi]; false for NaN. Up to a few dozen elements (every message's
+    arrays) Python's min, max and sum of a list beat two numpy reductions: a NaN may slip
+    past min and max, never past the sum (NaN plus anything is NaN; an infinity, which could
+    make one from a sum, fails min or max first)."""
     if a.size <= SMALL_ARRAY:
-        return all(lo <= x <= hi for x in a.ravel().tolist())
+        values = a.ravel().tolist()
+        if not values:
+            return True
+        total = sum(values)
+        return lo <= min(values) and max(values) <= hi and total == total
     return bool(lo <= a.min() and a.max() <= hi)  # numpy's min and max propagate NaN
 
 
@@ -280,12 +294,19 @@ def field_range(cls: type[Message], name: str) -> tuple[float, float] | None:
     return meta.get("range") or meta.get("values")
 
 
+_NAMES: dict[type, tuple[str, ...]] = {}
+
+
 def encode(msg: Message) -> bytes:
     """msgpack bytes of a message; arrays as raw bytes with dtype and shape."""
+    cls = type(msg)
+    names = _NAMES.get(cls)
+    if names is None:
+        names = _NAMES[cls] = tuple(f.name for f in dataclasses.fields(cls))
     out: dict[str, Any] = {}
-    for f in dataclasses.fields(msg):
-        v = getattr(msg, f.name)
-        out[f.name] = _encode_array(np.asarray(v)) if isinstance(v, np.ndarray) else v
+    for name in names:
+        v = getattr(msg, name)
+        out[name] = _encode_array(v) if isinstance(v, np.ndarray) else v
     return msgpack.packb(out, use_bin_type=True)
 
 
@@ -311,7 +332,11 @@ def decode(cls: type[M], payload: bytes | bytearray | memoryview) -> M:
         if len({len(values[name]) for name in group}) > 1:
             lengths = ", ".join(f"{name} {len(values[name])}" for name in group)
             raise DecodeError(f"{cls.NAME}: one entry per item expected, got {lengths}")
-    return cls(**values)
+    # What the frozen dataclass's __init__ does, field by field, at a fraction of the cost:
+    # every field is there (checked above) and messages have no __post_init__.
+    msg = object.__new__(cls)
+    msg.__dict__.update(values)
+    return msg
 
 
 # --- Clock and sensors (published by services/sim and services/hw_gateway alike) -----------

@@ -97,6 +97,28 @@ def test_malformed_payloads_raise_decode_error(what: str, payload: bytes, words:
         assert w in str(err.value), what
 
 
+def _one_bad(position: int, value: float) -> bytes:
+    data = np.linspace(-1.0, 1.0, 18)
+    data[position] = value
+    return _mutate(GOOD, position={**ARRAY, "data": data.tobytes()})
+
+
+@pytest.mark.parametrize("position", [0, 9, 17])
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
+def test_one_non_finite_element_among_valid_ones_is_refused(position: int, value: float) -> None:
+    # A NaN between valid values slips past min and max: the range check must still see it.
+    with pytest.raises(m.DecodeError, match="NaN or infinity"):
+        m.decode(m.JointCommand, _one_bad(position, value))
+
+
+def test_a_decoded_message_equals_the_constructed_one() -> None:
+    msg = m.Clock(stamp=1.0, tick=50, period_s=0.02, lockstep=True, sources={"sensors/imu": 1.0})
+    back = m.decode(m.Clock, msg.encode())
+    assert back == msg
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        back.tick = 3  # type: ignore[misc]
+
+
 CLOCK = m.Clock(stamp=1.0, tick=50, period_s=0.02, lockstep=True, sources={"sensors/imu": 1.0})
 # Defect 1: one such clock crashed planner, tilt and guidance, or drove joints past limits.
 BAD_CLOCKS = [
