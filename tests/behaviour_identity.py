@@ -60,8 +60,10 @@ def verify_against(base: Path, out: Path) -> int:
 
 
 def _report(path: Path) -> str:
-    """A verify report without the line naming the log file (its directory differs)."""
-    return "\n".join(line for line in path.read_text().splitlines() if " against " not in line)
+    """A verify report without the line naming the log file (its directory differs) and
+    without any captured stderr (progress)."""
+    text = path.read_text().split("\n--stderr--", 1)[0]
+    return "\n".join(line for line in text.strip().splitlines() if " against " not in line)
 
 
 def compare(base: Path, out: Path) -> int:
