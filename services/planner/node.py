@@ -22,22 +22,9 @@ from __future__ import annotations
 import argparse
 
 from services.planner.estimator import INITIAL_AVERAGE_S
-from services.planner.planner import FootholdRequest, FootPlanner
-from shared.messages import Clock, Footholds, FootTargets, HeightReply
+from services.planner.planner import FootPlanner
+from shared.messages import Clock, HeightReply
 from shared.runtime import Node, service_main
-
-
-def footholds_message(req: FootholdRequest) -> Footholds:
-    return Footholds(
-        stamp=req.stamp,
-        step_index=req.step_index,
-        legs=req.legs.astype("<i8"),
-        world_xy=req.world_xy,
-        support_legs=req.support_legs.astype("<i8"),
-        support_world=req.support_world,
-        support_body=req.support_body,
-        body_pose=req.body_pose,
-    )
 
 
 def build(node: Node, args: argparse.Namespace) -> None:
@@ -60,35 +47,16 @@ def build(node: Node, args: argparse.Namespace) -> None:
         now, core = clock.stamp, planner.current
         command = node.previous(clock, motion)  # one tick late: see the module docstring
         tilted = node.previous(clock, tilt)  # what the legs apply this tick, as they take it
-        request = core.advance(
-            now,
-            clock.period_s,
-            command,
-            fix,
-            attitude,
-            None if tilted is None else (tilted.roll, tilted.pitch),
-        )
+        request = core.advance(now, clock.period_s, command, fix, attitude, tilted)
         if request is not None:
-            footholds_out.put(footholds_message(request))
+            footholds_out.put(request)
             if clock.lockstep:
                 reply = replies.wait_stamp(now)
                 if reply is not None:
                     core.apply_heights(reply)
-        out = core.output()
-        feet_out.put(
-            FootTargets(
-                stamp=now,
-                tick=clock.tick,
-                feet=out.feet,
-                swing=out.swing,
-                body_pose=out.body_pose,
-                phase=out.phase,
-                step_frequency_hz=out.step_frequency_hz,
-                step_index=out.step_index,
-                state=out.state.value,
-            )
-        )
-        node.state = out.state.value
+        targets = core.targets(now, clock.tick)
+        feet_out.put(targets)
+        node.state = targets.state
         node.details.update(core.details())
 
     node.on(replies, on_reply)

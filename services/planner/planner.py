@@ -1,7 +1,15 @@
 """The foot trajectory planner core: gait state machine, strides, swings, footholds, heights.
 
-Pure (numpy, no I/O): `advance` once per control tick with the inputs of that tick, optionally
-`apply_heights` with the height service's reply, then `output` for the foot targets.
+Pure (numpy, no I/O), bus messages in and out: `advance` once per control tick with the
+inputs of that tick (it returns the Footholds request when a swing starts), optionally
+`apply_heights` with the height service's reply, then `targets` for the FootTargets.
+
+State. `Step` is the plan of one step (its swing paths and heights, body height, foothold
+request), a frozen record replaced whole when the step begins, takes its height reply, and
+ends; `TickState` holds what moves every tick (step progress, twist, feet, ground frame);
+`Mode` the gait state. Whether a reply replans a swing or re-solves the rest of it follows
+from the stamps of the request and of the last targets: none of the swing went out yet, or
+some did. Everything else is computed by module functions from their arguments.
 
 Frames. Foot x, y are in the body frame. Heights (z) are kept in the plan frame, the frame
 of the legged odometry that the legs tilt the body against (`heights`, plan frame):
@@ -11,7 +19,7 @@ published pose estimate adds the LPS z offset (`estimator`).
 
 One step (s = step progress, 0 -> 1 at ds/dt = 2f):
 
-    s = 0   the other tripod just touched down. `_forecast` runs the step ahead as
+    s = 0   the other tripod just touched down. `forecast` runs the step ahead as
             `advance` will (speed ramp toward the current command, step rate, support
             motion): it gives the support feet and the twist at the coming touchdown. Swing
             legs get their touchdown points for that twist (`stride_points`), a swing path
@@ -51,7 +59,8 @@ max_step_frequency_hz <= 5 Hz and control_rate_hz >= 10 Hz in the config schema)
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -84,9 +93,17 @@ from services.planner.plane import to_body, to_world
 from services.planner.reach import ReachCeiling
 from services.planner.stride import stride_points, support_motion
 from services.planner.swing import SwingPath, plan_swing
-from shared.config import RobotConfig
+from shared.config import Gait, RobotConfig
 from shared.geometry import N_LEGS, clamp_tilt, neutral_feet
-from shared.messages import HeightReply, Imu, LpsFix, MotionCommand
+from shared.messages import (
+    Footholds,
+    FootTargets,
+    HeightReply,
+    Imu,
+    LpsFix,
+    MotionCommand,
+    TiltCommand,
+)
 from shared.timestep import clamp_dt
 
 ZERO_COMMAND = 1e-6  # |speed| (m/s) and |yaw rate| (rad/s) below this are a zero command
@@ -94,7 +111,7 @@ GROUND_REF = np.array([[0.0, 0.0], [1.0, 0.0]])  # origin and x axis of a step's
 FINAL_STEPS = 2  # after the last swing of a stop: one step per tripod back to neutral
 LATE_REPLY_S = 0.25  # a height reply later in the swing is dropped: too little swing is left
 #                      to change its heights smoothly (the leg keeps its last support height)
-STAMP_EPS = 1e-6
+STAMP_EPS = 1e-6  # s, stamps closer than this are the same instant
 
 
 class PlannerState(enum.Enum):
@@ -116,32 +133,110 @@ class PlannerState(enum.Enum):
 
 
 @dataclass(frozen=True)
-class FootholdRequest:
-    """The footholds of a swing that starts now (Footholds message contents)."""
+class Params:
+    """What the planner derives from the config, once."""
 
-    stamp: float
-    step_index: int
-    legs: np.ndarray  # (n,) swing leg ids
-    world_xy: np.ndarray  # (n, 2) predicted footholds (eqs. 6-10)
-    support_legs: np.ndarray  # (m,) support leg ids
-    support_world: np.ndarray  # (m, 3) estimate frame
-    support_body: np.ndarray  # (m, 3) body frame, now
-    body_pose: np.ndarray  # (4,) x y z yaw estimate, now
-    body_z: float  # planner-frame body z, now (to read the reply's world heights)
-    plan_z: np.ndarray  # (3,) level-frame offset -> plan z, now (`heights.plan_z_row`)
+    cfg: RobotConfig
+    neutral: np.ndarray  # (6, 3) m, neutral feet, body frame
+    yaw_accel: float  # rad/s^2, yaw-rate ramp toward a non-zero command
+    yaw_decel: float  # rad/s^2, yaw-rate ramp of a halt
+    k_lps: float  # estimator gain of one LPS fix, x and y
+    k_lps_z: float  # estimator gain of one LPS fix, z
+    k_imu: float  # estimator gain of one IMU yaw (one per tick)
+    apex_room: float  # m, least body height over the highest support foot (body_height_target)
+
+    @classmethod
+    def of(cls, cfg: RobotConfig) -> Params:
+        neutral = neutral_feet(cfg)
+        gait, tau = cfg.gait, cfg.guidance.lps_filter_tau_s
+        return cls(
+            cfg=cfg,
+            neutral=neutral,
+            yaw_accel=yaw_acceleration(gait.accel_mps2, neutral[:, :2]),
+            yaw_decel=yaw_acceleration(gait.halt_decel_mps2, neutral[:, :2]),
+            k_lps=filter_gain(1.0 / cfg.timing.lps_rate_hz, tau),
+            k_lps_z=filter_gain(1.0 / cfg.timing.lps_rate_hz, LPS_Z_TAU_S),
+            k_imu=filter_gain(cfg.control_period_s, tau),
+            apex_room=ReachCeiling.of(cfg).apex_room(neutral, gait.step_height_m),
+        )
+
+    @property
+    def gait(self) -> Gait:
+        return self.cfg.gait
+
+    @property
+    def neutral_xy(self) -> np.ndarray:
+        return self.neutral[:, :2]
 
 
 @dataclass(frozen=True)
-class PlannerOutput:
-    """One tick's foot targets (FootTargets message contents)."""
+class Tick:
+    """One tick's inputs to the gait."""
 
-    feet: np.ndarray  # (6, 3) body frame
-    swing: np.ndarray  # (6,) bool
-    body_pose: np.ndarray  # (4,) x y z yaw; zeros while initialising
-    phase: float  # stride phase in [0, 1): 0 = tripod A lifts off, 0.5 = tripod B lifts off
-    step_frequency_hz: float  # stride frequency, 0 while standing
-    step_index: int  # the step in progress (or the last one), counted from 1
-    state: PlannerState
+    stamp: float  # s, bus time
+    dt: float  # s, the period (clamped, `clamp_dt`)
+    target: np.ndarray  # (vx, vy, omega) the speed ramps toward (`target_twist`)
+    tilt: tuple[float, float]  # rad, (roll, pitch) the legs apply, clamped as they clamp it
+
+
+@dataclass(frozen=True)
+class Mode:
+    """The gait state (`PlannerState`) and what its transitions count on."""
+
+    state: PlannerState = PlannerState.INITIALISING
+    final_steps: int | None = None  # STOPPING: steps still to make after the one in progress
+    halted_at: float | None = None  # s, bus time at which the gait froze
+
+    def after_step(self) -> Mode:
+        """The mode once a step has ended: a stop counts its final steps down to STANDING."""
+        if self.final_steps == 0:
+            return replace(self, state=PlannerState.STANDING, final_steps=None)
+        if self.final_steps is not None:
+            return replace(self, final_steps=self.final_steps - 1)
+        return self
+
+
+@dataclass(frozen=True)
+class Request:
+    """A swing's foothold request and what reading its height reply takes."""
+
+    footholds: Footholds  # the control/footholds message
+    body_z: float  # plan-frame body z at the request (to read the reply's world heights)
+    plan_z: np.ndarray  # (3,) level-frame offset -> plan z at the request (`plan_z_row`)
+    replied: bool = False  # its reply was taken (applied or too late): a repeat is ignored
+
+
+@dataclass(frozen=True)
+class Step:
+    """The step in progress (or the last one), replaced whole when it begins, when its
+    height reply is applied and when it ends."""
+
+    index: int = 0  # counted from 1; 0 before the first
+    paths: Mapping[int, SwingPath] = field(default_factory=dict)  # swing leg id -> path, in
+    #                                 the step's ground frame; empty: all six feet down
+    heights: Mapping[int, StepHeights] = field(default_factory=dict)  # swing leg id -> heights
+    body: BodyHeight = BodyHeight(0.0, 0.0)  # the body z over the step progress
+    request: Request | None = None  # None between steps
+
+
+@dataclass
+class TickState:
+    """What moves every tick; x, y in the body frame, z in the plan frame."""
+
+    feet_xy: np.ndarray  # (6, 2) m; a swinging foot's: its lift-off point (ground frame)
+    ground: np.ndarray  # (6,) m, z of each leg's support (its foot tip on the terrain)
+    s: float = 0.0  # step progress, 0 -> 1
+    twist: np.ndarray = field(default_factory=lambda: np.zeros(3))  # ramped (vx, vy, omega)
+    frequency: float = 0.0  # Hz, stride frequency of the twist
+    ground_ref: np.ndarray = field(default_factory=GROUND_REF.copy)  # the step's ground frame
+    swing_shift: np.ndarray = field(default_factory=lambda: np.zeros(N_LEGS))  # m, tilt taken
+    #                                                   over by a swinging foot (`_take_over_tilt`)
+
+    def support(self, dt: float, swing: np.ndarray) -> None:
+        """Carry the support feet (not `swing`) and the ground frame along for `dt` (s)."""
+        pi = np.flatnonzero(~swing)
+        self.feet_xy[pi] = support_motion(self.feet_xy[pi], self.twist[:2], self.twist[2], dt)
+        self.ground_ref = support_motion(self.ground_ref, self.twist[:2], self.twist[2], dt)
 
 
 def valid_heights(reply: HeightReply) -> dict[int, float]:
@@ -169,49 +264,122 @@ def _idx(legs: object) -> np.ndarray:
     return np.asarray(list(legs), dtype=int) - 1
 
 
+def target_twist(command: MotionCommand | None, p: Params) -> np.ndarray:
+    """The twist (vx, vy, omega) a command asks for, limited and reachable; None (stale) is a
+    zero command."""
+    if command is None:
+        return np.zeros(3)
+    limited = limited_twist(command.speed, command.crab, command.yaw_rate, p.gait)
+    return reachable_twist(limited, p.neutral_xy, p.gait)
+
+
+def ramped(twist: np.ndarray, target: np.ndarray, dt: float, p: Params) -> np.ndarray:
+    """One tick (`dt`, s) of the speed ramp toward `target`: gentle towards a non-zero
+    command, quick towards a zero one (a halt: the robot does not walk on blind)."""
+    if _moving(target):
+        return ramp_twist(twist, target, dt, p.gait.accel_mps2, p.yaw_accel)
+    return ramp_twist(twist, target, dt, p.gait.halt_decel_mps2, p.yaw_decel)
+
+
+def frequency(twist: np.ndarray, p: Params) -> float:
+    """Stride frequency (Hz) of a twist: its fastest support foot's (eq. 1)."""
+    return step_frequency(float(np.max(foot_speeds(twist, p.neutral_xy))), p.gait)[0]
+
+
+def forecast(
+    points: np.ndarray, twist: np.ndarray, tick: Tick, first_dt: float, p: Params
+) -> tuple[np.ndarray, np.ndarray]:
+    """Support feet `points` (body frame) and the twist at the end of a step that starts now,
+    from `twist`, with `first_dt` (s) left of this tick, if the command stays as it is: the
+    ticks replayed exactly as `FootPlanner.advance` will run them."""
+    s, h = 0.0, first_dt
+    while True:
+        rate = 2.0 * frequency(twist, p)
+        if s + rate * h >= 1.0:
+            return support_motion(points, twist[:2], twist[2], (1.0 - s) / rate), twist
+        points = support_motion(points, twist[:2], twist[2], h)
+        s += rate * h
+        twist, h = ramped(twist, tick.target, tick.dt, p), tick.dt
+
+
+def next_mode(mode: Mode, stamp: float, target: np.ndarray, twist: np.ndarray, gait: Gait) -> Mode:
+    """The transitions of `PlannerState` (see there) at bus time `stamp` (s), for the
+    command's `target` twist and the ramped `twist`."""
+    if _moving(target):
+        return Mode(PlannerState.WALKING)
+    if mode.state is PlannerState.WALKING:
+        mode = replace(mode, state=PlannerState.HALTING)
+    if mode.state is PlannerState.HALTING and not np.any(twist):
+        mode = replace(mode, state=PlannerState.HALTED, halted_at=stamp)
+    if mode.state is PlannerState.HALTED and stamp - mode.halted_at >= gait.halt_hold_s - STAMP_EPS:
+        mode = replace(mode, state=PlannerState.STOPPING, final_steps=FINAL_STEPS)
+    return mode
+
+
+def swing_mask(paths: Mapping[int, SwingPath]) -> np.ndarray:
+    """(6,) True for the legs in swing."""
+    mask = np.zeros(N_LEGS, dtype=bool)
+    mask[_idx(paths)] = True
+    return mask
+
+
+def phase(step: Step, s: float) -> float:
+    """Stride phase in [0, 1): 0 = tripod A lifts off, 0.5 = tripod B lifts off."""
+    swinging = bool(step.paths)
+    index = step.index if swinging else step.index + 1
+    return ((index + 1) % 2 + (s if swinging else 0.0)) / 2.0
+
+
+def body_target(ground: np.ndarray, heights: Mapping[int, StepHeights], p: Params) -> float:
+    """The body height a step heads for: over the support heights, the swing legs' at
+    touchdown (`heights.body_height_target`)."""
+    z = ground.copy()
+    for leg, h in heights.items():
+        z[leg - 1] = h.end_z
+    return body_height_target(z, p.gait, p.apex_room)
+
+
+def plan(lift_off_xy: np.ndarray, touchdown_xy: np.ndarray, h: StepHeights) -> SwingPath:
+    """The swing path of one leg (eq. 5, `swing.plan_swing`) with its heights `h`."""
+    return plan_swing(
+        lift_off_xy,
+        touchdown_xy,
+        lift_z=h.lift_z,
+        start_z=h.start_z,
+        apex_z=h.apex_z,
+        end_z=h.end_z,
+    )
+
+
+def feet_body(now: TickState, step: Step) -> np.ndarray:
+    """(6, 3) foot targets, body frame: support feet where they stand, swing feet on their
+    paths (ground frame of the step -> body frame), z relative to the body."""
+    feet = np.column_stack([now.feet_xy, now.ground])
+    frame = frame_pose(now.ground_ref)
+    for leg, path in step.paths.items():
+        q = path.at(now.s)
+        feet[leg - 1] = (*to_world(frame, q[:2]), q[2] + now.swing_shift[leg - 1])
+    feet[:, 2] -= step.body.at(now.s)
+    return feet
+
+
 class FootPlanner:
-    """See the module docstring."""
+    """See the module docstring: `Step` is the plan of the step, `TickState` what moves every
+    tick, `Mode` the gait state; the module functions compute from their arguments."""
 
     def __init__(self, cfg: RobotConfig, initial_average_s: float = 0.0) -> None:
         """`initial_average_s`: the first pose is the mean of the LPS fixes over this long
         (estimator.StandingFixes; 0: the first fix)."""
-        self.cfg = cfg
-        self.gait = cfg.gait
-        neutral = neutral_feet(cfg)
-        self.neutral_xy = neutral[:, :2]
-        self._yaw_accel = yaw_acceleration(cfg.gait.accel_mps2, self.neutral_xy)
-        self._yaw_decel = yaw_acceleration(cfg.gait.halt_decel_mps2, self.neutral_xy)
-        tau = cfg.guidance.lps_filter_tau_s
-        self._k_lps = filter_gain(1.0 / cfg.timing.lps_rate_hz, tau)
-        self._k_imu = filter_gain(cfg.control_period_s, tau)
-        self._k_lps_z = filter_gain(1.0 / cfg.timing.lps_rate_hz, LPS_Z_TAU_S)
+        self.params = Params.of(cfg)
         self.estimator = PoseEstimator()
         self._first_fixes = StandingFixes(initial_average_s)
-        self.state = PlannerState.INITIALISING
-        self.feet_xy = self.neutral_xy.copy()
-        self.ground = neutral[:, 2].copy()  # planner world z of each leg's support
-        self.body = BodyHeight(0.0, 0.0)
-        self.twist = np.zeros(3)  # ramped (vx, vy, omega), body frame
-        self._target = np.zeros(3)  # the limited command it ramps toward
-        self._dt = cfg.control_period_s
-        self.frequency = 0.0
-        self.step_index = 0
-        self.s = 0.0
-        self.paths: dict[int, SwingPath] = {}  # swing leg id -> path; empty = all feet down
-        self.ground_ref = GROUND_REF.copy()  # the step's ground frame, in body coordinates
-        self.heights: dict[int, StepHeights] = {}
-        self.final_steps: int | None = None
-        self._halted_at: float | None = None  # stamp at which the gait froze
-        self.request: FootholdRequest | None = None
-        self.unknown_heights = 0
+        self._last_fix = -np.inf  # s, stamp of the last LPS fix taken
+        self.mode = Mode()
+        self.step = Step()
+        self.now = TickState(self.params.neutral_xy.copy(), self.params.neutral[:, 2].copy())
+        self.unknown_heights = 0  # swings that landed without a known terrain height
         self.late_replies = 0
-        self._heights_applied = False
-        self._published = False
-        self._last_fix = -np.inf
-        self._tilt = (0.0, 0.0)  # the tilt command in force (rad)
-        self.swing_shift = np.zeros(N_LEGS)  # tilt taken over by a swinging foot (m)
-        # m, least body height over the highest support foot (heights.body_height_target)
-        self.apex_room = ReachCeiling.of(cfg).apex_room(neutral, cfg.gait.step_height_m)
+        self._published_at = -np.inf  # s, stamp of the last foot targets (`targets`)
 
     # --- per tick -----------------------------------------------------------------------
 
@@ -220,302 +388,231 @@ class FootPlanner:
         stamp: float,
         dt: float,
         command: MotionCommand | None,
-        lps: LpsFix | None,
+        fix: LpsFix | None,
         imu: Imu | None,
-        tilt: tuple[float, float] | None = None,
-    ) -> FootholdRequest | None:
-        """Advance one tick; returns the foothold request when a swing starts. `command`
-        None (stale) is a zero command; `lps`/`imu` None means none fresh; `tilt` is the
-        (roll, pitch) command the legs apply (rad, clamped as they clamp it), None when there is
-        none. `dt` comes from
-        the bus: clamped (`clamp_dt`) before anything integrates over it."""
-        dt = clamp_dt(self.cfg, dt)
-        self._tilt = clamp_tilt(self.cfg, *tilt)[:2] if tilt is not None else (0.0, 0.0)
-        if self.state is PlannerState.INITIALISING:
-            if lps is None or not lps.valid or imu is None or not self._initialise(lps, imu):
+        tilt: TiltCommand | None,
+    ) -> Footholds | None:
+        """Advance one tick; returns the foothold request (control/footholds) when a swing
+        starts. `command` None (stale) is a zero command; `fix`/`imu` None means none fresh;
+        `tilt` is the command the legs apply with this tick's targets (clamped as they clamp
+        it), None when there is none. `dt` comes from the bus: clamped (`clamp_dt`) before
+        anything integrates over it."""
+        cfg = self.params.cfg
+        roll, pitch = (0.0, 0.0) if tilt is None else clamp_tilt(cfg, tilt.roll, tilt.pitch)[:2]
+        if self.mode.state is PlannerState.INITIALISING:
+            if fix is None or not fix.valid or imu is None or not self._initialise(fix, imu):
                 return None
-            lps = imu = None  # used up: they describe the pose before this tick's motion
-        target = (
-            reachable_twist(
-                limited_twist(command.speed, command.crab, command.yaw_rate, self.gait),
-                self.neutral_xy,
-                self.gait,
-            )
-            if command is not None
-            else np.zeros(3)
-        )
-        self._target, self._dt = target, dt
-        self.twist = self._ramped(self.twist)
-        self._update_state(stamp, target)
-        self.frequency = self._frequency(self.twist)
+            fix = imu = None  # used up: they describe the pose before this tick's motion
+        tick = Tick(stamp, clamp_dt(cfg, dt), target_twist(command, self.params), (roll, pitch))
+        now = self.now
+        now.twist = ramped(now.twist, tick.target, tick.dt, self.params)
+        self.mode = next_mode(self.mode, stamp, tick.target, now.twist, self.params.gait)
+        now.frequency = frequency(now.twist, self.params)
         request = None
-        if self.state not in (PlannerState.STANDING, PlannerState.HALTED):
-            if not self.paths:
-                request = self._begin_step(stamp, dt)
-            request = self._advance_gait(stamp, dt) or request
-        self._take_over_tilt(dt)
-        self._correct(lps, imu)
+        if self.mode.state not in (PlannerState.STANDING, PlannerState.HALTED):
+            if not self.step.paths:
+                request = self._begin_step(tick, tick.dt)
+            request = self._advance_gait(tick) or request
+        self._take_over_tilt(tick)
+        self._correct(fix, imu)
         return request
 
     def apply_heights(self, reply: HeightReply) -> bool:
         """Use the height reply of the current swing (sec. 3.1.3); False if it is not for
-        this swing, a repeat, or too late."""
-        req = self.request
+        this swing, a repeat, or too late. Before any target of the swing went out
+        (`targets`) the swing is planned anew, after that the rest of it is re-solved."""
+        step = self.step
+        req = step.request
         if (
             req is None
-            or self._heights_applied
-            or reply.step_index != req.step_index
-            or reply.stamp < req.stamp - STAMP_EPS
+            or req.replied
+            or reply.step_index != req.footholds.step_index
+            or reply.stamp < req.footholds.stamp - STAMP_EPS
         ):
             return False
-        self._heights_applied = True
-        if self._published and self.s > LATE_REPLY_S:
+        started = self._published_at >= req.footholds.stamp - STAMP_EPS
+        if started and self.now.s > LATE_REPLY_S:
+            self.step = replace(step, request=replace(req, replied=True))
             self.late_replies += 1
             return False
-        terrain = valid_heights(reply)
-        for k, leg in enumerate(int(x) for x in req.legs):
-            z = (
-                foot_height_from_terrain(
-                    terrain[leg], req.world_xy[k], req.body_pose, req.body_z, req.plan_z
-                )
-                if leg in terrain
-                else None
-            )
-            h = step_heights(self.heights[leg].lift_z, z, self.gait)
-            self.heights[leg] = h
-            path = self.paths[leg]
-            self.paths[leg] = (
-                path.resolved(self.s, h.end_z, h.apex_z)
-                if self._published
-                else self._plan(leg, path.at(1.0)[:2], h)
-            )
-        target = self._body_target()
-        self.body = (
-            self.body.retargeted(self.s, target) if self._published else self.body.replanned(target)
-        )
+        self.step = self._with_heights(step, valid_heights(reply), started)
         return True
 
-    def output(self) -> PlannerOutput:
-        """The foot targets of this tick."""
-        self._published = True
-        walking = self.state in (PlannerState.WALKING, PlannerState.HALTING, PlannerState.STOPPING)
-        pose = np.zeros(4) if self.state is PlannerState.INITIALISING else self._pose()
-        return PlannerOutput(
-            feet=self._feet_body(),
-            swing=self._swing_mask(),
-            body_pose=pose,
-            phase=self._phase(),
-            step_frequency_hz=self.frequency if walking else 0.0,
-            step_index=self.step_index,
-            state=self.state,
+    def targets(self, stamp: float, tick: int) -> FootTargets:
+        """The foot targets of this tick (control/feet)."""
+        self._published_at = stamp
+        state, step = self.mode.state, self.step
+        walking = state in (PlannerState.WALKING, PlannerState.HALTING, PlannerState.STOPPING)
+        return FootTargets(
+            stamp=stamp,
+            tick=tick,
+            feet=feet_body(self.now, step),
+            swing=swing_mask(step.paths),
+            body_pose=np.zeros(4) if state is PlannerState.INITIALISING else self._pose(step),
+            phase=phase(step, self.now.s),
+            step_frequency_hz=self.now.frequency if walking else 0.0,
+            step_index=step.index,
+            state=state.value,
         )
 
     def details(self) -> dict[str, object]:
         """For the node's status message."""
         return {
-            "gait_state": self.state.value,
-            "step_index": self.step_index,
-            "step_frequency_hz": round(self.frequency, 3),
+            "gait_state": self.mode.state.value,
+            "step_index": self.step.index,
+            "step_frequency_hz": round(self.now.frequency, 3),
             "unknown_heights": self.unknown_heights,
             "late_height_replies": self.late_replies,
         }
 
-    # --- state machine ------------------------------------------------------------------
+    # --- steps --------------------------------------------------------------------------
 
-    def _initialise(self, lps: LpsFix, imu: Imu) -> bool:
+    def _initialise(self, fix: LpsFix, imu: Imu) -> bool:
         """Stand while the first fixes are averaged (`StandingFixes`); True when the pose is
         set from their mean and the IMU yaw."""
-        if not self._first_fixes.add(lps):
+        if not self._first_fixes.add(fix):
             return False
         x, y, z = (float(c) for c in self._first_fixes.mean)
-        self.body = BodyHeight(z, z)
-        self.ground = z - self.gait.body_height_m + np.zeros(N_LEGS)
-        self.feet_xy = self.neutral_xy.copy()
-        self.estimator.initialise(np.array([x, y, imu.yaw]), self.feet_xy)
-        self._last_fix = lps.stamp
-        self.state = PlannerState.STANDING
+        self.step = Step(body=BodyHeight(z, z))
+        self.now.ground = z - self.params.gait.body_height_m + np.zeros(N_LEGS)
+        self.now.feet_xy = self.params.neutral_xy.copy()
+        self.estimator.initialise(np.array([x, y, imu.yaw]), self.now.feet_xy)
+        self._last_fix = fix.stamp
+        self.mode = Mode(PlannerState.STANDING)
         return True
 
-    def _update_state(self, stamp: float, target: np.ndarray) -> None:
-        """The transitions of `PlannerState` (see there)."""
-        if _moving(target):
-            self.state = PlannerState.WALKING
-            self.final_steps = self._halted_at = None
-            return
-        if self.state is PlannerState.WALKING:
-            self.state = PlannerState.HALTING
-        if self.state is PlannerState.HALTING and not np.any(self.twist):
-            self.state, self._halted_at = PlannerState.HALTED, stamp
-        if (
-            self.state is PlannerState.HALTED
-            and stamp - self._halted_at >= self.gait.halt_hold_s - STAMP_EPS
-        ):
-            self.state, self.final_steps = PlannerState.STOPPING, FINAL_STEPS
-
-    def _advance_gait(self, stamp: float, dt: float) -> FootholdRequest | None:
-        rate = 2.0 * self.frequency
-        if self.s + rate * dt < 1.0:  # the same test as in _forecast
-            self._support(dt)
-            self.s += rate * dt
+    def _advance_gait(self, tick: Tick) -> Footholds | None:
+        """Step progress over the tick; a step boundary inside it splits it."""
+        now, dt = self.now, tick.dt
+        rate = 2.0 * now.frequency
+        if now.s + rate * dt < 1.0:  # the same test as in `forecast`
+            now.support(dt, swing_mask(self.step.paths))
+            now.s += rate * dt
             return None
-        dt_end = (1.0 - self.s) / rate
-        self._support(dt_end)
-        self.s = 1.0
+        dt_end = (1.0 - now.s) / rate
+        now.support(dt_end, swing_mask(self.step.paths))
+        now.s = 1.0
         self._end_step()
-        if self.state is PlannerState.STANDING:
+        if self.mode.state is PlannerState.STANDING:
             return None
-        request = self._begin_step(stamp, dt - dt_end)
-        self._support(dt - dt_end)
-        self.s = rate * (dt - dt_end)
+        request = self._begin_step(tick, dt - dt_end)
+        now.support(dt - dt_end, swing_mask(self.step.paths))
+        now.s = rate * (dt - dt_end)
         return request
 
-    def _forecast(self, points: np.ndarray, first_dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Support feet `points` (body frame) and the twist at the end of the step that
-        starts now, with `first_dt` left of this tick, if the command stays as it is: the
-        ticks replayed exactly as `advance` will run them."""
-        twist, s, h = self.twist, 0.0, first_dt
-        while True:
-            rate = 2.0 * self._frequency(twist)
-            if s + rate * h >= 1.0:
-                return support_motion(points, twist[:2], twist[2], (1.0 - s) / rate), twist
-            points = support_motion(points, twist[:2], twist[2], h)
-            s += rate * h
-            twist, h = self._ramped(twist), self._dt
-
-    def _begin_step(self, stamp: float, first_dt: float) -> FootholdRequest:
-        self.step_index += 1
-        swing, support = swing_tripod(self.step_index), support_tripod(self.step_index)
+    def _begin_step(self, tick: Tick, first_dt: float) -> Footholds:
+        """Plan the step that starts now with `first_dt` (s) of the tick left: the swing legs'
+        touchdown points at the forecast twist, their paths with unknown heights, and the
+        foothold request (eqs. 6-10) from the forecast support feet."""
+        p, now, index = self.params, self.now, self.step.index + 1
+        swing, support = swing_tripod(index), support_tripod(index)
         si, pi = _idx(swing), _idx(support)
-        moved, at_touchdown = self._forecast(np.vstack([self.feet_xy[pi], GROUND_REF]), first_dt)
+        moved, at_touchdown = forecast(
+            np.vstack([now.feet_xy[pi], GROUND_REF]), now.twist, tick, first_dt, p
+        )
         end_support, ground_at_touchdown = moved[: len(pi)], moved[len(pi) :]
-        t_support = 0.5 / self._frequency(at_touchdown)  # the support that starts then
-        touchdown = stride_points(
-            self.neutral_xy[si], at_touchdown[:2], at_touchdown[2], t_support
-        )[0]
+        t_support = 0.5 / frequency(at_touchdown, p)  # the support that starts then
+        touchdown = stride_points(p.neutral_xy[si], at_touchdown[:2], at_touchdown[2], t_support)[0]
         touchdown_ground = to_body(frame_pose(ground_at_touchdown), touchdown)
-        self.ground_ref = GROUND_REF.copy()
-        for k, leg in enumerate(swing):
-            h = step_heights(self.ground[leg - 1], None, self.gait)
-            self.heights[leg] = h
-            self.paths[leg] = self._plan(leg, touchdown_ground[k], h)
-        self.s = 0.0
-        self.body = self.body.retargeted(0.0, self._body_target())
-        feet = self._feet_body()
-        pose = self._pose()
+        now.ground_ref = GROUND_REF.copy()
+        heights = {leg: step_heights(now.ground[leg - 1], None, p.gait) for leg in swing}
+        paths = {
+            leg: plan(now.feet_xy[leg - 1], touchdown_ground[k], heights[leg])
+            for k, leg in enumerate(swing)
+        }
+        body = self.step.body.retargeted(0.0, body_target(now.ground, heights, p))
+        step = Step(index, paths, heights, body)
+        feet, pose = feet_body(now, step), self._pose(step)
         origin, axis = frame_feet(support)
         o, a = support.index(origin), support.index(axis)
         world = self.estimator.world_xy
-        self.request = FootholdRequest(
-            stamp=stamp,
-            step_index=self.step_index,
-            legs=np.array(swing),
+        footholds = Footholds(
+            stamp=tick.stamp,
+            step_index=index,
+            legs=np.array(swing, dtype="<i8"),
             world_xy=predict_footholds(
                 end_support[o], end_support[a], world[origin - 1], world[axis - 1], touchdown
             ),
-            support_legs=np.array(support),
-            support_world=np.column_stack([world[pi], self.ground[pi] + self.estimator.z_offset]),
+            support_legs=np.array(support, dtype="<i8"),
+            support_world=np.column_stack([world[pi], now.ground[pi] + self.estimator.z_offset]),
             support_body=feet[pi],
             body_pose=pose,
-            body_z=self.body.at(0.0),
-            plan_z=plan_z_row(self._tilt),
         )
-        self._heights_applied = False
-        self._published = False
-        return self.request
+        self.step = replace(step, request=Request(footholds, body.at(0.0), plan_z_row(tick.tilt)))
+        return footholds
+
+    def _with_heights(self, step: Step, terrain: dict[int, float], started: bool) -> Step:
+        """The step with the reply's terrain heights (leg id -> world z): swings planned anew,
+        or if `started` (targets of it went out) the rest of them re-solved."""
+        req, now, gait = step.request, self.now, self.params.gait
+        heights, paths = dict(step.heights), dict(step.paths)
+        fh = req.footholds
+        for k, leg in enumerate(int(x) for x in fh.legs):
+            z = (
+                foot_height_from_terrain(
+                    terrain[leg], fh.world_xy[k], fh.body_pose, req.body_z, req.plan_z
+                )
+                if leg in terrain
+                else None
+            )
+            h = step_heights(heights[leg].lift_z, z, gait)
+            heights[leg] = h
+            paths[leg] = (
+                paths[leg].resolved(now.s, h.end_z, h.apex_z)
+                if started
+                else plan(now.feet_xy[leg - 1], paths[leg].at(1.0)[:2], h)
+            )
+        target = body_target(now.ground, heights, self.params)
+        body = step.body.retargeted(now.s, target) if started else step.body.replanned(target)
+        return replace(
+            step, paths=paths, heights=heights, body=body, request=replace(req, replied=True)
+        )
 
     def _end_step(self) -> None:
-        legs = _idx(self.paths)
-        pose = self._pose()  # from the old support, at the touchdown instant
-        frame = frame_pose(self.ground_ref)
-        for leg, path in self.paths.items():
+        """Touchdown: the swing feet become support feet where they landed; their world
+        positions are recomputed from the pose estimate (drift correction)."""
+        step, now = self.step, self.now
+        legs = _idx(step.paths)
+        pose = self._pose(step)  # from the old support, at the touchdown instant
+        frame = frame_pose(now.ground_ref)
+        for leg, path in step.paths.items():
             end = path.at(1.0)
-            self.feet_xy[leg - 1] = to_world(frame, end[:2])
-            self.ground[leg - 1] = end[2] + self.swing_shift[leg - 1]
-        self.swing_shift[:] = 0.0
-        self.unknown_heights += sum(not h.known for h in self.heights.values())
-        self.paths, self.heights, self.request = {}, {}, None
-        self.body = self.body.settled()
-        self.estimator.place(legs, self._feet_body(), pose)
-        self.s = 0.0
-        if self.final_steps == 0:
-            self.state, self.final_steps = PlannerState.STANDING, None
-        elif self.final_steps is not None:
-            self.final_steps -= 1
+            now.feet_xy[leg - 1] = to_world(frame, end[:2])
+            now.ground[leg - 1] = end[2] + now.swing_shift[leg - 1]
+        now.swing_shift[:] = 0.0
+        self.unknown_heights += sum(not h.known for h in step.heights.values())
+        self.step = Step(step.index, body=step.body.settled())
+        self.estimator.place(legs, feet_body(now, self.step), pose)
+        now.s = 0.0
+        self.mode = self.mode.after_step()
 
-    # --- helpers ------------------------------------------------------------------------
+    # --- estimate -----------------------------------------------------------------------
 
-    def _plan(self, leg: int, touchdown_xy: np.ndarray, h: StepHeights) -> SwingPath:
-        return plan_swing(
-            self.feet_xy[leg - 1],
-            touchdown_xy,
-            lift_z=h.lift_z,
-            start_z=h.start_z,
-            apex_z=h.apex_z,
-            end_z=h.end_z,
-        )
+    def _pose(self, step: Step) -> np.ndarray:
+        """World body pose estimate (x, y, z, yaw) from the support feet of `step`."""
+        feet = feet_body(self.now, step)
+        return self.estimator.pose(feet, ~swing_mask(step.paths), self.now.ground)
 
-    def _ramped(self, twist: np.ndarray) -> np.ndarray:
-        """One tick of the speed ramp toward the current target: gentle towards a non-zero
-        command, quick towards a zero one (a halt: the robot does not walk on blind)."""
-        if _moving(self._target):
-            return ramp_twist(twist, self._target, self._dt, self.gait.accel_mps2, self._yaw_accel)
-        return ramp_twist(twist, self._target, self._dt, self.gait.halt_decel_mps2, self._yaw_decel)
-
-    def _frequency(self, twist: np.ndarray) -> float:
-        fastest = float(np.max(foot_speeds(twist, self.neutral_xy)))
-        return step_frequency(fastest, self.gait)[0]
-
-    def _support(self, dt: float) -> None:
-        pi = np.flatnonzero(~self._swing_mask())
-        self.feet_xy[pi] = support_motion(self.feet_xy[pi], self.twist[:2], self.twist[2], dt)
-        self.ground_ref = support_motion(self.ground_ref, self.twist[:2], self.twist[2], dt)
-
-    def _body_target(self) -> float:
-        z = self.ground.copy()
-        for leg, h in self.heights.items():
-            z[leg - 1] = h.end_z
-        return body_height_target(z, self.gait, self.apex_room)
-
-    def _swing_mask(self) -> np.ndarray:
-        mask = np.zeros(N_LEGS, dtype=bool)
-        mask[_idx(self.paths)] = True
-        return mask
-
-    def _feet_body(self) -> np.ndarray:
-        feet = np.column_stack([self.feet_xy, self.ground])
-        frame = frame_pose(self.ground_ref)
-        for leg, path in self.paths.items():
-            q = path.at(self.s)
-            feet[leg - 1] = (*to_world(frame, q[:2]), q[2] + self.swing_shift[leg - 1])
-        feet[:, 2] -= self.body.at(self.s)
-        return feet
-
-    def _pose(self) -> np.ndarray:
-        return self.estimator.pose(self._feet_body(), ~self._swing_mask(), self.ground)
-
-    def _phase(self) -> float:
-        step = self.step_index if self.paths else self.step_index + 1
-        return ((step + 1) % 2 + (self.s if self.paths else 0.0)) / 2.0
-
-    def _take_over_tilt(self, dt: float) -> None:
+    def _take_over_tilt(self, tick: Tick) -> None:
         """Move a share of the tilt command in force into the foot heights (gait.
         tilt_takeover_per_s): the legs' offsets (`tilt_feet`) grow by that share, the tilt
         controller sees the body tip by as much and unwinds it. So the plan frame returns to
         level (a robot started on a side slope learns the slope) and the tilt command to
         zero instead of wandering with every landing error. Swinging feet keep their share
         apart (`swing_shift`) until they land."""
-        if self.state is PlannerState.INITIALISING:
-            return
-        share = self.gait.tilt_takeover_per_s * dt
-        feet = self._feet_body()
-        dz = share * (feet[:, 0] * np.sin(self._tilt[1]) - feet[:, 1] * np.sin(self._tilt[0]))
-        swing = self._swing_mask()
-        self.ground[~swing] += dz[~swing]
-        self.swing_shift[swing] += dz[swing]
+        now, (roll, pitch) = self.now, tick.tilt
+        share = self.params.gait.tilt_takeover_per_s * tick.dt
+        feet = feet_body(now, self.step)
+        dz = share * (feet[:, 0] * np.sin(pitch) - feet[:, 1] * np.sin(roll))
+        swing = swing_mask(self.step.paths)
+        now.ground[~swing] += dz[~swing]
+        now.swing_shift[swing] += dz[swing]
 
-    def _correct(self, lps: LpsFix | None, imu: Imu | None) -> None:
+    def _correct(self, fix: LpsFix | None, imu: Imu | None) -> None:
+        """Pull the estimate toward this tick's IMU yaw and a new valid LPS fix."""
+        p = self.params
         if imu is not None:
-            self.estimator.correct_yaw(self._pose(), imu.yaw, self._k_imu)
-        if lps is not None and lps.valid and lps.stamp > self._last_fix:
-            self._last_fix = lps.stamp
-            self.estimator.correct_lps(self._pose(), lps.position, self._k_lps, self._k_lps_z)
+            self.estimator.correct_yaw(self._pose(self.step), imu.yaw, p.k_imu)
+        if fix is not None and fix.valid and fix.stamp > self._last_fix:
+            self._last_fix = fix.stamp
+            self.estimator.correct_lps(self._pose(self.step), fix.position, p.k_lps, p.k_lps_z)
