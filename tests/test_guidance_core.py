@@ -20,13 +20,14 @@ from services.guidance.core import (
     TrackErrors,
     approach_speed,
     course_command,
+    fix_xy,
     mission_tracks,
     track_errors,
     walk_command,
 )
-from services.guidance.node import fix_xy, scenario_arg
+from services.guidance.node import scenario_arg
 from shared.config import RobotConfig
-from shared.messages import LpsFix
+from shared.messages import GuidanceProgress, Imu, LpsFix, MotionCommand
 from shared.scenario import parse
 
 CFG = RobotConfig()
@@ -46,6 +47,26 @@ def mission(*waypoints, gains=UNFILTERED) -> Guidance:
     g = guidance(gains)
     g.set_mission(np.array(waypoints, dtype=float))
     return g
+
+
+def tick(g: Guidance, t: float, xy, yaw) -> tuple[MotionCommand, GuidanceProgress]:
+    """One update at `t` with a valid fix at `xy` (None: no fresh fix) and the IMU `yaw`
+    (None: stale); the messages of that tick, the track left out."""
+    fix = None if xy is None else LpsFix(stamp=t, position=np.append(xy, 0.1), valid=True)
+    imu = None
+    if yaw is not None:
+        imu = Imu(stamp=t, roll=0.0, pitch=0.0, yaw=yaw, gyro=np.zeros(3), accel=np.zeros(3))
+    motion, progress, _ = g.update(t, fix, imu)
+    assert motion.stamp == progress.stamp == t
+    return motion, progress
+
+
+TRACKING, DONE = GuidanceState.TRACKING.value, GuidanceState.DONE.value
+STALE, IDLE, SCRIPT = (
+    GuidanceState.STALE_STOP.value,
+    GuidanceState.IDLE.value,
+    GuidanceState.SCRIPT.value,
+)
 
 
 # --- track geometry --------------------------------------------------------------------------
@@ -129,14 +150,14 @@ def test_guidance_course_closes_the_cross_track_on_either_side_of_any_track(
 
 def walk(g: Guidance, start, yaw: float, ticks: int, dt: float = DT, k0: int = 0):
     """The robot walks at the commanded speed in direction yaw + crab and turns at the
-    commanded yaw rate; returns the outputs and final position and yaw."""
+    commanded yaw rate; returns the (command, progress) pairs and final position and yaw."""
     pos, outs = XY(start, float), []
     for k in range(k0, k0 + ticks):
-        out = g.update(k * dt, (k * dt, pos.copy()), yaw)
-        outs.append(out)
-        heading = yaw + out.crab
-        pos = pos + out.speed * dt * XY([math.cos(heading), math.sin(heading)])
-        yaw = yaw + out.yaw_rate * dt
+        cmd, progress = tick(g, k * dt, pos.copy(), yaw)
+        outs.append((cmd, progress))
+        heading = yaw + cmd.crab
+        pos = pos + cmd.speed * dt * XY([math.cos(heading), math.sin(heading)])
+        yaw = yaw + cmd.yaw_rate * dt
     return outs, pos, yaw
 
 
@@ -145,13 +166,13 @@ def walk(g: Guidance, start, yaw: float, ticks: int, dt: float = DT, k0: int = 0
 def test_guidance_converges_onto_the_track_from_either_side(walk_mode, start) -> None:
     gains = dataclasses.replace(UNFILTERED, walk_mode=walk_mode)
     g = mission((0.0, 0.0), (4.0, 0.0), gains=gains)
-    g.update(0.0, (0.0, XY([0.0, 0.0])), 0.3)  # the mission starts at waypoint 1
+    tick(g, 0.0, XY([0.0, 0.0]), 0.3)  # the mission starts at waypoint 1
     outs, pos, yaw = walk(g, start, yaw=0.3, ticks=int(60 / DT), k0=1)  # pushed off the track
-    cross = np.array([o.cross_track for o in outs if o.state is GuidanceState.TRACKING])
+    cross = np.array([p.cross_track_m for _, p in outs if p.state == TRACKING])
     assert abs(cross[0]) == pytest.approx(0.4, abs=0.01)
     assert np.all(np.abs(cross) <= 0.4 + 1e-9)  # never worse than at the start
     assert np.all(np.abs(cross[len(cross) // 2 :]) < 0.02)
-    assert outs[-1].state is GuidanceState.DONE and outs[-1].speed == 0.0
+    assert outs[-1][1].state == DONE and outs[-1][1].done and outs[-1][0].speed == 0.0
     assert pos[0] >= 4.0 and abs(pos[1]) < 0.02
     if walk_mode == "crab":
         assert yaw == pytest.approx(0.3, abs=1e-9)  # held at its value at mission start
@@ -164,27 +185,27 @@ def test_guidance_switches_waypoints_and_stops_at_the_last(walk_mode: str) -> No
     gains = dataclasses.replace(UNFILTERED, walk_mode=walk_mode)
     g = mission((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0), gains=gains)
     outs, pos, _ = walk(g, (0.0, 0.0), yaw=0.0, ticks=int(80 / DT))
-    legs = [o.leg_index for o in outs]
+    legs = [p.leg_index for _, p in outs]
     assert legs[0] == 1 and sorted(set(legs)) == [1, 2, 3]
     assert legs == sorted(legs)  # waypoints in order, never back
-    reached = [o.waypoints_reached for o in outs]
+    reached = [p.waypoints_reached for _, p in outs]
     assert reached[0] == 1 and reached[-1] == 4 and reached == sorted(reached)
-    assert all(o.waypoints_total == 4 for o in outs)
-    done = [o for o in outs if o.state is GuidanceState.DONE]
-    assert done and all(o.speed == 0.0 and o.crab == 0.0 and o.yaw_rate == 0.0 for o in done)
+    assert all(p.waypoints_total == 4 for _, p in outs)
+    done = [c for c, p in outs if p.state == DONE]
+    assert done and all(c.speed == 0.0 and c.crab == 0.0 and c.yaw_rate == 0.0 for c in done)
     assert math.dist(pos, (0.0, 1.0)) < 0.05
 
 
 def test_guidance_switches_when_in_track_reaches_the_track_length() -> None:
     g = mission((0.0, 0.0), (1.0, 0.0), (1.0, 1.0))
-    assert g.update(0.0, (0.0, XY([0.0, 0.0])), 0.0).leg_index == 1
-    before = g.update(0.1, (0.1, XY([0.999, 0.3])), 0.0)
-    assert before.leg_index == 1 and before.in_track == pytest.approx(0.999)
-    after = g.update(0.2, (0.2, XY([1.0, 0.3])), 0.0)  # in-track = length, well off the point
+    assert tick(g, 0.0, XY([0.0, 0.0]), 0.0)[1].leg_index == 1
+    _, before = tick(g, 0.1, XY([0.999, 0.3]), 0.0)
+    assert before.leg_index == 1 and before.in_track_m == pytest.approx(0.999)
+    _, after = tick(g, 0.2, XY([1.0, 0.3]), 0.0)  # in-track = length, well off the point
     assert after.leg_index == 2 and after.waypoints_reached == 2
-    assert after.in_track == pytest.approx(0.3) and after.cross_track == pytest.approx(0.0)
-    last = g.update(0.3, (0.3, XY([0.5, 1.2])), 0.0)  # past the last one at once
-    assert last.state is GuidanceState.DONE and last.speed == 0.0
+    assert after.in_track_m == pytest.approx(0.3) and after.cross_track_m == pytest.approx(0.0)
+    stop, last = tick(g, 0.3, XY([0.5, 1.2]), 0.0)  # past the last one at once
+    assert last.state == DONE and stop.speed == 0.0
 
 
 def test_guidance_switches_when_the_robot_not_its_filtered_fix_reaches_the_waypoint() -> None:
@@ -192,10 +213,10 @@ def test_guidance_switches_when_the_robot_not_its_filtered_fix_reaches_the_waypo
     # switch allows for it, so the robot turns at the waypoint instead of overshooting it.
     g = mission((0.0, 0.0), (2.0, 0.0), (2.0, 2.0), gains=GAINS)
     outs, _, _ = walk(g, (0.0, 0.0), yaw=0.0, ticks=int(60 / DT))
-    switch = next(k for k, o in enumerate(outs) if o.leg_index == 2)
+    switch = next(k for k, (_, p) in enumerate(outs) if p.leg_index == 2)
     pos = XY([0.0, 0.0])
-    for o in outs[:switch]:  # the true position at the switch (walk's model, replayed)
-        pos = pos + o.speed * DT * XY([math.cos(o.crab), math.sin(o.crab)])
+    for c, _ in outs[:switch]:  # the true position at the switch (walk's model, replayed)
+        pos = pos + c.speed * DT * XY([math.cos(c.crab), math.sin(c.crab)])
     lag = GAINS.cruise_speed_mps * GAINS.lps_filter_tau_s
     assert lag > 0.02  # what the switch would be late by, without the allowance
     assert abs(pos[0] - 2.0) < 0.1 * lag
@@ -219,11 +240,11 @@ def test_guidance_slows_down_linearly_near_the_last_waypoint(remaining, speed) -
 
 def test_guidance_slows_only_on_the_last_track() -> None:
     g = mission((0.0, 0.0), (1.0, 0.0), (1.0, 1.0))
-    g.update(0.0, (0.0, XY([0.0, 0.0])), 0.0)
-    near_first = g.update(0.05, (0.05, XY([0.95, 0.0])), 0.0)
-    assert near_first.leg_index == 1 and near_first.speed == GAINS.cruise_speed_mps
-    near_last = g.update(0.1, (0.1, XY([1.0, 0.9])), 0.0)
-    assert near_last.leg_index == 2
+    tick(g, 0.0, XY([0.0, 0.0]), 0.0)
+    near_first, first = tick(g, 0.05, XY([0.95, 0.0]), 0.0)
+    assert first.leg_index == 1 and near_first.speed == GAINS.cruise_speed_mps
+    near_last, last = tick(g, 0.1, XY([1.0, 0.9]), 0.0)
+    assert last.leg_index == 2
     assert near_last.speed == pytest.approx(GAINS.cruise_speed_mps * 0.1 / GAINS.slow_radius_m)
 
 
@@ -246,19 +267,19 @@ def test_guidance_walk_command_modes() -> None:
 
 def test_guidance_first_track_starts_at_the_robot() -> None:
     g = mission((2.0, 1.0), (4.0, 1.0))
-    out = g.update(0.0, (0.0, XY([0.0, 0.0])), 0.0)
-    assert out.state is GuidanceState.TRACKING and out.leg_index == 0
-    assert out.waypoints_reached == 0 and out.cross_track == pytest.approx(0.0)
-    assert out.crab == pytest.approx(math.atan2(1.0, 2.0))  # straight at waypoint 1
+    cmd, out = tick(g, 0.0, XY([0.0, 0.0]), 0.0)
+    assert out.state == TRACKING and out.leg_index == 0
+    assert out.waypoints_reached == 0 and out.cross_track_m == pytest.approx(0.0)
+    assert cmd.crab == pytest.approx(math.atan2(1.0, 2.0))  # straight at waypoint 1
 
 
 def test_guidance_first_waypoint_at_the_robot_counts_as_reached() -> None:
     g = mission((0.02, -0.01), (2.0, 0.0))
-    out = g.update(0.0, (0.0, XY([0.0, 0.0])), 0.0)
+    _, out = tick(g, 0.0, XY([0.0, 0.0]), 0.0)
     assert out.leg_index == 1 and out.waypoints_reached == 1
     # The first track is waypoint 1 -> waypoint 2; the robot is just left of it and behind.
-    assert out.cross_track == pytest.approx(0.01, abs=1e-3)
-    assert out.in_track == pytest.approx(-0.02, abs=1e-3)
+    assert out.cross_track_m == pytest.approx(0.01, abs=1e-3)
+    assert out.in_track_m == pytest.approx(-0.02, abs=1e-3)
 
 
 def test_guidance_mission_tracks_skip_zero_length_tracks() -> None:
@@ -273,46 +294,46 @@ def test_guidance_mission_tracks_skip_zero_length_tracks() -> None:
 
 
 def test_guidance_mission_at_the_robot_is_done_at_once() -> None:
-    out = mission((0.0, 0.01)).update(0.0, (0.0, XY([0.0, 0.0])), 0.0)
-    assert out.state is GuidanceState.DONE and out.waypoints_reached == 1
+    _, out = tick(mission((0.0, 0.01)), 0.0, XY([0.0, 0.0]), 0.0)
+    assert out.state == DONE and out.done and out.waypoints_reached == 1
 
 
 def test_guidance_stale_lps_stops_and_resumes() -> None:
     g = mission((0.0, 0.0), (3.0, 0.0))
-    assert g.update(0.0, None, 0.0).state is GuidanceState.STALE_STOP  # no fix yet
-    moving = g.update(0.1, (0.1, XY([0.5, 0.1])), 0.0)
-    assert moving.state is GuidanceState.TRACKING and moving.speed > 0
+    assert tick(g, 0.0, None, 0.0)[1].state == STALE  # no fix yet
+    moving, tracking = tick(g, 0.1, XY([0.5, 0.1]), 0.0)
+    assert tracking.state == TRACKING and moving.speed > 0
     for t in (0.2, 0.3):
-        for fix, yaw in ((None, 0.0), ((t, XY([0.5, 0.1])), None)):
-            out = g.update(t, fix, yaw)
-            assert out.state is GuidanceState.STALE_STOP
-            assert (out.speed, out.crab, out.yaw_rate) == (0.0, 0.0, 0.0)
-    back = g.update(0.4, (0.4, XY([0.5, 0.1])), 0.0)
-    assert back.state is GuidanceState.TRACKING and back.speed == moving.speed
-    assert back.leg_index == moving.leg_index
+        for xy, yaw in ((None, 0.0), (XY([0.5, 0.1]), None)):
+            cmd, out = tick(g, t, xy, yaw)
+            assert out.state == STALE
+            assert (cmd.speed, cmd.crab, cmd.yaw_rate) == (0.0, 0.0, 0.0)
+    back, resumed = tick(g, 0.4, XY([0.5, 0.1]), 0.0)
+    assert resumed.state == TRACKING and back.speed == moving.speed
+    assert resumed.leg_index == tracking.leg_index
 
 
 def test_guidance_done_stays_done_without_sensors_or_when_pushed_off() -> None:
     g = mission((1.0, 0.0))
-    g.update(0.0, (0.0, XY([0.0, 0.0])), 0.0)
-    assert g.update(0.1, (0.1, XY([1.2, 0.0])), 0.0).state is GuidanceState.DONE
-    assert g.update(0.2, None, None).state is GuidanceState.DONE
+    tick(g, 0.0, XY([0.0, 0.0]), 0.0)
+    assert tick(g, 0.1, XY([1.2, 0.0]), 0.0)[1].state == DONE
+    assert tick(g, 0.2, None, None)[1].state == DONE
     # pushed back behind the last waypoint: the mission is over, it does not walk back
-    out = g.update(0.3, (0.3, XY([0.5, 0.4])), 0.0)
-    assert out.state is GuidanceState.DONE and (out.speed, out.crab, out.yaw_rate) == (0, 0, 0)
+    cmd, out = tick(g, 0.3, XY([0.5, 0.4]), 0.0)
+    assert out.state == DONE and (cmd.speed, cmd.crab, cmd.yaw_rate) == (0, 0, 0)
     assert out.waypoints_reached == out.waypoints_total == 1
 
 
 def test_guidance_new_mission_replaces_the_old_one() -> None:
     g = mission((5.0, 0.0))
-    assert g.update(0.0, (0.0, XY([0.0, 0.0])), 0.0).crab == pytest.approx(0.0)
+    assert tick(g, 0.0, XY([0.0, 0.0]), 0.0)[0].crab == pytest.approx(0.0)
     g.set_mission(XY([[0.0, 5.0], [0.0, 6.0]]))
-    out = g.update(0.1, (0.1, XY([1.0, 0.0])), 0.0)
+    cmd, out = tick(g, 0.1, XY([1.0, 0.0]), 0.0)
     assert out.waypoints_total == 2 and out.leg_index == 0
-    assert out.crab == pytest.approx(math.atan2(5.0, -1.0))  # from where the robot is now
+    assert cmd.crab == pytest.approx(math.atan2(5.0, -1.0))  # from where the robot is now
     g.set_mission(np.zeros((0, 2)))  # an empty mission cancels
-    out = g.update(0.2, (0.2, XY([1.0, 0.0])), 0.0)
-    assert out.state is GuidanceState.IDLE and out.speed == 0.0
+    cmd, out = tick(g, 0.2, XY([1.0, 0.0]), 0.0)
+    assert out.state == IDLE and cmd.speed == 0.0
 
 
 def scenario(**extra):
@@ -335,21 +356,37 @@ def test_guidance_script_mode_publishes_the_timed_commands() -> None:
         (3.0, 0.05, -math.pi / 2, math.radians(10)),
         (9.0, 0.05, -math.pi / 2, math.radians(10)),
     ]:
-        out = g.update(t, None, None)  # no sensors needed
-        assert out.state is GuidanceState.SCRIPT
-        assert (out.speed, out.crab, out.yaw_rate) == pytest.approx((speed, crab, rate))
+        cmd, out = tick(g, t, None, None)  # no sensors needed
+        assert out.state == SCRIPT
+        assert (cmd.speed, cmd.crab, cmd.yaw_rate) == pytest.approx((speed, crab, rate))
 
 
 def test_guidance_without_script_or_mission_is_idle() -> None:
-    out = guidance().update(1.0, (1.0, XY([0.0, 0.0])), 0.0)
-    assert out.state is GuidanceState.IDLE and (out.speed, out.crab, out.yaw_rate) == (0, 0, 0)
+    cmd, out = tick(guidance(), 1.0, XY([0.0, 0.0]), 0.0)
+    assert out.state == IDLE and (cmd.speed, cmd.crab, cmd.yaw_rate) == (0, 0, 0)
     assert out.waypoints_total == 0
 
 
 def test_guidance_scenario_waypoints_are_the_first_mission() -> None:
     g = guidance(script=scenario(waypoints=[[1.0, 0.0], [1.0, 1.0]]))
-    out = g.update(0.0, (0.0, XY([0.0, 0.0])), 0.0)
-    assert out.state is GuidanceState.TRACKING and out.waypoints_total == 2
+    _, out = tick(g, 0.0, XY([0.0, 0.0]), 0.0)
+    assert out.state == TRACKING and out.waypoints_total == 2
+
+
+def test_guidance_returns_the_ground_track_once_at_each_mission_start() -> None:
+    """guidance/mission: the track points (robot, then waypoints) on the tick a mission
+    starts, never again, and again for a new mission."""
+    g = mission((1.0, 0.0), (1.0, 1.0))
+    imu = Imu(stamp=0.0, roll=0.0, pitch=0.0, yaw=0.0, gyro=np.zeros(3), accel=np.zeros(3))
+    here = LpsFix(stamp=0.1, position=XY([0.2, 0.0, 0.1]), valid=True)
+    assert g.update(0.0, None, imu)[2] is None  # not started: no fix yet
+    track = g.update(0.1, here, imu)[2]
+    assert track.stamp == 0.1
+    np.testing.assert_array_equal(track.waypoints, [[0.2, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    assert g.update(0.2, dataclasses.replace(here, stamp=0.2), imu)[2] is None
+    g.set_mission(XY([[0.0, 2.0]]))
+    track = g.update(0.3, dataclasses.replace(here, stamp=0.3), imu)[2]
+    np.testing.assert_array_equal(track.waypoints, [[0.2, 0.0], [0.0, 2.0]])
 
 
 # --- LPS filter and node helpers -------------------------------------------------------------

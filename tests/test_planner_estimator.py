@@ -20,7 +20,7 @@ from services.planner.plane import to_world
 from services.planner.planner import FootPlanner, PlannerState
 from shared.config import RobotConfig
 from shared.geometry import wrap_angle
-from shared.messages import Imu, LpsFix, MotionCommand
+from shared.messages import Imu, LpsFix, MotionCommand, TiltCommand
 
 FEET = np.array(
     [[0.21, -0.15], [0.0, -0.23], [-0.21, -0.15], [-0.21, 0.15], [0.0, 0.23], [0.21, 0.15]]
@@ -135,8 +135,8 @@ def test_the_planner_starts_from_the_mean_of_its_first_fixes() -> None:
         if k % 5 == 0:
             fix = LpsFix(stamp=t, position=truth + rng.normal(0.0, 0.005, 3), valid=True)
             taken.append(fix.position)
-        requests.append(core.advance(t, cfg.control_period_s, walk, fix, imu))
-        states.append(core.output().state)
+        requests.append(core.advance(t, cfg.control_period_s, walk, fix, imu, None))
+        states.append(PlannerState(core.targets(t, k).state))
     start = states.index(PlannerState.WALKING)
     assert start == 20  # the fix at 0.4 s closes the window
     assert all(s is PlannerState.INITIALISING for s in states[:start])
@@ -176,6 +176,7 @@ def test_the_planner_survives_any_period_and_keeps_its_feet_finite(dt: float) ->
         t = k * cfg.control_period_s
         imu = Imu(stamp=t, roll=0.0, pitch=0.0, yaw=0.0, gyro=np.zeros(3), accel=np.zeros(3))
         fix = LpsFix(stamp=t, position=np.array([0.0, 0.0, 0.1]), valid=True)
-        core.advance(t, cfg.control_period_s if k < 30 else dt, walk, fix, imu, (2.0, -2.0))
-        out = core.output()
+        tilt = TiltCommand(stamp=t, roll=2.0, pitch=-2.0, state="")
+        core.advance(t, cfg.control_period_s if k < 30 else dt, walk, fix, imu, tilt)
+        out = core.targets(t, k)
         assert np.all(np.isfinite(out.feet)) and np.all(np.isfinite(out.body_pose))

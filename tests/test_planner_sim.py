@@ -14,11 +14,19 @@ import pytest
 
 from services.legs.core import tilt_feet
 from services.planner.heights import RISE_BY_S
-from services.planner.planner import FootholdRequest, FootPlanner, PlannerOutput, PlannerState
+from services.planner.planner import FootPlanner, PlannerState
 from services.planner.reach import ReachCeiling
 from shared.config import RobotConfig
 from shared.geometry import neutral_feet
-from shared.messages import HeightReply, Imu, LpsFix, MotionCommand
+from shared.messages import (
+    Footholds,
+    FootTargets,
+    HeightReply,
+    Imu,
+    LpsFix,
+    MotionCommand,
+    TiltCommand,
+)
 
 CFG = RobotConfig()
 DT = CFG.control_period_s
@@ -93,8 +101,8 @@ Terrain = Callable[[np.ndarray], np.ndarray]  # (n, 2) world xy -> (n,) height
 class Trace:
     t: list[float] = field(default_factory=list)
     pose: list[np.ndarray] = field(default_factory=list)  # model x, y, yaw, z
-    out: list[PlannerOutput] = field(default_factory=list)
-    requests: list[FootholdRequest] = field(default_factory=list)
+    out: list[FootTargets] = field(default_factory=list)
+    requests: list[Footholds] = field(default_factory=list)
     landings: list[tuple[int, np.ndarray, np.ndarray]] = field(default_factory=list)
     swing_world: list[np.ndarray] = field(default_factory=list)  # world xyz of swing feet
 
@@ -102,10 +110,10 @@ class Trace:
         return np.array(self.pose)
 
     def states(self) -> list[PlannerState]:
-        return [o.state for o in self.out]
+        return [PlannerState(o.state) for o in self.out]
 
 
-def reply_for(req: FootholdRequest, terrain: Terrain | None) -> HeightReply:
+def reply_for(req: Footholds, terrain: Terrain | None) -> HeightReply:
     n = len(req.legs)
     heights = terrain(req.world_xy) if terrain else np.zeros(n)
     return HeightReply(
@@ -144,14 +152,14 @@ def simulate(
                 stamp=t, roll=0.0, pitch=0.0, yaw=body.pose[2], gyro=np.zeros(3), accel=np.zeros(3)
             )
         )
-        req = core.advance(t, DT, command(t), lps, imu)
+        req = core.advance(t, DT, command(t), lps, imu, None)
         if req is not None:
             trace.requests.append(req)
             pending.append((k + reply_delay_ticks, reply_for(req, terrain)))
         for due, reply in [p for p in pending if p[0] <= k]:
             core.apply_heights(reply)
             pending.remove((due, reply))
-        out = core.output()
+        out = core.targets(t, k)
         landed = body.step(out.feet, out.swing)
         step = trace.out[-1].step_index if trace.out else 0  # the swing that just ended
         for leg in np.flatnonzero(landed) + 1:
@@ -348,7 +356,7 @@ def test_steps_onto_a_platform(delay: int, sensors: bool, tol: float) -> None:
     assert core.unknown_heights == 0
     if not sensors:  # the planner's own belief, exact: each support height is the terrain
         under = terrain(core.estimator.world_xy)  # at that foot's world position
-        assert core.ground == pytest.approx(under, abs=1e-12)
+        assert core.now.ground == pytest.approx(under, abs=1e-12)
     for _, _, world in trace.landings:  # every foot lands on the terrain, none in the air
         assert world[2] == pytest.approx(terrain(world[None, :2])[0], abs=tol)
     assert any(abs(world[2] - top) < tol for _, _, world in trace.landings)
@@ -356,14 +364,16 @@ def test_steps_onto_a_platform(delay: int, sensors: bool, tol: float) -> None:
     # The body rises smoothly, never a jump: at most the min-jerk peak slope (1.875) of the
     # largest rise in one step (the first foot on the platform lifts the target to
     # top + apex_room over the floor), done by RISE_BY_S, at 2 f dt of step per tick.
-    rise = top + core.apex_room - H
+    rise = top + core.params.apex_room - H
     ds = 2.0 * 0.1 / CFG.gait.step_size_m * DT  # 0.1 m/s: f = v / stride
     assert np.abs(np.diff(z)).max() <= 1.875 * rise * ds / RISE_BY_S
     final = trace.out[-1]
     feet_world = IdealBody(*trace.pose[-1][:3]).to_world(final.feet)[:, :2]
     under = terrain(feet_world)
     assert 0 < under.mean() < top  # standing partly on the platform
-    clearance = max(under.mean() + H, under.max() + core.apex_room)  # heights.body_height_target
+    clearance = max(
+        under.mean() + H, under.max() + core.params.apex_room
+    )  # heights.body_height_target
     assert z[-1] == pytest.approx(clearance, abs=tol)  # the clearance is kept
     if delay == 0:  # lockstep: the height is known at lift-off, the foot rises first
         for swing in trace.swing_world:
@@ -393,17 +403,17 @@ def test_waits_for_a_pose_before_walking() -> None:
     imu = Imu(stamp=0.0, roll=0.0, pitch=0.0, yaw=0.5, gyro=np.zeros(3), accel=np.zeros(3))
     bad = LpsFix(stamp=0.0, position=np.zeros(3), valid=False)
     for lps in (None, bad):
-        assert core.advance(0.0, DT, walk, lps, imu) is None
-        out = core.output()
-        assert out.state is PlannerState.INITIALISING
+        assert core.advance(0.0, DT, walk, lps, imu, None) is None
+        out = core.targets(0.0, 0)
+        assert out.state == PlannerState.INITIALISING.value
         assert not out.swing.any() and np.all(out.body_pose == 0)
         assert out.feet == pytest.approx(neutral_feet(CFG))
     fix = LpsFix(stamp=0.02, position=np.array([1.0, 2.0, 0.12]), valid=True)
-    assert core.advance(0.02, DT, walk, fix, None) is None  # no IMU yaw yet
-    req = core.advance(0.04, DT, walk, fix, imu)
+    assert core.advance(0.02, DT, walk, fix, None, None) is None  # no IMU yaw yet
+    req = core.advance(0.04, DT, walk, fix, imu, None)
     assert req is not None and list(req.legs) == [1, 3, 5]  # walking: tripod A swings first
     assert req.body_pose == pytest.approx([1.0, 2.0, 0.12, 0.5], abs=1e-9)
-    assert core.output().state is PlannerState.WALKING
+    assert core.targets(0.04, 2).state == PlannerState.WALKING.value
 
 
 def ramp(x0: float, angle_deg: float, top: float) -> Terrain:
@@ -444,13 +454,14 @@ def test_planner_takes_the_tilt_command_over_into_the_foot_heights() -> None:
     core = FootPlanner(CFG)
     imu = Imu(stamp=0.0, roll=0.0, pitch=0.0, yaw=0.0, gyro=np.zeros(3), accel=np.zeros(3))
     fix = LpsFix(stamp=0.0, position=np.array([0.0, 0.0, H]), valid=True)
-    core.advance(0.0, DT, None, fix, imu, (0.0, 0.0))
-    start = core.output().feet
+    core.advance(0.0, DT, None, fix, imu, TiltCommand(stamp=0.0, roll=0.0, pitch=0.0, state=""))
+    start = core.targets(0.0, 0).feet
     tilt, seconds = (-0.1, 0.05), 2.0
     for k in range(1, round(seconds / DT) + 1):
-        core.advance(k * DT, DT, None, None, imu, tilt)
-    out = core.output()
-    assert out.state is PlannerState.STANDING
+        command = TiltCommand(stamp=k * DT, roll=tilt[0], pitch=tilt[1], state="")
+        core.advance(k * DT, DT, None, None, imu, command)
+    out = core.targets(seconds, k)
+    assert out.state == PlannerState.STANDING.value
     expected = CFG.gait.tilt_takeover_per_s * seconds * tilt_feet(start, *tilt)[:, 2]
     expected -= CFG.gait.tilt_takeover_per_s * seconds * start[:, 2]
     np.testing.assert_allclose(out.feet[:, 2] - start[:, 2], expected, rtol=0.02)

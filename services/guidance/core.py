@@ -1,4 +1,4 @@
-"""Guidance controller core (paper sec. 3.3): pure numpy, no I/O.
+"""Guidance controller core (paper sec. 3.3): pure numpy, no I/O; bus messages in and out.
 
 World ENU, headings counter-clockwise from world +x (like the IMU yaw). A mission is a list of
 world waypoints; the ground track is the straight line between consecutive track points.
@@ -24,6 +24,7 @@ import numpy as np
 
 from shared.config import GuidanceGains
 from shared.geometry import wrap_angle
+from shared.messages import GuidanceProgress, Imu, LpsFix, Mission, MotionCommand
 from shared.scenario import Scenario
 
 AT_WAYPOINT_M = 0.05  # about half a step and well above the LPS noise: the robot is there
@@ -135,17 +136,14 @@ class GuidanceState(Enum):
     DONE = "done"  # the last waypoint is reached: zero command
 
 
-@dataclass(frozen=True)
-class GuidanceOutput:
-    speed: float  # m/s
-    crab: float  # rad from body +x, counter-clockwise
-    yaw_rate: float  # rad/s, counter-clockwise
-    state: GuidanceState
-    leg_index: int  # mission index of the destination waypoint
-    waypoints_total: int
-    waypoints_reached: int
-    cross_track: float  # m, positive = left of the track
-    in_track: float  # m from the track's source point
+def still(t: float) -> MotionCommand:
+    """The zero command at bus time `t` (s): stand, or halt."""
+    return MotionCommand(stamp=t, speed=0.0, crab=0.0, yaw_rate=0.0)
+
+
+def fix_xy(msg: LpsFix | None) -> tuple[float, np.ndarray] | None:
+    """(stamp, world xy) of a valid fix, else None."""
+    return None if msg is None or not msg.valid else (msg.stamp, msg.position[:2])
 
 
 class Guidance:
@@ -178,46 +176,55 @@ class Guidance:
         self._speed = 0.0  # the last commanded speed (m/s): what the robot walks at now
 
     @property
-    def track_points(self) -> np.ndarray | None:
-        """The active mission's track points (start, then waypoints), once it has started."""
-        return self._points
-
-    @property
     def done(self) -> bool:
         """The mission's last waypoint is reached."""
         return self._points is not None and self._track == len(self._dest)
 
     def update(
+        self, t: float, fix: LpsFix | None, imu: Imu | None
+    ) -> tuple[MotionCommand, GuidanceProgress, Mission | None]:
+        """One tick at bus time `t` (s) with this tick's fresh LPS fix and IMU sample (None:
+        stale; an invalid fix is none). Returns control/motion, guidance/progress and, on the
+        tick a mission starts, its ground track (guidance/mission: the track points)."""
+        started = self._points is not None
+        state, motion = self._decide(t, fix_xy(fix), None if imu is None else imu.yaw)
+        self._speed = motion.speed
+        new_track = self._points is not None and not started
+        track = Mission(stamp=t, waypoints=self._points) if new_track else None
+        return motion, self._progress(t, state), track
+
+    def _decide(
         self, t: float, fix: tuple[float, np.ndarray] | None, yaw: float | None
-    ) -> GuidanceOutput:
-        """One tick at bus time `t`. `fix` = (stamp, world xy) of a fresh valid LPS fix or
-        None; `yaw` = IMU yaw (rad) or None if stale."""
+    ) -> tuple[GuidanceState, MotionCommand]:
+        """`fix` = (stamp, world xy) of a valid fix or None; `yaw` (rad) None if stale."""
         position = None if fix is None else self._filter.update(*fix)
         if self._waypoints is None:
             return self._scripted(t)
         if self.done:
-            return self._output(GuidanceState.DONE)  # stays done whatever the sensors say
+            return GuidanceState.DONE, still(t)  # stays done whatever the sensors say
         if position is None or yaw is None:
-            return self._output(GuidanceState.STALE_STOP)
+            return GuidanceState.STALE_STOP, still(t)
         if self._points is None:
             self._points, self._dest = mission_tracks(position, self._waypoints)
             self._yaw_hold = yaw
-        return self._follow(position, yaw)
+        return self._follow(t, position, yaw)
 
-    def _scripted(self, t: float) -> GuidanceOutput:
+    def _scripted(self, t: float) -> tuple[GuidanceState, MotionCommand]:
         if self._script is None:
-            return self._output(GuidanceState.IDLE)
+            return GuidanceState.IDLE, still(t)
         cmd = self._script.command_at(t)
         if cmd is None:  # before the first scripted command: stand
-            return self._output(GuidanceState.SCRIPT)
-        return self._output(
-            GuidanceState.SCRIPT,
-            cmd.speed_mps,
-            math.radians(cmd.crab_deg),
-            math.radians(cmd.yaw_rate_dps),
+            return GuidanceState.SCRIPT, still(t)
+        return GuidanceState.SCRIPT, MotionCommand(
+            stamp=t,
+            speed=cmd.speed_mps,
+            crab=math.radians(cmd.crab_deg),
+            yaw_rate=math.radians(cmd.yaw_rate_dps),
         )
 
-    def _follow(self, position: np.ndarray, yaw: float) -> GuidanceOutput:
+    def _follow(
+        self, t: float, position: np.ndarray, yaw: float
+    ) -> tuple[GuidanceState, MotionCommand]:
         """Switch tracks while the in-track distance reaches the track length (less the
         filter's lag, see the module docstring), then steer."""
         lag = self._gains.lps_filter_tau_s * self._speed
@@ -228,18 +235,18 @@ class Guidance:
                 break
             self._track += 1
         if self.done:
-            return self._output(GuidanceState.DONE)
+            return GuidanceState.DONE, still(t)
         course = course_command(self._errors, self._gains)
         crab, yaw_rate = walk_command(course, yaw, self._yaw_hold, self._gains, self._max_yaw_rate)
         speed = self._gains.cruise_speed_mps
         if self._track == len(self._dest) - 1:
             speed = approach_speed(self._errors.length - self._errors.in_track, self._gains)
-        return self._output(GuidanceState.TRACKING, speed, crab, yaw_rate)
+        return GuidanceState.TRACKING, MotionCommand(
+            stamp=t, speed=speed, crab=crab, yaw_rate=yaw_rate
+        )
 
-    def _output(
-        self, state: GuidanceState, speed: float = 0.0, crab: float = 0.0, yaw_rate: float = 0.0
-    ) -> GuidanceOutput:
-        self._speed = speed
+    def _progress(self, t: float, state: GuidanceState) -> GuidanceProgress:
+        """The guidance/progress message of this tick."""
         total = 0 if self._waypoints is None else len(self._waypoints)
         if self._points is None:
             target = 0
@@ -247,14 +254,13 @@ class Guidance:
             target = int(self._dest[self._track])
         else:
             target = total
-        return GuidanceOutput(
-            speed=speed,
-            crab=crab,
-            yaw_rate=yaw_rate,
-            state=state,
+        return GuidanceProgress(
+            stamp=t,
             leg_index=min(target, max(total - 1, 0)),
             waypoints_total=total,
             waypoints_reached=target,
-            cross_track=self._errors.cross_track,
-            in_track=self._errors.in_track,
+            cross_track_m=self._errors.cross_track,
+            in_track_m=self._errors.in_track,
+            done=state is GuidanceState.DONE,
+            state=state.value,
         )

@@ -12,8 +12,8 @@ import math
 
 import numpy as np
 
-from services.guidance.core import Guidance, GuidanceOutput, GuidanceState
-from shared.messages import Clock, GuidanceProgress, LpsFix, Mission, MotionCommand
+from services.guidance.core import Guidance
+from shared.messages import Clock, Mission
 from shared.runtime import Node, service_main
 from shared.scenario import Scenario, ScenarioError, load_scenario
 
@@ -36,24 +36,6 @@ def add_args(p: argparse.ArgumentParser) -> None:
     )
 
 
-def fix_xy(msg: LpsFix | None) -> tuple[float, np.ndarray] | None:
-    """(stamp, world xy) of a valid fix, else None."""
-    return None if msg is None or not msg.valid else (msg.stamp, msg.position[:2])
-
-
-def progress(stamp: float, out: GuidanceOutput) -> GuidanceProgress:
-    return GuidanceProgress(
-        stamp=stamp,
-        leg_index=out.leg_index,
-        waypoints_total=out.waypoints_total,
-        waypoints_reached=out.waypoints_reached,
-        cross_track_m=out.cross_track,
-        in_track_m=out.in_track,
-        done=out.state is GuidanceState.DONE,
-        state=out.state.value,
-    )
-
-
 def build(node: Node, args: argparse.Namespace) -> None:
     cfg = node.cfg
     imu = node.subscribe("sensors/imu", max_age_s=cfg.timing.max_age_imu_s)
@@ -62,7 +44,6 @@ def build(node: Node, args: argparse.Namespace) -> None:
     motion_out = node.publisher("control/motion")
     progress_out = node.publisher("guidance/progress")
     track_out = node.publisher("guidance/mission")
-    published: list[np.ndarray | None] = [None]
     missions: list[np.ndarray] = []  # the latest Mission's waypoints, kept over clock epochs
 
     def new_guidance() -> Guidance:
@@ -86,16 +67,12 @@ def build(node: Node, args: argparse.Namespace) -> None:
 
     def on_tick(clock: Clock) -> None:
         attitude, fix = node.sync(clock, imu, lps)  # this tick's samples
-        core = guidance.current
-        out = core.update(clock.stamp, fix_xy(fix), None if attitude is None else attitude.yaw)
-        node.state = out.state.value
-        motion_out.put(
-            MotionCommand(stamp=clock.stamp, speed=out.speed, crab=out.crab, yaw_rate=out.yaw_rate)
-        )
-        progress_out.put(progress(clock.stamp, out))
-        if core.track_points is not None and core.track_points is not published[0]:
-            published[0] = core.track_points  # the ground track of a mission, once at its start
-            track_out.put(Mission(stamp=clock.stamp, waypoints=core.track_points))
+        motion, progress, track = guidance.current.update(clock.stamp, fix, attitude)
+        node.state = progress.state
+        motion_out.put(motion)
+        progress_out.put(progress)
+        if track is not None:  # the ground track of a mission, once at its start
+            track_out.put(track)
 
     node.on_clock(on_tick)
 
