@@ -170,12 +170,12 @@ class Params:
 
 
 @dataclass(frozen=True)
-class Tick:
+class TickInputs:
     """One tick's inputs to the gait."""
 
     stamp: float  # s, bus time
     dt: float  # s, the period (clamped, `clamp_dt`)
-    target: np.ndarray  # (vx, vy, omega) the speed ramps toward (`target_twist`)
+    target: np.ndarray  # (vx, vy, omega) m/s, rad/s: what the speed ramps to (`target_twist`)
     tilt: tuple[float, float]  # rad, (roll, pitch) the legs apply, clamped as they clamp it
 
 
@@ -226,7 +226,7 @@ class TickState:
     feet_xy: np.ndarray  # (6, 2) m; a swinging foot's: its lift-off point (ground frame)
     ground: np.ndarray  # (6,) m, z of each leg's support (its foot tip on the terrain)
     s: float = 0.0  # step progress, 0 -> 1
-    twist: np.ndarray = field(default_factory=lambda: np.zeros(3))  # ramped (vx, vy, omega)
+    twist: np.ndarray = field(default_factory=lambda: np.zeros(3))  # m/s, m/s, rad/s, ramped
     frequency: float = 0.0  # Hz, stride frequency of the twist
     ground_ref: np.ndarray = field(default_factory=GROUND_REF.copy)  # the step's ground frame
     swing_shift: np.ndarray = field(default_factory=lambda: np.zeros(N_LEGS))  # m, tilt taken
@@ -287,7 +287,7 @@ def frequency(twist: np.ndarray, p: Params) -> float:
 
 
 def forecast(
-    points: np.ndarray, twist: np.ndarray, tick: Tick, first_dt: float, p: Params
+    points: np.ndarray, twist: np.ndarray, inputs: TickInputs, first_dt: float, p: Params
 ) -> tuple[np.ndarray, np.ndarray]:
     """Support feet `points` (body frame) and the twist at the end of a step that starts now,
     from `twist`, with `first_dt` (s) left of this tick, if the command stays as it is: the
@@ -299,7 +299,7 @@ def forecast(
             return support_motion(points, twist[:2], twist[2], (1.0 - s) / rate), twist
         points = support_motion(points, twist[:2], twist[2], h)
         s += rate * h
-        twist, h = ramped(twist, tick.target, tick.dt, p), tick.dt
+        twist, h = ramped(twist, inputs.target, inputs.dt, p), inputs.dt
 
 
 def next_mode(mode: Mode, stamp: float, target: np.ndarray, twist: np.ndarray, gait: Gait) -> Mode:
@@ -403,17 +403,19 @@ class FootPlanner:
             if fix is None or not fix.valid or imu is None or not self._initialise(fix, imu):
                 return None
             fix = imu = None  # used up: they describe the pose before this tick's motion
-        tick = Tick(stamp, clamp_dt(cfg, dt), target_twist(command, self.params), (roll, pitch))
+        inputs = TickInputs(
+            stamp, clamp_dt(cfg, dt), target_twist(command, self.params), (roll, pitch)
+        )
         now = self.now
-        now.twist = ramped(now.twist, tick.target, tick.dt, self.params)
-        self.mode = next_mode(self.mode, stamp, tick.target, now.twist, self.params.gait)
+        now.twist = ramped(now.twist, inputs.target, inputs.dt, self.params)
+        self.mode = next_mode(self.mode, stamp, inputs.target, now.twist, self.params.gait)
         now.frequency = frequency(now.twist, self.params)
         request = None
         if self.mode.state not in (PlannerState.STANDING, PlannerState.HALTED):
             if not self.step.paths:
-                request = self._begin_step(tick, tick.dt)
-            request = self._advance_gait(tick) or request
-        self._take_over_tilt(tick)
+                request = self._begin_step(inputs, inputs.dt)
+            request = self._advance_gait(inputs) or request
+        self._take_over_tilt(inputs)
         self._correct(fix, imu)
         return request
 
@@ -481,9 +483,9 @@ class FootPlanner:
         self.mode = Mode(PlannerState.STANDING)
         return True
 
-    def _advance_gait(self, tick: Tick) -> Footholds | None:
+    def _advance_gait(self, inputs: TickInputs) -> Footholds | None:
         """Step progress over the tick; a step boundary inside it splits it."""
-        now, dt = self.now, tick.dt
+        now, dt = self.now, inputs.dt
         rate = 2.0 * now.frequency
         if now.s + rate * dt < 1.0:  # the same test as in `forecast`
             now.support(dt, swing_mask(self.step.paths))
@@ -495,12 +497,12 @@ class FootPlanner:
         self._end_step()
         if self.mode.state is PlannerState.STANDING:
             return None
-        request = self._begin_step(tick, dt - dt_end)
+        request = self._begin_step(inputs, dt - dt_end)
         now.support(dt - dt_end, swing_mask(self.step.paths))
         now.s = rate * (dt - dt_end)
         return request
 
-    def _begin_step(self, tick: Tick, first_dt: float) -> Footholds:
+    def _begin_step(self, inputs: TickInputs, first_dt: float) -> Footholds:
         """Plan the step that starts now with `first_dt` (s) of the tick left: the swing legs'
         touchdown points at the forecast twist, their paths with unknown heights, and the
         foothold request (eqs. 6-10) from the forecast support feet."""
@@ -508,7 +510,7 @@ class FootPlanner:
         swing, support = swing_tripod(index), support_tripod(index)
         si, pi = _idx(swing), _idx(support)
         moved, at_touchdown = forecast(
-            np.vstack([now.feet_xy[pi], GROUND_REF]), now.twist, tick, first_dt, p
+            np.vstack([now.feet_xy[pi], GROUND_REF]), now.twist, inputs, first_dt, p
         )
         end_support, ground_at_touchdown = moved[: len(pi)], moved[len(pi) :]
         t_support = 0.5 / frequency(at_touchdown, p)  # the support that starts then
@@ -527,7 +529,7 @@ class FootPlanner:
         o, a = support.index(origin), support.index(axis)
         world = self.estimator.world_xy
         footholds = Footholds(
-            stamp=tick.stamp,
+            stamp=inputs.stamp,
             step_index=index,
             legs=np.array(swing, dtype="<i8"),
             world_xy=predict_footholds(
@@ -538,7 +540,7 @@ class FootPlanner:
             support_body=feet[pi],
             body_pose=pose,
         )
-        self.step = replace(step, request=Request(footholds, body.at(0.0), plan_z_row(tick.tilt)))
+        self.step = replace(step, request=Request(footholds, body.at(0.0), plan_z_row(inputs.tilt)))
         return footholds
 
     def _with_heights(self, step: Step, terrain: dict[int, float], started: bool) -> Step:
@@ -593,15 +595,15 @@ class FootPlanner:
         feet = feet_body(self.now, step)
         return self.estimator.pose(feet, ~swing_mask(step.paths), self.now.ground)
 
-    def _take_over_tilt(self, tick: Tick) -> None:
+    def _take_over_tilt(self, inputs: TickInputs) -> None:
         """Move a share of the tilt command in force into the foot heights (gait.
         tilt_takeover_per_s): the legs' offsets (`tilt_feet`) grow by that share, the tilt
         controller sees the body tip by as much and unwinds it. So the plan frame returns to
         level (a robot started on a side slope learns the slope) and the tilt command to
         zero instead of wandering with every landing error. Swinging feet keep their share
         apart (`swing_shift`) until they land."""
-        now, (roll, pitch) = self.now, tick.tilt
-        share = self.params.gait.tilt_takeover_per_s * tick.dt
+        now, (roll, pitch) = self.now, inputs.tilt
+        share = self.params.gait.tilt_takeover_per_s * inputs.dt
         feet = feet_body(now, self.step)
         dz = share * (feet[:, 0] * np.sin(pitch) - feet[:, 1] * np.sin(roll))
         swing = swing_mask(self.step.paths)
