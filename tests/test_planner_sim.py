@@ -5,6 +5,7 @@ onto terrain with the height rules."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -14,7 +15,7 @@ import pytest
 
 from services.legs.core import tilt_feet
 from services.planner.heights import RISE_BY_S
-from services.planner.planner import FootPlanner, PlannerState
+from services.planner.planner import LATE_REPLY_S, FootPlanner, PlannerState
 from services.planner.reach import ReachCeiling
 from shared.config import RobotConfig
 from shared.geometry import neutral_feet
@@ -395,6 +396,38 @@ def test_too_high_a_step_is_rejected() -> None:
     trace, core = simulate(constant(0.1, 0.0, until=4.0), 8.0, terrain)
     assert core.unknown_heights > 0
     assert all(world[2] == pytest.approx(0.0, abs=1e-9) for _, _, world in trace.landings)
+
+
+def test_a_height_reply_is_taken_once_per_swing_and_not_too_late() -> None:
+    """Before any target of the swing went out the reply replans it; a repeat, a reply for
+    another step and one that comes when more than LATE_REPLY_S of the published swing is
+    gone are not taken (the last counted in late_replies)."""
+    core = FootPlanner(CFG)
+    walk = MotionCommand(stamp=0.0, speed=0.1, crab=0.0, yaw_rate=0.0)
+    imu = Imu(stamp=0.0, roll=0.0, pitch=0.0, yaw=0.0, gyro=np.zeros(3), accel=np.zeros(3))
+    fix = LpsFix(stamp=0.0, position=np.array([0.0, 0.0, H]), valid=True)
+    step_up = platform(-10.0, 0.01)  # every foothold 10 mm up
+    first = core.advance(0.0, DT, walk, fix, imu, None)
+    reply = reply_for(first, step_up)
+    assert not core.apply_heights(dataclasses.replace(reply, step_index=2))  # another step
+    assert core.apply_heights(reply)
+    assert not core.apply_heights(reply)  # a repeat
+    assert core.step.heights[1].apex_z == pytest.approx(0.01 + CFG.gait.step_height_m)
+    k, second = 0, None
+    while second is None:  # publish every tick, up to the next swing
+        core.targets(k * DT, k)
+        k += 1
+        second = core.advance(k * DT, DT, walk, None, imu, None)
+    while core.now.s <= LATE_REPLY_S:
+        core.targets(k * DT, k)
+        k += 1
+        core.advance(k * DT, DT, walk, None, imu, None)
+    core.targets(k * DT, k)
+    before = core.step
+    assert not core.apply_heights(reply_for(second, step_up))
+    assert core.late_replies == 1 and core.step.paths == before.paths
+    assert not core.apply_heights(reply_for(second, step_up))  # a repeat: not counted again
+    assert core.late_replies == 1
 
 
 def test_waits_for_a_pose_before_walking() -> None:
