@@ -13,8 +13,8 @@ import math
 
 import numpy as np
 
-from services.guidance.core import Guidance, GuidanceOutput, GuidanceState
-from shared.messages import GuidanceProgress, LpsFix, Message, Mission, MotionCommand
+from services.guidance.core import Guidance
+from shared.messages import Message, Mission
 from shared.runtime import Node, Service, Tick, Timing, service_main
 from shared.scenario import Scenario, ScenarioError, load_scenario
 
@@ -37,30 +37,11 @@ def add_args(p: argparse.ArgumentParser) -> None:
     )
 
 
-def fix_xy(msg: LpsFix | None) -> tuple[float, np.ndarray] | None:
-    """(stamp, world xy) of a valid fix, else None."""
-    return None if msg is None or not msg.valid else (msg.stamp, msg.position[:2])
-
-
-def progress(stamp: float, out: GuidanceOutput) -> GuidanceProgress:
-    return GuidanceProgress(
-        stamp=stamp,
-        leg_index=out.leg_index,
-        waypoints_total=out.waypoints_total,
-        waypoints_reached=out.waypoints_reached,
-        cross_track_m=out.cross_track,
-        in_track_m=out.in_track,
-        done=out.state is GuidanceState.DONE,
-        state=out.state.value,
-    )
-
-
 def build(node: Node, args: argparse.Namespace) -> Service:
     cfg = node.cfg
     imu = node.subscribe("sensors/imu", Timing.THIS_TICK, max_age_s=cfg.timing.max_age_imu_s)
     lps = node.subscribe("sensors/lps", Timing.THIS_TICK, max_age_s=cfg.timing.max_age_lps_s)
     mission = node.subscribe("mission")
-    published: list[np.ndarray | None] = [None]
     missions: list[np.ndarray] = []  # the latest Mission's waypoints, kept over clock epochs
 
     def new_guidance() -> Guidance:
@@ -81,18 +62,10 @@ def build(node: Node, args: argparse.Namespace) -> Service:
         guidance.current.set_mission(msg.waypoints)
 
     def on_tick(tick: Tick) -> list[Message]:
-        attitude, fix, stamp = tick[imu], tick[lps], tick.clock.stamp
-        core = guidance.current
-        out = core.update(stamp, fix_xy(fix), None if attitude is None else attitude.yaw)
-        node.state = out.state.value
-        sent: list[Message] = [
-            MotionCommand(stamp=stamp, speed=out.speed, crab=out.crab, yaw_rate=out.yaw_rate),
-            progress(stamp, out),
-        ]
-        if core.track_points is not None and core.track_points is not published[0]:
-            published[0] = core.track_points  # the ground track of a mission, once at its start
-            sent.append(Mission(stamp=stamp, waypoints=core.track_points))
-        return sent
+        motion, progress, track = guidance.current.update(tick.clock.stamp, tick[lps], tick[imu])
+        node.state = progress.state
+        # the ground track of a mission, once at its start
+        return [motion, progress] if track is None else [motion, progress, track]
 
     return Service(
         outputs=["control/motion", "guidance/progress", "guidance/mission"],

@@ -21,22 +21,9 @@ from __future__ import annotations
 import argparse
 
 from services.planner.estimator import INITIAL_AVERAGE_S
-from services.planner.planner import FootholdRequest, FootPlanner
-from shared.messages import Footholds, FootTargets, HeightReply
+from services.planner.planner import FootPlanner
+from shared.messages import FootTargets, HeightReply
 from shared.runtime import Node, Service, Tick, Timing, service_main
-
-
-def footholds_message(req: FootholdRequest) -> Footholds:
-    return Footholds(
-        stamp=req.stamp,
-        step_index=req.step_index,
-        legs=req.legs.astype("<i8"),
-        world_xy=req.world_xy,
-        support_legs=req.support_legs.astype("<i8"),
-        support_world=req.support_world,
-        support_body=req.support_body,
-        body_pose=req.body_pose,
-    )
 
 
 def build(node: Node, args: argparse.Namespace) -> Service:
@@ -56,35 +43,18 @@ def build(node: Node, args: argparse.Namespace) -> Service:
 
     def on_tick(tick: Tick) -> list[FootTargets]:
         clock, core = tick.clock, planner.current
-        tilted = tick[tilt]  # what the legs apply this tick, as they take it
+        # control/tilt: what the legs apply this tick, as they take it
         request = core.advance(
-            clock.stamp,
-            clock.period_s,
-            tick[motion],
-            tick[lps],
-            tick[imu],
-            None if tilted is None else (tilted.roll, tilted.pitch),
+            clock.stamp, clock.period_s, tick[motion], tick[lps], tick[imu], tick[tilt]
         )
         if request is not None:
-            reply = tick.ask(heights, footholds_message(request))
+            reply = tick.ask(heights, request)
             if reply is not None:
                 core.apply_heights(reply)
-        out = core.output()
-        node.state = out.state.value
+        targets = core.targets(clock.stamp, clock.tick)
+        node.state = targets.state
         node.details.update(core.details())
-        return [
-            FootTargets(
-                stamp=clock.stamp,
-                tick=clock.tick,
-                feet=out.feet,
-                swing=out.swing,
-                body_pose=out.body_pose,
-                phase=out.phase,
-                step_frequency_hz=out.step_frequency_hz,
-                step_index=out.step_index,
-                state=out.state.value,
-            )
-        ]
+        return [targets]
 
     return Service(outputs=["control/feet"], tick=on_tick, on={heights.replies: on_late_reply})
 
