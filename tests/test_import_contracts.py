@@ -27,6 +27,7 @@ NOT_CORES = ("node", "__main__")
 ADAPTERS = (
     "services.sim.world",  # the pybullet client
     "services.sim.camera",  # the render worker process, holding its own pybullet world
+    "services.sim.stepper",  # the physics loop over World and the camera (no bus, no runtime)
     "services.hw_gateway.realsense",  # imports pyrealsense2 when the camera opens
 )
 
