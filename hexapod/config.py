@@ -1,37 +1,15 @@
-"""`hexapod config`: check a robot config file, print the defaults or the key reference."""
+"""`hexapod config`: check a robot config file, print the defaults or the key reference, or
+resolve a run's config file (`--resolve SCENARIO --out DIR`: what `hexapod up` hands every
+service, for a deployment such as docker compose that starts them itself)."""
 
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-from dataclasses import dataclass
-from typing import Any
+from pathlib import Path
 
-from shared import keys
-from shared.config import RobotConfig, default_yaml, describe, load_config
-from shared.runtime import parse_overrides
-from shared.scenario import Scenario, load_scenario
-
-
-@dataclass(frozen=True)
-class LaunchInputs:
-    """What a launcher (`hexapod run`, `hexapod up`) passes to its services, checked."""
-
-    scenario: Scenario
-    overrides: dict[str, Any]  # the scenario's config overrides, then --set
-    cfg: RobotConfig
-    robot: str
-
-
-def check_launch_inputs(config: str | None, sets: list[str], scenario: str) -> LaunchInputs:
-    """Check the config, the overrides, the scenario and the robot id before any service
-    starts; the first problem raises (ConfigError, ScenarioError or RobotIdError)."""
-    loaded = load_scenario(scenario)
-    overrides = {**loaded.config, **parse_overrides(sets)}
-    cfg = load_config(config, overrides)
-    robot = keys.robot_id(os.environ.get("HEXAPOD_ROBOT") or cfg.name)
-    return LaunchInputs(loaded, overrides, cfg, robot)
+from hexapod.launch import add_config_args, check_launch_inputs, write_config
+from shared.config import default_yaml, describe, load_config
 
 
 def docs_markdown() -> str:
@@ -55,6 +33,10 @@ def cmd_config(args: argparse.Namespace) -> int:
     if args.defaults:
         sys.stdout.write(default_yaml())
         return 0
+    if args.resolve:
+        inputs = check_launch_inputs(args.config, args.set, args.resolve)
+        print(write_config(Path(args.out), inputs.cfg))
+        return 0
     cfg = load_config(args.check)  # a ConfigError: one line and exit 2 (hexapod.cli)
     print(f"{args.check or 'config/robot.yaml'}: ok (robot {cfg.name})")
     return 0
@@ -68,4 +50,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--check", metavar="FILE", help="validate FILE (default config/robot.yaml)")
     g.add_argument("--defaults", action="store_true", help="print the default config YAML")
     g.add_argument("--docs", action="store_true", help="print the key reference (Markdown)")
+    g.add_argument(
+        "--resolve",
+        metavar="SCENARIO",
+        help="write the run config of SCENARIO (with --config and --set) to --out DIR/config.yaml",
+    )
+    p.add_argument("--out", metavar="DIR", default=".", help="directory of --resolve's file")
+    add_config_args(p)
     p.set_defaults(func=cmd_config)

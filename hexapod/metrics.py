@@ -13,58 +13,24 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections import defaultdict
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hexapod.recording import recording_summary
+from hexapod.runlog import RunLog, landing_error_mm, landings, read_log
 from services.planner.heights import body_height_target
 from services.planner.reach import ReachCeiling
-from shared import keys
 from shared import messages as m
 from shared.config import RobotConfig
-from shared.geometry import body_fk, body_to_world, neutral_feet
-from shared.mcaplog import MSGPACK, Recording, decode_record
+from shared.geometry import neutral_feet
+from shared.mcaplog import Recording
 
 SETTLE_S = 1.0
 FALL_TILT_DEG = 45.0
 STANDSTILL_MPS = 0.005
 STANDSTILL_S = 0.2  # long enough to tell a stop from a slow moment of the stride
-
-
-@dataclass
-class Log:
-    """The decoded messages of one recording (a set of files), by key suffix, in log order."""
-
-    robot: str = ""
-    by_key: dict[str, list[m.Message]] = field(default_factory=lambda: defaultdict(list))
-    status: dict[str, m.ServiceStatus] = field(default_factory=dict)
-    undecodable: int = 0
-
-    def get(self, suffix: str) -> list[Any]:
-        return self.by_key.get(suffix, [])
-
-
-def read_log(source: str | Path | Recording) -> Log:
-    """Decode every bus message of a recording set, given as its first file (a crashed file
-    is read up to its last chunk); raises mcaplog.LogError for a file that is no recording."""
-    recording = source if isinstance(source, Recording) else Recording(source)
-    log = Log()
-    for rec in recording.messages():
-        if rec.message_encoding != MSGPACK or not rec.topic.startswith(keys.PREFIX + "/"):
-            continue
-        msg = decode_record(rec)
-        if msg is None:
-            log.undecodable += 1
-        elif isinstance(msg, m.ServiceStatus):
-            log.status[msg.service] = msg
-        else:
-            log.robot = rec.topic.split("/", 2)[1]
-            log.by_key[rec.suffix].append(msg)
-    return log
 
 
 def _stats(values: list[float] | np.ndarray) -> dict[str, float] | None:
@@ -78,7 +44,7 @@ def _stats(values: list[float] | np.ndarray) -> dict[str, float] | None:
     }
 
 
-def _core(log: Log, cfg: RobotConfig) -> dict[str, Any]:
+def _core(log: RunLog, cfg: RobotConfig) -> dict[str, Any]:
     clocks: list[m.Clock] = log.get("clock")
     runs: list[m.RunInfo] = log.get("run")
     end = next((r for r in reversed(runs) if r.event == "end"), None)
@@ -100,7 +66,7 @@ def _core(log: Log, cfg: RobotConfig) -> dict[str, Any]:
     return out
 
 
-def _cpu_percent(log: Log) -> dict[str, float]:
+def _cpu_percent(log: RunLog) -> dict[str, float]:
     """Each service's CPU use over its life (% of one core), from its last status; the first
     second (imports, set-up) is part of it, so short runs read high."""
     out = {}
@@ -111,7 +77,7 @@ def _cpu_percent(log: Log) -> dict[str, float]:
     return out
 
 
-def _truth(log: Log, cfg: RobotConfig) -> dict[str, Any]:
+def _truth(log: RunLog, cfg: RobotConfig) -> dict[str, Any]:
     states: list[m.TruthState] = log.get("truth/state")
     if not states:
         return {}
@@ -144,60 +110,14 @@ def _truth(log: Log, cfg: RobotConfig) -> dict[str, Any]:
     }
 
 
-@dataclass(frozen=True)
-class Landing:
-    """A predicted foothold and where the foot of that swing came down."""
-
-    step_index: int
-    leg: int
-    predicted: np.ndarray  # (2,) m, world xy (control/footholds, eqs. 6-10)
-    touchdown: m.TruthTouchdown  # the leg's landing of that swing
-    tip: np.ndarray  # (3,) m, world foot tip at the touchdown
-
-
-def foothold_landings(log: Log, cfg: RobotConfig) -> tuple[list[Landing], int]:
-    """Each predicted foothold with its swing's landing: the leg's last touchdown after the
-    prediction and before the leg's next one, the one after which the foot stayed down (a foot
-    scuffing the ground as it lifts off, or bouncing, touches down before it); a swing that
-    never came down borrows nothing from the next (such swings are counted, the second
-    value). The foot's position there is
-    its tip, the point the planner places (shared.geometry's FK point, the paper's "actual
-    foot position from forward kinematics and the body pose", Fig. 9-10): FK of that tick's
-    measured joints with the true body pose. truth/touchdown's own position is the foot
-    sphere's centre, which sits up to r cos(tibia angle) = 4 mm behind the tip, towards the
-    hip; its terrain_height is taken there, under the point of contact."""
-    by_leg: dict[int, list[tuple[float, m.Footholds, int]]] = defaultdict(list)
-    for fh in log.get("control/footholds"):
-        for i, leg in enumerate(fh.legs):
-            by_leg[int(leg)].append((fh.stamp, fh, i))
-    touchdowns: list[m.TruthTouchdown] = log.get("truth/touchdown")
-    states = {s.stamp: s for s in log.get("truth/state")}
-    joints = {j.stamp: j for j in log.get("sensors/joints")}
-    landings, missed = [], 0
-    for leg, swings in by_leg.items():
-        ends = [t for t, _, _ in swings[1:]] + [math.inf]
-        for (t0, fh, i), t1 in zip(swings, ends, strict=True):
-            td = next((x for x in reversed(touchdowns) if x.leg == leg and t0 < x.stamp < t1), None)
-            if td is None:
-                missed += t1 < math.inf  # the run may end during the last swing
-                continue
-            state, js = states.get(td.stamp), joints.get(td.stamp)
-            if state is None or js is None:
-                continue
-            tips = body_to_world(state.position, state.rpy, body_fk(cfg, js.position))
-            landings.append(Landing(fh.step_index, leg, fh.world_xy[i], td, tips[leg - 1]))
-    landings.sort(key=lambda x: (x.touchdown.stamp, x.leg))
-    return landings, missed
-
-
-def _footholds(log: Log, cfg: RobotConfig) -> dict[str, Any]:
+def _footholds(log: RunLog, cfg: RobotConfig) -> dict[str, Any]:
     if not log.get("control/footholds"):
         return {}
-    landings, missed = foothold_landings(log, cfg)
-    errors = [1000 * float(np.hypot(*(x.predicted - x.tip[:2]))) for x in landings]
+    landed, missed = landings(log, cfg)
+    errors = [landing_error_mm(x) for x in landed]
     replies = {r.step_index: r for r in log.get("height/reply")}
     h_err, unknown = [], 0
-    for x in landings:
+    for x in landed:
         r = replies.get(x.step_index)
         if r is None:
             continue
@@ -229,7 +149,7 @@ def _cross_track(points: np.ndarray, waypoints: np.ndarray) -> np.ndarray:
     return best
 
 
-def _guidance(log: Log, cfg: RobotConfig) -> dict[str, Any]:
+def _guidance(log: RunLog, cfg: RobotConfig) -> dict[str, Any]:
     progress: list[m.GuidanceProgress] = log.get("guidance/progress")
     if not progress or progress[-1].waypoints_total == 0:
         return {}
@@ -260,7 +180,7 @@ def _guidance(log: Log, cfg: RobotConfig) -> dict[str, Any]:
     return out
 
 
-def _stale_stops(log: Log, cfg: RobotConfig) -> dict[str, Any]:
+def _stale_stops(log: RunLog, cfg: RobotConfig) -> dict[str, Any]:
     """How the robot stopped in each LPS dropout: two valid fixes further apart than
     timing.max_age_lps_s (the age at which guidance must stand still).
 
@@ -308,10 +228,15 @@ def summarize(
 ) -> dict[str, Any]:
     """The run summary of one recording set (see the module docstring for the conventions);
     `duration_s`: the run's, when known (else the sim's announcement in the log)."""
-    recording = Recording(path)
-    log = read_log(recording)
+    return summarize_log(read_log(Recording(path)), cfg, duration_s)
+
+
+def summarize_log(log: RunLog, cfg: RobotConfig, duration_s: float | None = None) -> dict[str, Any]:
+    """`summarize` of a log already read (`runlog.read_log`, which keeps its recording)."""
+    if log.recording is None:
+        raise ValueError("summarize_log needs a log read from a recording (runlog.read_log)")
     out = _core(log, cfg)
-    out.update(recording_summary(recording, log.get("clock"), log.get("run"), duration_s))
+    out.update(recording_summary(log.recording, log.get("clock"), log.get("run"), duration_s))
     out.update(_truth(log, cfg))
     out.update(_footholds(log, cfg))
     out.update(_guidance(log, cfg))

@@ -38,12 +38,19 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from hexapod.replay import declare_publishers
-from hexapod.run import free_port
+from hexapod.launch import (
+    ServiceOptions,
+    common_args,
+    free_port,
+    peer_config,
+    private_env,
+    service_args,
+    write_config,
+)
+from hexapod.playback import declare_publishers
 from hexapod.supervisor import HARDWARE_SERVICES, SERVICES, Supervisor
-from hexapod.up import ServiceOptions, service_args
 from shared import keys
-from shared.config import ConfigError, config_from_text
+from shared.config import ConfigError, RobotConfig, config_from_text
 from shared.mcaplog import (
     META_RUN_CONFIG,
     META_SCENARIO,
@@ -53,7 +60,6 @@ from shared.mcaplog import (
     suffix_of,
 )
 from shared.messages import DecodeError, Message, ServiceStatus, decode
-from shared.runtime import zenoh_config
 from shared.scenario import ScenarioError, scenario_from_text
 
 CLOCK_SOURCES = ("sim", "hw_gateway")
@@ -205,22 +211,21 @@ class Outputs:
 
 @dataclass(frozen=True)
 class RecordedInputs:
-    """The robot config and scenario of a log's metadata, checked (None: not recorded)."""
+    """The run config and scenario of a log's metadata, checked (None: not recorded)."""
 
-    config_yaml: str | None
+    config: RobotConfig | None
     scenario_yaml: str | None
 
 
 def recorded_inputs(metadata: dict[str, dict[str, str]]) -> RecordedInputs:
-    """The log's config and scenario texts, checked as untrusted input through the same
+    """The log's run config and scenario text, checked as untrusted input through the same
     loaders as the files (a ConfigError or ScenarioError if either is invalid)."""
     config_yaml = metadata.get(META_RUN_CONFIG, {}).get("config_yaml") or None
-    if config_yaml is not None:
-        config_from_text(config_yaml, "the log's run config")
+    config = config_from_text(config_yaml, "the log's run config") if config_yaml else None
     scenario_yaml = metadata.get(META_SCENARIO, {}).get("yaml") or None
     if scenario_yaml is not None:
         scenario_from_text(scenario_yaml, "the log's scenario")
-    return RecordedInputs(config_yaml, scenario_yaml)
+    return RecordedInputs(config, scenario_yaml)
 
 
 class PrivateBus:
@@ -230,13 +235,11 @@ class PrivateBus:
     def __init__(self, names: list[str], recorded: RecordedInputs) -> None:
         self.dir = Path(tempfile.mkdtemp(prefix="hexapod-verify-"))  # private: mode 0700
         self.robot = f"verify{uuid.uuid4().hex[:8]}"
-        port = str(free_port())
-        for var in ("ZENOH_CONFIG", "HEXAPOD_CONFIG"):  # never the live bus, never another config
-            os.environ.pop(var, None)
-        os.environ.update(HEXAPOD_ZENOH_PORT=port, HEXAPOD_ROBOT=self.robot)
-        common = self._config_args(recorded.config_yaml)
+        self.port = free_port()
+        common = common_args(self._config_file(recorded.config), self.robot)
         scenario = self._scenario_file(recorded.scenario_yaml)
-        self.sup = Supervisor(env=dict(os.environ), log_dir=self.dir / "logs")
+        env = private_env(os.environ, self.port)  # never the live bus, never another config
+        self.sup = Supervisor(env=env, log_dir=self.dir / "logs")
         self.sup.add("router", restart=False)
         options = ServiceOptions(scenario, record=None, duration=0.0, realtime=False, gui=False)
         for name in names:
@@ -245,13 +248,11 @@ class PrivateBus:
         self.publishers: dict[str, zenoh.Publisher] = {}
         self.handles: list[Any] = []  # stand-in tokens and output subscribers
 
-    def _config_args(self, config_yaml: str | None) -> list[str]:
-        if config_yaml is None:
+    def _config_file(self, config: RobotConfig | None) -> Path | None:
+        if config is None:
             print("hexapod replay: the log has no run config; using the default", file=sys.stderr)
-            return []
-        path = self.dir / "config.yaml"
-        path.write_text(config_yaml)
-        return ["--config", str(path)]
+            return None
+        return write_config(self.dir, config)
 
     def _scenario_file(self, scenario_yaml: str | None) -> str | None:
         if scenario_yaml is None:
@@ -268,7 +269,7 @@ class PrivateBus:
         into `outputs`; return once every service is up and linked."""
         names = {c.name for c in self.sup.children} - {"router"}
         self.sup.start_all()
-        self.session = zenoh.open(zenoh_config("peer"))
+        self.session = zenoh.open(peer_config(self.port))
         seen: set[str] = set()
 
         def on_status(sample: zenoh.Sample) -> None:

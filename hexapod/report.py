@@ -2,8 +2,9 @@
 
 PNG figures (each titled, with axes and units), drawn when the log has their data:
 
-- `footholds.png`: predicted footholds (control/footholds) against the true touchdowns
-  (truth/touchdown), joined pairwise (paper Fig. 10);
+- `footholds.png`: predicted footholds (control/footholds) against the foot tip where each
+  swing landed, joined pairwise (paper Fig. 10; `hexapod.runlog.landings`, the same match
+  and the same tip as the summary's `foothold_error_mm`);
 - `foot_height_x_leg6.png`: leg 6 foot height against x (truth/state; Fig. 12);
 - `foot_height_t_legs123.png`: foot heights of legs 1-3 against time (truth/state; Fig. 14);
 - `path.png`: the body path (truth/state, else the planner's estimate in control/feet) against
@@ -22,101 +23,40 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections import defaultdict
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
+from hexapod import metrics
 from hexapod.plot import BLACK, GREY, PALETTE, Figure, save_stacked
+from hexapod.runlog import RunLog, landing_error_mm, landings, read_log
 from shared.config import ConfigError, RobotConfig, config_from_text, load_config
 from shared.geometry import TRIPOD_A, TRIPOD_B
 from shared.mcaplog import META_RUN_CONFIG, META_SCENARIO, LogError, Recording
 from shared.scenario import ScenarioError, scenario_from_text
 
-KEYS = (
-    "clock",
-    "control/feet",
-    "control/footholds",
-    "guidance/mission",
-    "guidance/progress",
-    "mission",
-    "sensors/imu",
-    "truth/state",
-    "truth/touchdown",
-)
 LEG_HEIGHT_X = 6  # paper Fig. 12
 LEGS_HEIGHT_T = (1, 2, 3)  # paper Fig. 14
 
 
-@dataclass
-class RunLog:
-    """The decoded messages the report uses, by key suffix, and the log's metadata."""
-
-    by_key: dict[str, list[Any]]
-    metadata: dict[str, dict[str, str]]
-    recording: Recording
-
-    def get(self, suffix: str) -> list[Any]:
-        return self.by_key.get(suffix, [])
-
-    @property
-    def t0(self) -> float:
-        """Time zero of the figures: the first clock (hardware stamps are wall time)."""
-        clocks = self.get("clock")
-        return (
-            clocks[0].stamp
-            if clocks
-            else min((v[0].stamp for v in self.by_key.values()), default=0.0)
-        )
-
-    def times(self, suffix: str) -> np.ndarray:
-        return np.array([msg.stamp - self.t0 for msg in self.get(suffix)])
-
-
-def load(path: Path) -> RunLog:
-    """The messages of the recording set that starts at `path`; LogError if it is none."""
-    recording = Recording(path)
-    by_key: dict[str, list[Any]] = defaultdict(list)
-    for rec, msg in recording.decoded(KEYS):
-        by_key[rec.suffix].append(msg)
-    return RunLog(dict(by_key), recording.metadata(), recording)
-
-
-def match_touchdowns(log: RunLog) -> list[tuple[int, np.ndarray, np.ndarray]]:
-    """(leg, predicted xy, true touchdown xy): each prediction with the last touchdown of that
-    leg before its next prediction, the landing it stands on (a foot that scuffs at lift-off
-    or bounces touches down more than once per swing)."""
-    touchdowns = log.get("truth/touchdown")
-    predictions = [
-        (fh.stamp, int(leg), xy)
-        for fh in log.get("control/footholds")
-        for leg, xy in zip(fh.legs, fh.world_xy, strict=True)
-    ]
-    pairs = []
-    for i, (stamp, leg, xy) in enumerate(predictions):
-        until = next((s for s, lg, _ in predictions[i + 1 :] if lg == leg), np.inf)
-        landed = [t for t in touchdowns if t.leg == leg and stamp < t.stamp < until]
-        if landed:
-            pairs.append((leg, xy, landed[-1].position[:2]))
-    return pairs
-
-
-def fig_footholds(log: RunLog) -> Figure | None:
+def fig_footholds(log: RunLog, cfg: RobotConfig) -> Figure | None:
+    """Each predicted foothold (+) joined to the foot tip where its swing landed (o), matched
+    as the summary's foothold error is (`runlog.landings`)."""
     footholds = log.get("control/footholds")
     if not footholds:
         return None
-    touchdowns = log.get("truth/touchdown")
-    pairs = match_touchdowns(log)
-    if pairs:
-        err_mm = [1000 * float(np.hypot(*(p - a))) for _, p, a in pairs]
-        title = f"Predicted (+) vs actual (o) footholds, mean error {np.mean(err_mm):.0f} mm"
+    landed, _ = landings(log, cfg)
+    if landed:
+        err_mm = np.mean([landing_error_mm(x) for x in landed])
+        title = f"Predicted (+) vs actual (o) footholds, mean error {err_mm:.0f} mm"
     else:
-        title = "Predicted footholds (+)" + ("" if touchdowns else ", no ground truth in the log")
+        truth = log.get("truth/touchdown")
+        title = "Predicted footholds (+)" + ("" if truth else ", no ground truth in the log")
     fig = Figure(title, "world x (m)", "world y (m)", height=620, equal_aspect=True)
-    if pairs:
-        fig.segments(np.array([p for _, p, _ in pairs]), np.array([a for _, _, a in pairs]), GREY)
+    if landed:
+        fig.segments(
+            np.array([x.predicted for x in landed]), np.array([x.tip[:2] for x in landed]), GREY
+        )
     for leg in range(1, 7):
         color = PALETTE[leg - 1]
         pred = np.array(
@@ -127,7 +67,7 @@ def fig_footholds(log: RunLog) -> Figure | None:
                 if lg == leg
             ]
         )
-        actual = np.array([t.position[:2] for t in touchdowns if t.leg == leg])
+        actual = np.array([x.tip[:2] for x in landed if x.leg == leg])
         if actual.size:
             fig.scatter(actual[:, 0], actual[:, 1], color, f"leg {leg}")
         if pred.size:
@@ -282,24 +222,18 @@ def run_config(log: RunLog) -> RobotConfig:
         return load_config()
 
 
-def summary(path: Path, cfg: RobotConfig) -> dict[str, Any] | None:
-    try:
-        from hexapod import metrics
-    except ModuleNotFoundError:
-        return None
-    return metrics.summarize(path, cfg)
-
-
 def write_report(path: Path, out: Path) -> list[Path]:
-    log = load(path)
-    for note in log.recording.notes():
+    recording = Recording(path)
+    log = read_log(recording)
+    for note in recording.notes():
         print(f"hexapod report: {note}", file=sys.stderr)
     if not log.by_key:
         raise LogError(f"{path}: no messages to report on")
+    cfg = run_config(log)
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for name, fig in (
-        ("footholds", fig_footholds(log)),
+        ("footholds", fig_footholds(log, cfg)),
         ("foot_height_x_leg6", fig_foot_height_x(log)),
         ("foot_height_t_legs123", fig_foot_height_t(log)),
         ("attitude", fig_attitude(log)),
@@ -310,10 +244,9 @@ def write_report(path: Path, out: Path) -> list[Path]:
     path_figs = fig_path(log)
     if path_figs:
         written.append(save_stacked(out / "path.png", *path_figs))
-    result = summary(path, run_config(log))
-    if result is not None:
-        (out / "summary.json").write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
-        written.append(out / "summary.json")
+    result = metrics.summarize_log(log, cfg)
+    (out / "summary.json").write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
+    written.append(out / "summary.json")
     return written
 
 

@@ -11,7 +11,6 @@ import argparse
 import json
 import os
 import signal
-import socket
 import sys
 import tempfile
 import threading
@@ -22,28 +21,25 @@ from typing import Any
 import zenoh
 
 from hexapod import metrics
-from hexapod.config import check_launch_inputs
-from hexapod.supervisor import Child, ChildState, Supervisor, exit_text
-from hexapod.up import (
+from hexapod.launch import (
     ServiceOptions,
     add_config_args,
     add_services,
+    check_launch_inputs,
     choose_services,
     common_args,
+    free_port,
+    peer_config,
+    private_env,
+    write_config,
 )
+from hexapod.supervisor import Child, ChildState, Supervisor, exit_text
 from shared import keys
 from shared.mcaplog import LogError, set_paths
 from shared.messages import Clock, DecodeError, decode
-from shared.runtime import zenoh_config
 
 START_TIMEOUT_S = 90.0
 RUN_FAILS = (ChildState.FAILED, ChildState.GAVE_UP)  # a child in one of them ends the run
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class Progress:
@@ -85,9 +81,9 @@ class Progress:
 
 def build_supervisor(
     args: argparse.Namespace,
-    scenario_name: str,
     duration: float,
     record: str,
+    common: list[str],
     env: dict[str, str],
     log_dir: Path,
 ) -> Supervisor:
@@ -96,8 +92,8 @@ def build_supervisor(
         names.remove("viz")
     sup = Supervisor(env=env, log_dir=log_dir)
     sup.add("router")
-    options = ServiceOptions(scenario_name, record, duration, args.realtime, gui=False)
-    add_services(sup, names, common_args(args.config, args.set), options, restart_sim=False)
+    options = ServiceOptions(args.scenario, record, duration, args.realtime, gui=False)
+    add_services(sup, names, common, options, restart_sim=False)
     return sup
 
 
@@ -106,21 +102,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     scenario, cfg, robot = inputs.scenario, inputs.cfg, inputs.robot
     if args.record and not clear_record(args.record, args.overwrite):
         return 2
-    args.set = [f"{k}={json.dumps(v)}" for k, v in inputs.overrides.items()]
     duration = args.duration if args.duration is not None else scenario.duration_s
     workdir = Path(tempfile.mkdtemp(prefix=f"hexapod-run-{scenario.name}-"))
     record = args.record or str(workdir / "run.mcap")
-    port = os.environ.get("HEXAPOD_ZENOH_PORT") or str(free_port())
-    env = dict(os.environ, HEXAPOD_ZENOH_PORT=port, HEXAPOD_ROBOT=robot)
-    sup = build_supervisor(args, args.scenario, duration, record, env, workdir / "logs")
+    common = common_args(write_config(workdir, cfg), robot)
+    port = int(os.environ.get("HEXAPOD_ZENOH_PORT") or free_port())
+    env = private_env(os.environ, port)
+    sup = build_supervisor(args, duration, record, common, env, workdir / "logs")
     progress = Progress(duration, enabled=not args.quiet)
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
 
-    os.environ["HEXAPOD_ZENOH_PORT"] = port
-    session = zenoh.open(zenoh_config("peer"))
-    session.declare_subscriber(keys.key("clock", env["HEXAPOD_ROBOT"]), progress.on_clock)
+    session = zenoh.open(peer_config(port))
+    session.declare_subscriber(keys.key("clock", robot), progress.on_clock)
     print(
         f"hexapod run {scenario.name}: {duration:g} s sim, services and logs in {workdir}",
         file=sys.stderr,

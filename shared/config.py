@@ -36,8 +36,11 @@ import yaml
 
 from shared.keys import ROBOT_ID_PATTERN
 from shared.safeyaml import YamlError, key_name, load_yaml, load_yaml_file, short_repr
+from shared.scenario import Scenario
 
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent.parent / "config" / "robot.yaml"
+# First line of a run config file (`write_run_config`): it holds its scenario's overrides.
+RUN_CONFIG_HEADER = "# hexapod run config: robot config + scenario overrides + --set, resolved"
 
 
 class ConfigError(ValueError):
@@ -449,12 +452,16 @@ def config_from_text(text: str, where: str) -> RobotConfig:
         raise ConfigError(f"{where}: {exc}") from None
 
 
+def _config_path(path: str | Path | None) -> Path:
+    return Path(path or os.environ.get("HEXAPOD_CONFIG") or DEFAULT_CONFIG_PATH)
+
+
 def load_config(
     path: str | Path | None = None, overrides: dict[str, Any] | None = None
 ) -> RobotConfig:
     """Load and check the robot config (default `config/robot.yaml`, or `$HEXAPOD_CONFIG`);
     a ConfigError (one line naming the file) for any problem of the file or the overrides."""
-    path = Path(path or os.environ.get("HEXAPOD_CONFIG") or DEFAULT_CONFIG_PATH)
+    path = _config_path(path)
     try:
         data = load_yaml_file(path)
     except YamlError as exc:
@@ -465,6 +472,38 @@ def load_config(
         return from_dict(data)
     except ConfigError as exc:
         raise ConfigError(f"config {path}: {exc}") from None
+
+
+def is_run_config(path: str | Path | None) -> bool:
+    """Whether the config file at `path` (`load_config`'s default if None) is a run config,
+    written by `write_run_config` (False for a file that cannot be read: loading it says why)."""
+    try:
+        with _config_path(path).open(encoding="utf-8", errors="replace") as f:
+            return f.readline().rstrip("\n") == RUN_CONFIG_HEADER
+    except OSError:
+        return False
+
+
+def resolve_run_config(
+    path: str | Path | None, scenario: Scenario | None, overrides: dict[str, Any] | None = None
+) -> RobotConfig:
+    """The one config of a run: the robot config file (`load_config`'s default if None), the
+    scenario's `config:` overrides, then `overrides` (`--set`), the later winning. A run config
+    file already holds its scenario's overrides: they are not applied again, so resolving a
+    written run config with its own scenario gives it back."""
+    from_scenario = {} if scenario is None or is_run_config(path) else scenario.config
+    return load_config(path, {**from_scenario, **(overrides or {})})
+
+
+def write_run_config(cfg: RobotConfig, path: str | Path) -> Path:
+    """Write `cfg` as a run config file that `load_config` reads back to an equal config;
+    atomically (a process starting meanwhile reads the old file or the new one, whole)."""
+    path = Path(path)
+    text = RUN_CONFIG_HEADER + "\n" + yaml.safe_dump(as_dict(cfg), sort_keys=False)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+    return path
 
 
 def describe(cls: type = RobotConfig, prefix: str = "") -> list[tuple[str, str, str, str, str]]:

@@ -29,7 +29,7 @@ from services.sim.truth import ContactTracker, classify_contacts
 from services.sim.world import BodyState, World
 from shared import keys
 from shared import messages as m
-from shared.config import RobotConfig, load_config
+from shared.config import RobotConfig, resolve_run_config
 from shared.geometry import body_ik, body_to_world, neutral_feet
 from shared.runtime import Node, parse_overrides, service_main
 from shared.scenario import Scenario, load_scenario
@@ -384,8 +384,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
 
 def build(node: Node, args: argparse.Namespace) -> Callable[[], None]:
     scenario = load_scenario(args.scenario)
-    # The scenario's config overrides, then --set (the launcher passes the same as --set).
-    node.cfg = load_config(args.config, {**scenario.config, **parse_overrides(args.set)})
+    # Started by hand without a run config, the sim still honours the scenario's overrides;
+    # a launcher's run config already holds them (shared.config.resolve_run_config).
+    node.cfg = resolve_run_config(args.config, scenario, parse_overrides(args.set))
     sim = Sim(node, node.cfg, scenario, args)
     node.on_shutdown(sim.close)
     sim.place_robot()

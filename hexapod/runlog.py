@@ -1,0 +1,117 @@
+"""The run log: the decoded messages of one recording set, as the summary (`hexapod.metrics`)
+and the figures (`hexapod report`) read it, and the matcher of each predicted foothold to the
+landing of its swing (`landings`), which both use."""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from shared import keys
+from shared import messages as m
+from shared.config import RobotConfig
+from shared.geometry import body_fk, body_to_world
+from shared.mcaplog import MSGPACK, Recording, decode_record
+
+
+@dataclass
+class RunLog:
+    """The decoded bus messages of one recording (a set of files), by key suffix, in log
+    order; each service's last status; the first file's metadata."""
+
+    robot: str = ""
+    by_key: dict[str, list[Any]] = field(default_factory=lambda: defaultdict(list))
+    status: dict[str, m.ServiceStatus] = field(default_factory=dict)
+    undecodable: int = 0
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    recording: Recording | None = None
+
+    def get(self, suffix: str) -> list[Any]:
+        return self.by_key.get(suffix, [])
+
+    @property
+    def t0(self) -> float:
+        """Time zero of the figures: the first clock (hardware stamps are wall time)."""
+        clocks = self.get("clock")
+        if clocks:
+            return float(clocks[0].stamp)
+        return min((v[0].stamp for v in self.by_key.values() if v), default=0.0)
+
+    def times(self, suffix: str) -> np.ndarray:
+        """s since `t0` of each message of a key."""
+        return np.array([msg.stamp - self.t0 for msg in self.get(suffix)])
+
+
+def read_log(source: str | Path | Recording) -> RunLog:
+    """Decode every bus message of a recording set, given as its first file (a crashed file
+    is read up to its last chunk); raises mcaplog.LogError for a file that is no recording."""
+    recording = source if isinstance(source, Recording) else Recording(source)
+    log = RunLog(metadata=recording.metadata(), recording=recording)
+    for rec in recording.messages():
+        if rec.message_encoding != MSGPACK or not rec.topic.startswith(keys.PREFIX + "/"):
+            continue
+        msg = decode_record(rec)
+        if msg is None:
+            log.undecodable += 1
+        elif isinstance(msg, m.ServiceStatus):
+            log.status[msg.service] = msg
+        else:
+            log.robot = rec.topic.split("/", 2)[1]
+            log.by_key[rec.suffix].append(msg)
+    return log
+
+
+@dataclass(frozen=True)
+class Landing:
+    """A predicted foothold and where the foot of that swing came down."""
+
+    step_index: int
+    leg: int
+    predicted: np.ndarray  # (2,) m, world xy (control/footholds, eqs. 6-10)
+    touchdown: m.TruthTouchdown  # the leg's landing of that swing
+    tip: np.ndarray  # (3,) m, world foot tip at the touchdown
+
+
+def landings(log: RunLog, cfg: RobotConfig) -> tuple[list[Landing], int]:
+    """Each predicted foothold with its swing's landing: the leg's last touchdown after the
+    prediction and before the leg's next one, the one after which the foot stayed down (a foot
+    scuffing the ground as it lifts off, or bouncing, touches down before it); a swing that
+    never came down borrows nothing from the next (such swings are counted, the second
+    value). The foot's position there is
+    its tip, the point the planner places (shared.geometry's FK point, the paper's "actual
+    foot position from forward kinematics and the body pose", Fig. 9-10): FK of that tick's
+    measured joints with the true body pose. truth/touchdown's own position is the foot
+    sphere's centre, which sits up to r cos(tibia angle) = 4 mm behind the tip, towards the
+    hip; its terrain_height is taken there, under the point of contact."""
+    by_leg: dict[int, list[tuple[float, m.Footholds, int]]] = defaultdict(list)
+    for fh in log.get("control/footholds"):
+        for i, leg in enumerate(fh.legs):
+            by_leg[int(leg)].append((fh.stamp, fh, i))
+    touchdowns: list[m.TruthTouchdown] = log.get("truth/touchdown")
+    states = {s.stamp: s for s in log.get("truth/state")}
+    joints = {j.stamp: j for j in log.get("sensors/joints")}
+    out, missed = [], 0
+    for leg, swings in by_leg.items():
+        ends = [t for t, _, _ in swings[1:]] + [math.inf]
+        for (t0, fh, i), t1 in zip(swings, ends, strict=True):
+            td = next((x for x in reversed(touchdowns) if x.leg == leg and t0 < x.stamp < t1), None)
+            if td is None:
+                missed += t1 < math.inf  # the run may end during the last swing
+                continue
+            state, js = states.get(td.stamp), joints.get(td.stamp)
+            if state is None or js is None:
+                continue
+            tips = body_to_world(state.position, state.rpy, body_fk(cfg, js.position))
+            out.append(Landing(fh.step_index, leg, fh.world_xy[i], td, tips[leg - 1]))
+    out.sort(key=lambda x: (x.touchdown.stamp, x.leg))
+    return out, missed
+
+
+def landing_error_mm(landing: Landing) -> float:
+    """Horizontal distance of the landed tip from its predicted foothold (mm)."""
+    return 1000 * float(np.hypot(*(landing.predicted - landing.tip[:2])))
