@@ -17,7 +17,7 @@ from determinism_support import busy_loops, differences, freeze
 from test_run_scenarios import run_scenario
 from test_up_supervision import Watch
 
-from hexapod.metrics import read_log
+from hexapod.runlog import read_log
 
 pytestmark = pytest.mark.integration
 

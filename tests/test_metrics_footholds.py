@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hexapod.metrics import Log, _footholds, foothold_landings
+from hexapod.metrics import _footholds
+from hexapod.runlog import RunLog, landings
 from shared import messages as m
 from shared.config import RobotConfig
 from shared.geometry import body_ik, body_to_world, neutral_feet
@@ -20,11 +21,11 @@ FEET = neutral_feet(CFG)
 TIPS = body_to_world(BODY, RPY, FEET)  # where the measured joints put the tips
 
 
-def log_of(requests: list[tuple[float, int]], touchdowns: list[tuple[float, int]]) -> Log:
+def log_of(requests: list[tuple[float, int]], touchdowns: list[tuple[float, int]]) -> RunLog:
     """Requests (stamp, step) of leg 1 predicted at its true tip + 3 mm in x, touchdowns
     (stamp, leg) reporting the sphere centre 4 mm off the tip; the body stands at BODY.
     Stamps are ticks times DT, bit for bit as the sim stamps them."""
-    log = Log()
+    log = RunLog()
     joints, _ = body_ik(CFG, FEET)
     for k in range(200):
         t = k * DT
@@ -86,10 +87,10 @@ def test_each_swing_takes_the_landing_of_its_own_leg_within_it() -> None:
         [(0.2, 1), (1.2, 3), (2.2, 5), (3.2, 7)],
         [(0.3, 1), (0.5, 4), (1.0, 1), (2.9, 1)],
     )
-    landings, missed = foothold_landings(log, CFG)
-    assert [(x.step_index, round(x.touchdown.stamp, 9)) for x in landings] == [(1, 1.0), (5, 2.9)]
+    landed, missed = landings(log, CFG)
+    assert [(x.step_index, round(x.touchdown.stamp, 9)) for x in landed] == [(1, 1.0), (5, 2.9)]
     assert missed == 1
-    for x in landings:
+    for x in landed:
         assert x.tip == pytest.approx(TIPS[0], abs=1e-9)  # FK, not the sphere centre
 
 

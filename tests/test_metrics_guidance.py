@@ -8,7 +8,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hexapod.metrics import STANDSTILL_MPS, Log, _cross_track, _stale_stops
+from hexapod.metrics import STANDSTILL_MPS, _cross_track, _stale_stops
+from hexapod.runlog import RunLog
 from shared import messages as m
 from shared.config import RobotConfig
 
@@ -17,10 +18,10 @@ DT = CFG.control_period_s
 FIX_EVERY = round(CFG.timing.control_rate_hz / CFG.timing.lps_rate_hz)
 
 
-def log_of(speed: list[float], lost: tuple[float, float] | None = None) -> Log:
+def log_of(speed: list[float], lost: tuple[float, float] | None = None) -> RunLog:
     """A body moving along +x at `speed[k]` (m/s) over tick k; LPS at its rate, none in the
     `lost` interval [t0, t1) of bus time."""
-    log, x = Log(), 0.0
+    log, x = RunLog(), 0.0
     for k, v in enumerate(speed):
         t = k * DT
         log.by_key["truth/state"].append(

@@ -11,21 +11,18 @@ import pytest
 from recorder_support import clock
 
 from hexapod.plot import PALETTE, Figure, nice_ticks, tick_label
-from hexapod.report import (
-    RunLog,
-    ground_track,
-    load,
-    match_touchdowns,
-    support_intervals,
-    write_report,
-)
+from hexapod.report import fig_footholds, ground_track, support_intervals, write_report
+from hexapod.runlog import RunLog, landing_error_mm, landings, read_log
 from services.recorder.core import Sample
 from services.recorder.writer import McapFile
 from shared import messages as m
-from shared.geometry import TRIPOD_A
+from shared.config import RobotConfig
+from shared.geometry import TRIPOD_A, body_ik, neutral_feet
 
 TICKS, HALF = 200, 50  # 4 s at 50 Hz, a swing every 50 ticks
 WAYPOINTS = np.array([[0.2, 0.05], [0.5, 0.0]])
+CFG = RobotConfig()
+STANCE, _ = body_ik(CFG, neutral_feet(CFG))  # measured joints: the tips stand at neutral
 
 
 def put(f: McapFile, suffix: str, msg: m.Message, tick: int) -> None:
@@ -69,6 +66,9 @@ def walk(path: Path, truth: bool) -> None:
                 support_world=np.zeros((3, 3)), support_body=np.zeros((3, 3)),
                 body_pose=np.array([*body, 0.0])), k)  # fmt: skip
         if truth:
+            rest = np.zeros(18)
+            put(f, "sensors/joints", m.JointState(
+                stamp=t, position=STANCE, velocity=rest, effort=rest), k)  # fmt: skip
             put(f, "truth/state", m.TruthState(
                 stamp=t, tick=k, position=body, rpy=np.zeros(3), feet=feet_world,
                 contact=~swing, force=np.zeros(6), body_ground_contact=False), k)  # fmt: skip
@@ -112,13 +112,19 @@ def test_report_with_truth(tmp_path: Path) -> None:
     assert summary["ticks"] == TICKS
 
 
-def test_matching_takes_the_landing_not_the_scuff(tmp_path: Path) -> None:
-    log = tmp_path / "walk.mcap"
-    walk(log, truth=True)
-    pairs = match_touchdowns(load(log))
-    assert len(pairs) == 3 * (TICKS // HALF)
-    errors = [p - a for _, p, a in pairs]
-    np.testing.assert_allclose(errors, [[0.02, 0.0]] * len(pairs), atol=1e-9)
+def test_footholds_figure_matches_as_the_summary(tmp_path: Path) -> None:
+    """Each prediction joined to its swing's landing (not the scuff at lift-off), at the FK
+    tip of the measured joints (not truth/touchdown's sphere centre, 20 mm short here)."""
+    path = tmp_path / "walk.mcap"
+    walk(path, truth=True)
+    log = read_log(path)
+    landed, _ = landings(log, CFG)
+    assert len(landed) == 3 * (TICKS // HALF)
+    assert all(round(x.touchdown.stamp / 0.02) % HALF == HALF - 1 for x in landed)
+    mean_mm = np.mean([landing_error_mm(x) for x in landed])
+    assert abs(mean_mm - 20.0) > 5.0  # the tips are not where the sphere centres are
+    fig = fig_footholds(log, CFG)
+    assert fig is not None and fig.title.endswith(f"mean error {mean_mm:.0f} mm")
 
 
 def test_report_without_truth_uses_the_estimate(tmp_path: Path) -> None:
@@ -162,10 +168,10 @@ def test_ground_track_prefers_the_one_guidance_followed() -> None:
     start = np.array([0.1, 0.2])
     mission = m.Mission(stamp=0.0, waypoints=WAYPOINTS)
     followed = m.Mission(stamp=1.0, waypoints=np.array([[0.0, 0.0], *WAYPOINTS]))
-    log = RunLog({"mission": [mission]}, {}, True)
+    log = RunLog(by_key={"mission": [mission]})
     np.testing.assert_allclose(ground_track(log, start), [start, *WAYPOINTS])
     log.by_key["guidance/mission"] = [followed]
     np.testing.assert_allclose(ground_track(log, start), followed.waypoints)
     scenario = {"scenario": {"name": "s", "yaml": "name: s\nduration_s: 1\nwaypoints: [[1, 2]]"}}
-    np.testing.assert_allclose(ground_track(RunLog({}, scenario, True), start), [start, [1, 2]])
-    assert ground_track(RunLog({}, {}, True), start) is None
+    np.testing.assert_allclose(ground_track(RunLog(metadata=scenario), start), [start, [1, 2]])
+    assert ground_track(RunLog(), start) is None

@@ -1,6 +1,6 @@
 """Acceptance runs of issue 3 (footholds and depth-camera height adaptation): `hexapod run
 SCENARIO` as a user types it (`run_scenario`), the "done when" figures from the summary, and
-from the MCAP log (hexapod.metrics.read_log) which surface each leg landed on at each of its
+from the MCAP log (hexapod.runlog.read_log) which surface each leg landed on at each of its
 steps (paper Fig. 11-14)."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from test_run_scenarios import run_scenario
 
-from hexapod.metrics import foothold_landings, read_log
+from hexapod.runlog import landings, read_log
 from shared.config import load_config
 from shared.scenario import load_scenario
 
@@ -37,7 +37,7 @@ def steps(record: Path, scenario: str) -> list[Step]:
     """Every swing's landing in time order (a swing the run cut short has none)."""
     log = read_log(record)
     cfg = load_config(overrides=load_scenario(scenario).config)  # the robot of the run
-    landings, _ = foothold_landings(log, cfg)
+    landed, _ = landings(log, cfg)
     nth: dict[tuple[int, int], int] = {}
     count: dict[int, int] = {}
     for fh in log.get("control/footholds"):
@@ -52,7 +52,7 @@ def steps(record: Path, scenario: str) -> list[Step]:
             round(x.touchdown.terrain_height, 4),
             1000 * float(np.hypot(*(x.predicted - x.tip[:2]))),
         )
-        for x in landings
+        for x in landed
     ]
 
 

@@ -21,9 +21,13 @@ from shared.config import (
     default_yaml,
     describe,
     from_dict,
+    is_run_config,
     load_config,
+    resolve_run_config,
+    write_run_config,
 )
 from shared.keys import RobotIdError
+from shared.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -158,3 +162,21 @@ def test_any_config_text_is_a_config_error_at_most(text: str) -> None:
         config_from_text(text, "fuzz")
     except ConfigError as exc:
         assert "\n" not in str(exc)
+
+
+def test_run_config_reads_back_equal_and_is_not_resolved_twice(tmp_path: Path) -> None:
+    scenario = load_scenario("two-obstacles")  # config: {gait.body_height_m: 0.12}
+    cfg = resolve_run_config(None, scenario, {"gait.body_height_m": 0.11, "sim.seed": 7})
+    assert (cfg.gait.body_height_m, cfg.sim.seed) == (0.11, 7)  # --set after the scenario
+    path = write_run_config(cfg, tmp_path / "config.yaml")
+    assert is_run_config(path) and not is_run_config(DEFAULT_CONFIG_PATH)
+    assert load_config(path) == cfg
+    assert resolve_run_config(path, scenario) == cfg  # the scenario's 0.12 not applied again
+    assert [p.name for p in tmp_path.iterdir()] == ["config.yaml"]  # no temporary left
+
+
+def test_a_robot_file_given_by_hand_takes_the_scenarios_overrides(tmp_path: Path) -> None:
+    path = tmp_path / "robot.yaml"
+    path.write_text(yaml.safe_dump(as_dict(RobotConfig(name="other"))))
+    cfg = resolve_run_config(path, load_scenario("course"))
+    assert (cfg.name, cfg.guidance.walk_mode) == ("other", "turn")

@@ -20,7 +20,7 @@ from conftest import ROOT, free_port
 from fuzz_bus import Watch as FuzzWatch
 from fuzz_bus import throw
 
-from hexapod.metrics import read_log
+from hexapod.runlog import read_log
 from shared import keys
 from shared import messages as m
 from shared.config import RobotConfig
