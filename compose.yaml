@@ -3,19 +3,30 @@
 # docker compose restart planner         # per-service restart; the others keep running
 # Zenoh must be the same version everywhere: the image pins eclipse-zenoh==1.10.2 and the
 # router below is eclipse/zenoh:1.10.2.
-x-service: &service
+# One config per run: the `config` step resolves config/robot.yaml with the scenario's
+# overrides into /runs/config.yaml (`hexapod config --resolve`), and every service loads it.
+x-image: &image
   build: { context: ., dockerfile: docker/Dockerfile }
   image: hexapod-stack:0.1.0
+  environment:
+    HEXAPOD_ROBOT: ${HEXAPOD_ROBOT:-hx1}
+  volumes: ["./runs:/runs"]
+x-service: &service
+  <<: *image
   network_mode: host      # Zenoh on loopback; the router links hosts
   ipc: host               # Zenoh shared memory for depth images between local peers
   init: true              # SIGTERM reaches Python: services finish cleanly
   restart: unless-stopped # a service exits non-zero on a fatal error and comes back
-  environment:
-    HEXAPOD_ROBOT: ${HEXAPOD_ROBOT:-hx1}
   depends_on:
     zenoh: { condition: service_healthy }
+    config: { condition: service_completed_successfully }
 
 services:
+  config:
+    <<: *image
+    restart: "no"
+    command: ["hexapod", "config", "--resolve", "${SCENARIO:-flat-straight}", "--out", "/runs"]
+
   zenoh:
     image: eclipse/zenoh:1.10.2
     network_mode: host
@@ -31,40 +42,43 @@ services:
 
   recorder:
     <<: *service
-    command: ["services.recorder", "--out", "/runs/compose.mcap"]
-    volumes: ["./runs:/runs"]
+    command: ["services.recorder", "--config", "/runs/config.yaml", "--out", "/runs/compose.mcap",
+              "--scenario", "${SCENARIO:-flat-straight}"]
   guidance:
     <<: *service
-    command: ["services.guidance", "--scenario", "${SCENARIO:-flat-straight}"]
+    command: ["services.guidance", "--config", "/runs/config.yaml",
+              "--scenario", "${SCENARIO:-flat-straight}"]
   tilt:
     <<: *service
-    command: ["services.tilt"]
+    command: ["services.tilt", "--config", "/runs/config.yaml"]
   height:
     <<: *service
-    command: ["services.height"]
+    command: ["services.height", "--config", "/runs/config.yaml"]
   planner:
     <<: *service
-    command: ["services.planner"]
+    command: ["services.planner", "--config", "/runs/config.yaml"]
   legs:
     <<: *service
-    command: ["services.legs"]
+    command: ["services.legs", "--config", "/runs/config.yaml"]
   viz:
     <<: *service
-    command: ["services.viz", "--port", "8765"]
+    command: ["services.viz", "--config", "/runs/config.yaml", "--port", "8765"]
 
   sim:
     <<: *service
     profiles: ["sim"]
-    command: ["services.sim", "--scenario", "${SCENARIO:-flat-straight}", "--duration", "0",
+    command: ["services.sim", "--config", "/runs/config.yaml",
+              "--scenario", "${SCENARIO:-flat-straight}", "--duration", "0",
               "--realtime", "--wait-for", "guidance,tilt,height,planner,legs"]
 
   hw_gateway:
     <<: *service
     profiles: ["hw"]
-    command: ["services.hw_gateway", "--servo-port", "/dev/serial/by-id/teensy",
+    command: ["services.hw_gateway", "--config", "/runs/config.yaml",
+              "--servo-port", "/dev/serial/by-id/teensy",
               "--lps-port", "/dev/serial/by-id/marvelmind"]
     group_add: [dialout]
-    volumes: ["/dev:/dev"]
+    volumes: ["/dev:/dev", "./runs:/runs"]
     device_cgroup_rules: ["c 81:* rmw", "c 189:* rmw", "c 166:* rmw"]
 
   replay:
@@ -72,4 +86,3 @@ services:
     profiles: ["replay"]
     restart: "no"
     command: ["hexapod", "replay", "/runs/${REPLAY_FILE:-compose.mcap}"]
-    volumes: ["./runs:/runs"]

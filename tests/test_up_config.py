@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from hexapod.cli import build_parser
+from hexapod.cli import build_parser, main
 from hexapod.supervisor import Child
 from hexapod.up import plan_up
 from shared.config import RobotConfig, load_config, resolve_run_config
@@ -72,3 +72,11 @@ def test_set_wins_over_the_scenario_everywhere(
 def test_a_sim_started_by_hand_honours_the_scenario() -> None:
     cfg = resolve_run_config(None, load_scenario("two-obstacles"), {})
     assert cfg.gait.body_height_m == 0.12
+
+
+def test_config_resolve_writes_what_up_hands_the_services(tmp_path: Path) -> None:
+    """`hexapod config --resolve` (the compose `config` step) writes the same run config."""
+    assert main(["config", "--resolve", "course", "--out", str(tmp_path)]) == 0
+    cfg = load_config(tmp_path / "config.yaml")
+    assert cfg == resolve_run_config(None, load_scenario("course"))
+    assert cfg.guidance.walk_mode == "turn"
