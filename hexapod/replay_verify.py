@@ -2,13 +2,14 @@
 compare their outputs with the recorded ones.
 
 The services start fresh on a private bus (their own hub port, a unique robot id, no Zenoh
-config file), with the recorded robot config and scenario (the log's metadata) and the same
-arguments `hexapod up` gives them. Their inputs, as `shared.keys.KEYS` lists them (the clock
-among them), are fed from the log tick by tick in recorded order: a tick's inputs, then a wait
-for the services' outputs of that tick (they carry the clock stamp) before the next. The
-verifier holds the liveliness tokens of the input publishers that ran in the recording (those
-with a status), so lockstep waits behave as they did. These samples carry no replay attachment: the
-private bus has no actuator, and the services under test must take them (legs declares its
+config file), with the recorded run config (written as their run config file) and scenario
+(the log's metadata) and the same arguments `hexapod up` gives them. Their inputs, as
+`shared.keys.KEYS` lists them (the clock among them), are fed from the log tick by tick in
+recorded order: a tick's inputs, then a wait for the services' outputs of that tick (they
+carry the clock stamp) before the next. The verifier holds the liveliness tokens of the input
+publishers that ran in the recording (those with a status), so lockstep waits behave as they
+did. These samples carry no replay attachment: the private bus has no actuator, and the
+services under test must take them (legs declares its
 inputs actuating).
 
 Each output is compared with the recorded output of the same key and stamp: numbers and float

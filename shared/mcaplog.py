@@ -9,8 +9,9 @@ no stamp), `sequence` counts the messages of each channel from 1.
 
 Metadata records (every file of a rotated set carries them all):
 
-- `run_config`: `robot` (id), `config_yaml` (the loaded robot config), `set` (JSON list of the
-  `--set` overrides), `config_path` (what `--config` named, may be empty);
+- `run_config`: `robot` (id), `config_yaml` (the loaded robot config: under a launcher, its
+  run config), `set` (JSON list of the recorder's own `--set` overrides; a launcher passes
+  none), `config_path` (what `--config` named, may be empty);
 - `scenario`: `name`, `yaml` (only when the run had a scenario);
 - `software`: `version`, `git`, `python`, `zenoh`, `mcap`;
 - `recorder`: `file_index` (the file's number in its set), `started_ns` (wall time the file was
