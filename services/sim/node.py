@@ -18,7 +18,7 @@ import time
 
 from services.sim.stepper import PUBLISHES, Outbox, Stepper
 from shared import keys
-from shared.config import load_config
+from shared.config import resolve_run_config
 from shared.messages import Clock, Message
 from shared.runtime import Node, Service, Tick, Timing, parse_overrides, service_main
 from shared.scenario import load_scenario
@@ -177,8 +177,9 @@ def add_args(p: argparse.ArgumentParser) -> None:
 
 def build(node: Node, args: argparse.Namespace) -> Service:
     scenario = load_scenario(args.scenario)
-    # The scenario's config overrides, then --set (the launcher passes the same as --set).
-    node.cfg = load_config(args.config, {**scenario.config, **parse_overrides(args.set)})
+    # Started by hand without a run config, the sim still honours the scenario's overrides;
+    # a launcher's run config already holds them (shared.config.resolve_run_config).
+    node.cfg = resolve_run_config(args.config, scenario, parse_overrides(args.set))
     stepper = Stepper(
         node.cfg,
         scenario,
