@@ -143,7 +143,9 @@ def add_services(
 def add_config_args(p: argparse.ArgumentParser) -> None:
     """--config and --set, which the launcher resolves into the run's config file."""
     p.add_argument(
-        "--config", help="robot config YAML (default config/robot.yaml or $HEXAPOD_CONFIG)"
+        "--config",
+        default=os.environ.get("HEXAPOD_CONFIG"),
+        help="robot config YAML (default $HEXAPOD_CONFIG, else config/robot.yaml)",
     )
     p.add_argument(
         "--set",

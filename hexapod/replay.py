@@ -29,7 +29,9 @@ from shared.runtime import REPLAY_ATTACHMENT, BusOptions, zenoh_config
 
 def robot_id(arg: str | None) -> str:
     """The robot id replayed under, by the same rule as the services."""
-    return keys.robot_id(arg or os.environ.get("HEXAPOD_ROBOT") or load_config().name)
+    return keys.robot_id(
+        arg or os.environ.get("HEXAPOD_ROBOT") or load_config(os.environ.get("HEXAPOD_CONFIG")).name
+    )
 
 
 def cmd_replay(args: argparse.Namespace) -> int:

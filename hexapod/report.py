@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -216,10 +217,14 @@ def run_config(log: RunLog) -> RobotConfig:
     invalid one: said on stderr)."""
     text = log.metadata.get(META_RUN_CONFIG, {}).get("config_yaml")
     try:
-        return config_from_text(text, "the log's run config") if text else load_config()
+        return (
+            config_from_text(text, "the log's run config")
+            if text
+            else load_config(os.environ.get("HEXAPOD_CONFIG"))
+        )
     except ConfigError as exc:
         print(f"hexapod report: {exc}; using the default config", file=sys.stderr)
-        return load_config()
+        return load_config(os.environ.get("HEXAPOD_CONFIG"))
 
 
 def write_report(path: Path, out: Path) -> list[Path]:

@@ -453,13 +453,14 @@ def config_from_text(text: str, where: str) -> RobotConfig:
 
 
 def _config_path(path: str | Path | None) -> Path:
-    return Path(path or os.environ.get("HEXAPOD_CONFIG") or DEFAULT_CONFIG_PATH)
+    return Path(path or DEFAULT_CONFIG_PATH)
 
 
 def load_config(
     path: str | Path | None = None, overrides: dict[str, Any] | None = None
 ) -> RobotConfig:
-    """Load and check the robot config (default `config/robot.yaml`, or `$HEXAPOD_CONFIG`);
+    """Load and check the robot config (default `config/robot.yaml`; the entry points pass
+    `$HEXAPOD_CONFIG` as the `--config` default);
     a ConfigError (one line naming the file) for any problem of the file or the overrides."""
     path = _config_path(path)
     try:

@@ -819,7 +819,9 @@ def install_signal_handlers(node: Node) -> None:
 def base_parser(name: str, description: str) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=f"python -m services.{name}", description=description)
     p.add_argument(
-        "--config", help="robot config YAML (default config/robot.yaml or $HEXAPOD_CONFIG)"
+        "--config",
+        default=os.environ.get("HEXAPOD_CONFIG"),
+        help="robot config YAML (default $HEXAPOD_CONFIG, else config/robot.yaml)",
     )
     p.add_argument(
         "--set",

@@ -8,6 +8,7 @@ checks the shipped file is current for the default robot id).
 from __future__ import annotations
 
 import argparse
+import os
 
 import foxglove.layouts as fl
 
@@ -64,4 +65,4 @@ def layout(robot: str) -> str:
 if __name__ == "__main__":
     p = argparse.ArgumentParser(prog="python -m services.viz.layout", description=__doc__)
     p.add_argument("--robot", help="robot id of the topics (default: the config name)")
-    print(layout(p.parse_args().robot or load_config().name))
+    print(layout(p.parse_args().robot or load_config(os.environ.get("HEXAPOD_CONFIG")).name))
