@@ -1,17 +1,9 @@
 """Guidance controller core (paper sec. 3.3): pure numpy, no I/O; bus messages in and out.
 
 World ENU, headings counter-clockwise from world +x (like the IMU yaw). A mission is a list of
-world waypoints; the ground track is the straight line between consecutive track points.
-
-First-track rule: the first track runs from the robot's (filtered) position at mission start
-to waypoint 1, unless waypoint 1 is within AT_WAYPOINT_M of the robot, in which case it counts
-as reached and the first track is waypoint 1 -> waypoint 2. A waypoint within AT_WAYPOINT_M of
-the previous track point is reached with it (a zero-length track has no heading).
-
-Waypoint switching: a track ends when the in-track distance reaches its length, less the
-filter's lag (guidance.lps_filter_tau_s times the commanded speed: a first-order low-pass
-trails a robot walking at v by about v tau), so the switch comes when the robot, not its
-filtered fix, reaches the waypoint (2.5 cm late at 0.1 m/s otherwise, all of it overshoot).
+world waypoints; the ground track is the straight line between consecutive track points. The
+first-track rule, the waypoint switch and the course law: README.md; decisions:
+docs/decisions.md.
 """
 
 from __future__ import annotations
@@ -27,7 +19,7 @@ from shared.geometry import wrap_angle
 from shared.messages import GuidanceProgress, Imu, LpsFix, Mission, MotionCommand
 from shared.scenario import Scenario
 
-AT_WAYPOINT_M = 0.05  # about half a step and well above the LPS noise: the robot is there
+AT_WAYPOINT_M = 0.05  # m: half a step and 10 LPS noise sigmas: the robot is there
 
 
 @dataclass(frozen=True)
@@ -39,8 +31,8 @@ class TrackErrors:
 
 
 def track_errors(source: np.ndarray, dest: np.ndarray, position: np.ndarray) -> TrackErrors:
-    """In-track distance and signed cross-track error of `position` on the ground track
-    source -> dest (sec. 3.3, Fig. 8). Needs source != dest."""
+    """In-track distance and signed cross-track error of world `position` (2,) m on the ground
+    track `source` -> `dest` (world, m; sec. 3.3, Fig. 8). Needs source != dest."""
     d = dest - source
     length = float(np.hypot(*d))
     ux, uy = d / length
@@ -54,17 +46,16 @@ def track_errors(source: np.ndarray, dest: np.ndarray, position: np.ndarray) -> 
 
 
 def course_command(errors: TrackErrors, gains: GuidanceGains) -> float:
-    """Desired course (sec. 3.3): track heading minus a saturated correction proportional to
-    the cross-track error. With dy/dt = V sin(course - track), a robot left of the track
-    (y > 0) is steered right, so y decays to zero."""
+    """Desired course (rad, world; sec. 3.3): track heading - clip(k_cross_track y,
+    +-max_intercept_deg) for the cross-track error y (m); left of the track it steers right."""
     limit = math.radians(gains.max_intercept_deg)
     correction = float(np.clip(gains.k_cross_track * errors.cross_track, -limit, limit))
     return float(wrap_angle(errors.heading - correction))
 
 
 def approach_speed(remaining_m: float, gains: GuidanceGains) -> float:
-    """Cruise speed, reduced linearly within slow_radius_m of the last waypoint (measured
-    along its track) but not below min_speed_mps, so the robot still arrives."""
+    """Speed (m/s): cruise, reduced linearly within slow_radius_m of the last waypoint
+    (`remaining_m` along its track, m) but not below min_speed_mps, so the robot arrives."""
     if remaining_m >= gains.slow_radius_m:
         return gains.cruise_speed_mps
     scaled = gains.cruise_speed_mps * max(remaining_m, 0.0) / gains.slow_radius_m
@@ -74,12 +65,9 @@ def approach_speed(remaining_m: float, gains: GuidanceGains) -> float:
 def walk_command(
     course: float, yaw: float, yaw_hold: float, gains: GuidanceGains, max_yaw_rate: float
 ) -> tuple[float, float]:
-    """(crab, yaw_rate) that walk the body along `course` (rad, world).
-
-    crab mode: keep the yaw at `yaw_hold` (its value at mission start) and walk sideways;
-    turn mode: turn to face the course while walking it. In both the crab angle is the course
-    relative to the body's current heading.
-    """
+    """(crab rad, yaw_rate rad/s) that walk the body at `yaw` (rad) along `course` (rad,
+    world): crab mode holds `yaw_hold`, turn mode turns to face the course (k_heading, yaw
+    rate within +-`max_yaw_rate` rad/s); the crab angle is the course relative to `yaw`."""
     target_yaw = yaw_hold if gains.walk_mode == "crab" else course
     yaw_rate = gains.k_heading * float(wrap_angle(target_yaw - yaw))
     crab = float(wrap_angle(course - yaw))
@@ -87,10 +75,9 @@ def walk_command(
 
 
 def mission_tracks(start: np.ndarray, waypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Track points for a mission started at `start` (the first-track rule, module docstring).
-
-    Returns (points (m, 2), destination (m - 1,)): track j runs points[j] -> points[j + 1]
-    and ends at waypoint index destination[j]."""
+    """Track points (world, m) for a mission of `waypoints` (n, 2) started at `start` (2,),
+    by the first-track rule (README.md). Returns (points (m, 2), destination (m - 1,)): track
+    j runs points[j] -> points[j + 1] and ends at waypoint index destination[j]."""
     waypoints = np.asarray(waypoints, dtype=float)
     at_robot = np.hypot(*(waypoints[0] - start)) <= AT_WAYPOINT_M
     points, dest = [waypoints[0] if at_robot else np.asarray(start, dtype=float)], []
@@ -102,9 +89,9 @@ def mission_tracks(start: np.ndarray, waypoints: np.ndarray) -> tuple[np.ndarray
 
 
 class PositionFilter:
-    """First-order low-pass of the LPS position (guidance.lps_filter_tau_s), updated once per
-    new fix; it restarts at the fix after a gap longer than `max_gap_s` (stale LPS), so it
-    never blends positions from before a dropout."""
+    """First-order low-pass (time constant `tau_s`, s) of the world LPS position (m), updated
+    once per new fix: alpha = 1 - exp(-dt / tau). It restarts at the fix after a gap longer
+    than `max_gap_s` (s), so it never blends positions from before a dropout."""
 
     def __init__(self, tau_s: float, max_gap_s: float) -> None:
         self._tau = tau_s
@@ -225,8 +212,8 @@ class Guidance:
     def _follow(
         self, t: float, position: np.ndarray, yaw: float
     ) -> tuple[GuidanceState, MotionCommand]:
-        """Switch tracks while the in-track distance reaches the track length (less the
-        filter's lag, see the module docstring), then steer."""
+        """Switch tracks while the in-track distance reaches the track length less the filter's
+        lag tau v (README.md), then steer."""
         lag = self._gains.lps_filter_tau_s * self._speed
         while self._track < len(self._dest):
             a, b = self._points[self._track], self._points[self._track + 1]

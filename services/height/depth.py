@@ -1,8 +1,6 @@
-"""Depth images as the camera delivers them: optional filters (config camera.median_filter_px,
-camera.fill_holes; both off by default, so holes stay 0) and sampling at sub-pixel positions.
-
-Z16 convention: uint16 counts of `depth_scale_m` (1 mm), 0 = no return (too near, too far,
-no texture). A 0 is never a depth: it never enters an average, it makes the sample invalid.
+"""Depth images as the camera delivers them (Z16: uint16 counts of the depth scale, 0 = no
+return, never a depth): optional filters (camera.median_filter_px, camera.fill_holes; both off
+by default) and bilinear sampling at sub-pixel positions. README.md, "Depth images".
 """
 
 from __future__ import annotations
@@ -16,11 +14,9 @@ _CV_MEDIAN_MAX_PX = 5
 
 
 def median_filter(depth: np.ndarray, kernel_px: int) -> np.ndarray:
-    """Median of each kernel x kernel neighbourhood (edge pixels replicated); 0 = off.
-
-    3 and 5 go through OpenCV; 7 through the same median in numpy (exact, ~60 ms at 424 x 240),
-    because cv2.medianBlur refuses 16-bit images above 5.
-    """
+    """Median of each `kernel_px` x `kernel_px` neighbourhood (px, odd; 0 = off) of a uint16
+    image, edge pixels replicated: OpenCV up to 5, the same median in numpy above (cv2 refuses
+    16-bit images there)."""
     if kernel_px == 0:
         return depth
     if kernel_px <= _CV_MEDIAN_MAX_PX:
@@ -38,12 +34,8 @@ def median_filter_numpy(depth: np.ndarray, kernel_px: int) -> np.ndarray:
 
 
 def fill_holes(depth: np.ndarray) -> np.ndarray:
-    """Fill each 0 pixel with the farthest valid depth among its 8 neighbours (one pass).
-
-    Like the RealSense hole-filling filter's `farest_from_around` mode: the farthest
-    neighbour never invents an obstacle nearer than what the camera saw. Pinholes and thin
-    cracks close; a wide no-return region (out of range, no texture) stays 0 but for its rim.
-    """
+    """Fill each 0 pixel with the farthest valid depth among its 8 neighbours (one pass; the
+    RealSense `farest_from_around` mode: it never invents a nearer obstacle)."""
     farthest = cv2.dilate(depth, np.ones((3, 3), np.uint8))  # 3 x 3 max; zeros never win
     return np.where(depth == 0, farthest, depth)
 
@@ -58,12 +50,9 @@ def prepare_depth(depth: np.ndarray, median_px: int, holes: bool) -> np.ndarray:
 def sample_bilinear(
     flat_depth: np.ndarray, width: int, height: int, image: np.ndarray, u: np.ndarray, v: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Bilinear depth (in counts) at pixel positions (u, v) of image `image` in a stack.
-
-    flat_depth is the stack (N, height, width) raveled; image, u, v broadcast together.
-    Returns (depth, valid): valid where all four neighbours are inside the image and none is
-    0 (a hole next to the sample would pull the average towards the camera).
-    """
+    """Bilinear depth (counts) at pixel positions (u, v) (px) of image index `image` in the
+    raveled (N, height, width) stack `flat_depth`; image, u, v broadcast together. Returns
+    (depth, valid): valid where all four neighbours are inside the image and none is 0."""
     u0, v0 = np.floor(u), np.floor(v)
     with np.errstate(invalid="ignore"):  # NaN positions (masked by the caller) cast to junk
         iu = np.clip(u0, 0, width - 2).astype(np.intp)

@@ -1,8 +1,6 @@
-"""The snapshot ring (paper sec. 3.1.3) and the pose history that tags each snapshot.
-
-The camera cannot see under the body, so the rear feet land on terrain seen steps earlier: a
-snapshot (depth image + body pose + body attitude) is taken at every touchdown and the last
-six are kept, newest last; a new one shifts the others left and the oldest drops out.
+"""The snapshot ring (paper sec. 3.1.3: the last six depth snapshots with body pose and
+attitude, newest last, shifted left) and the pose history that tags each snapshot with the
+pose at its image's stamp. README.md, "The snapshot ring".
 """
 
 from __future__ import annotations
@@ -14,9 +12,9 @@ import numpy as np
 
 from shared.geometry import wrap_angle
 
-RING_SIZE = 6  # paper: six snapshots see where the rear legs land three gait cycles later
-LEVEL = (0.0, 0.0)  # roll, pitch of a level body
-_STAMP_EPS = 1e-9  # bus stamps are tick * period: 1.1 - 1.0 must count as 0.1
+RING_SIZE = 6  # snapshots (paper): where the rear legs land three gait cycles later
+LEVEL = (0.0, 0.0)  # rad, roll and pitch of a level body
+_STAMP_EPS = 1e-9  # s; bus stamps are tick * period: 1.1 - 1.0 must count as 0.1
 
 
 @dataclass(frozen=True)
@@ -36,11 +34,8 @@ class Snapshots:
 
 
 class SnapshotRing:
-    """Fixed buffers for `size` snapshots with the paper's shift-left semantics.
-
-    The buffers are preallocated so that a query reads one contiguous (S, H, W) block without
-    stacking six images. An image of a new size clears the ring (the old ones no longer fit).
-    """
+    """Fixed buffers for `size` snapshots with the paper's shift-left semantics, preallocated
+    so a query reads one contiguous (S, H, W) block. An image of a new size clears the ring."""
 
     def __init__(self, size: int = RING_SIZE) -> None:
         self.size = size
@@ -69,8 +64,9 @@ class SnapshotRing:
         stamp: float,
         attitude: tuple[float, float] | np.ndarray = LEVEL,
     ) -> int:
-        """Store a snapshot as the newest (`attitude`: roll, pitch); returns its sequence
-        number."""
+        """Store a snapshot as the newest: `depth` (H, W) uint16 counts of `scale_m` (m),
+        `intrinsics` (fx, fy, cx, cy) px, world body `pose` (x, y, z m, yaw rad), image `stamp`
+        (s), body `attitude` (roll, pitch) rad. Returns its sequence number."""
         if depth.shape != self._depth.shape[1:]:
             self._depth = np.zeros((self.size, *depth.shape), np.uint16)
             self._count = 0
@@ -104,15 +100,10 @@ class SnapshotRing:
 
 
 class PoseHistory:
-    """Recent (stamp, pose) pairs: the planner's world body pose estimate (x, y, z, yaw), or
-    the IMU's body attitude (roll, pitch); `angles` are the components interpolated the short
-    way round.
-
-    A depth image is up to timing.max_age_depth_s old when a touchdown takes it, so its
-    snapshot is tagged with the pose at the image's own stamp, not the touchdown's. Entries
-    may come slightly out of order (two keys); a stamp more than reset_s before the newest
-    means a new run and clears the history.
-    """
+    """Recent (stamp s, pose) pairs: the planner's world body pose estimate (x, y, z m, yaw
+    rad), or the IMU's body attitude (roll, pitch rad); the `angles` components interpolate
+    the short way round. Entries may come slightly out of order; a stamp more than `reset_s`
+    (s) before the newest means a new run and clears the history; at most `maxlen` are kept."""
 
     def __init__(
         self, maxlen: int = 256, reset_s: float = 1.0, angles: tuple[int, ...] = (3,)
@@ -141,8 +132,8 @@ class PoseHistory:
             del self._stamps[0], self._poses[0]
 
     def at(self, t: float, tolerance_s: float) -> np.ndarray | None:
-        """Pose at time t: linear between the entries around t (angles the short way round);
-        outside the history the nearest entry if it is within tolerance_s, else None."""
+        """Pose at time `t` (s): linear between the entries around t (angles the short way
+        round); outside the history the nearest entry if within `tolerance_s` (s), else None."""
         stamps = self._stamps
         i = bisect.bisect_left(stamps, t)
         if i == len(stamps) or (i == 0 and stamps[0] != t):

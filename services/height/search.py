@@ -1,50 +1,7 @@
-r"""The height search (paper eqs. 11-14), vectorised: every foothold x every candidate height x
-every snapshot in one numpy pass.
-
-For a foothold at (X_B, Y_B) in a snapshot's body frame, the terrain height h is unknown, so
-candidates h_k are swept along the vertical line above it. Each candidate is a body point
-(X_B, Y_B, h_k) -> camera point (eq. 12) -> pixel (u, v) and predicted depth z_c; the image
-gives the measured depth at (u, v). (A tilted body: (X_B, Y_B, h_k) is in the level frame and
-turns into the body first, `frames.tilt_rotation`.) The residual r = measured - predicted
-tells free space from hidden space:
-
-      camera o .  .                   . : rays to candidates on the vertical line over a foothold
-                .    .   .   . +      + : r >= 0, free space: the ray ends beyond the candidate
-                    .     .    +      - : r <  0, hidden: a nearer surface ends the ray first
-                        .    . +      x : the first crossing from above, where r turns from
-                 +-------------x---+      >= 0 to < 0: the visible surface on that line
-                 |      box    -   |
-                 |             -   |
-        ---------+-------------+---+--------- floor
-                            foothold
-
-The FIRST crossing from above is the answer: the highest candidate pair (k, k + 1), both
-with valid depth, with r_k < 0 <= r_(k+1); linear interpolation of r between them gives the
-crossing, and its camera point (x_c, y_c, measured z_c) goes back to the body (eq. 13 is the
-z of that), into the level frame, and to the world by eq. 14 (Z_w = Z_B + z of the snapshot
-body). Why the first from above: along the
-line the camera proves every candidate above that point to be free space, nothing below it.
-On open terrain that is the surface. For a foothold in an obstacle's shadow (hidden behind
-its top edge as seen from the camera) it is where the grazing ray passes over the edge, an
-upper bound of the hidden terrain, and there the measured depth jumps from the edge to the
-floor behind it. Between two candidates dh apart, a level surface under a camera H above it
-changes the residual by about (depth / H + 1) dh (its measured depth grows as the ray flattens;
-~12 mm at 3 mm steps 0.4 m away, more at grazing views); a shadow's edge by the shadow's length
-along the ray. Decision: a crossing whose residual jumps by more than SHADOW_FACTOR times
-that is a shadow's edge, not a surface (`shadow_edge`), and that view does not know the height
-there. Beside a box, where every view from the centre line is in its shadow, that is the
-truth: the planner keeps the leg's support height; behind a step down a nearer view sees over
-the edge. A shorter shadow (a jump under the bound: a few mm of obstacle) still reads its
-grazing ray, at most ~4 candidate steps high: L sin(depression) with L < 2 (1 / sin + 1) dh.
-
-      r (measured - predicted) along the candidates, from the top down:
-        surface:  +9 +6 +3 | -1 -4 -7      shadow:  +60 +55 +52 | -24 -24 -23
-                           ^ the usual step                     ^ the jump
-
-Unknown (valid false, height 0), never a guess: the foothold out of view, a 0 (no return)
-pixel at the crossing, a hole between the bracketing candidates, a shadow's edge, or no
-crossing in the sweep (terrain out of the candidate range). Per foothold the NEWEST snapshot
-with a crossing wins.
+"""The height search (paper eqs. 11-14), vectorised: every foothold x every candidate height x
+every snapshot in one numpy pass. Per foothold the answer is the first crossing from above of
+the residual measured - predicted depth, unknown on a shadow's edge. Derivation and diagrams:
+README.md, "The search"; decisions: docs/decisions.md.
 """
 
 from __future__ import annotations
@@ -64,15 +21,16 @@ from services.height.frames import (
 )
 from services.height.ring import Snapshots
 
-SHADOW_FACTOR = 2.0  # a crossing's residual jump beyond this many level-surface steps: a shadow
+SHADOW_FACTOR = 2.0  # 1: a residual jump beyond this many level-surface steps is a shadow's edge
 
 
 def shadow_edge(
     jump: np.ndarray, measured: np.ndarray, height: np.ndarray, dh: np.ndarray, camera_h: float
 ) -> np.ndarray:
-    """Whether a crossing is a shadow's edge (module docstring): its residual `jump` between
-    candidates `dh` apart, the first of them at body height `height` with `measured` depth,
-    against a level surface seen from the camera at body height `camera_h`."""
+    """Whether a crossing is a shadow's edge: its residual `jump` (m) between candidates `dh`
+    (m) apart is over SHADOW_FACTOR times the bound (measured / (camera_h - height) + 1) dh of
+    a level surface's step, with `measured` depth (m) at the lower candidate, `height` its
+    level-frame z (m) and `camera_h` the depth origin's (m). Arrays broadcast (README.md)."""
     with np.errstate(divide="ignore"):  # at the camera's own height any jump is a surface
         level = (measured / np.maximum(camera_h - height, 0.0) + 1.0) * dh
     return jump > SHADOW_FACTOR * level
@@ -80,15 +38,16 @@ def shadow_edge(
 
 @dataclass(frozen=True)
 class Sweep:
-    """Candidate heights in the snapshot body frame: ground_m +- the range, every step_m."""
+    """Candidate heights (m, snapshot level frame): from ground_m - below_m to ground_m +
+    above_m, every step_m."""
 
     ground_m: float  # body-frame height of the ground under the snapshot (-gait.body_height_m)
-    below_m: float = 0.15
-    above_m: float = 0.15
-    step_m: float = 0.003
+    below_m: float = 0.15  # m
+    above_m: float = 0.15  # m
+    step_m: float = 0.003  # m
 
     def heights(self) -> np.ndarray:
-        """(K,) candidate heights, ascending."""
+        """(K,) candidate heights (m), ascending."""
         n = round((self.below_m + self.above_m) / self.step_m) + 1
         return np.linspace(self.ground_m - self.below_m, self.ground_m + self.above_m, n)
 
@@ -98,10 +57,10 @@ class Heights:
     """Per foothold: world terrain height (0 where unknown), known or not, and the snapshot
     that gave it (sequence number -1 and stamp 0 where none)."""
 
-    height: np.ndarray
-    valid: np.ndarray
-    seq: np.ndarray
-    stamp: np.ndarray
+    height: np.ndarray  # (F,) m, world z (eq. 14)
+    valid: np.ndarray  # (F,) bool
+    seq: np.ndarray  # (F,) int64 snapshot sequence number
+    stamp: np.ndarray  # (F,) s, that snapshot's image stamp
 
     @classmethod
     def unknown(cls, n: int) -> Heights:
@@ -111,7 +70,9 @@ class Heights:
 def terrain_heights(
     world_xy: np.ndarray, snaps: Snapshots, mount: CameraMount, candidates: np.ndarray
 ) -> Heights:
-    """World terrain heights at footholds world_xy (F, 2) from the snapshots (eqs. 11-14)."""
+    """World terrain heights (eqs. 11-14) at the (F, 2) world footholds `world_xy` (m) from the
+    snapshots, each from the newest snapshot with a crossing; `candidates` (K,) m, ascending
+    (`Sweep.heights`), in the snapshot level frame."""
     n_feet = len(world_xy)
     if len(snaps) == 0 or n_feet == 0:
         return Heights.unknown(n_feet)
@@ -131,8 +92,8 @@ def terrain_heights(
 def crossing_heights(
     world_xy: np.ndarray, snaps: Snapshots, mount: CameraMount, candidates: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Level-frame terrain height (S, F) of each foothold in each snapshot (the body-frame
-    Z_B of eq. 13 for a level body), and whether a crossing was found there (S, F)."""
+    """Level-frame terrain height (S, F) m of each foothold in each snapshot (eq. 13's Z_B for
+    a level body; eqs. 11-13 through `frames`), and whether a crossing was found (S, F)."""
     n_snap, rows, cols = snaps.depth.shape
     k = len(candidates)
     origin = mount.origin

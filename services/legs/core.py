@@ -1,19 +1,9 @@
 """Leg motion controller core (paper sec. 3.2, eq. 15): pure numpy, no I/O.
 
-Per tick, with fresh foot targets (body frame, before tilt, from the planner):
-
-1. tilt: the commanded roll and pitch are the body attitude the legs add relative to the plane
-   of the feet, applied as per-foot height offsets (`tilt_feet`);
-2. reach: a target outside the leg's reachable annulus is pulled onto it (`clamp_to_reach`);
-3. inverse kinematics, eq. 15 (`shared.geometry.leg_ik`), then the joint limits (`solve_joints`);
-4. time: the paper interpolates the planned path points in time; the planner already sends one
-   target per tick, so what is left is to keep each joint within the servo speed
-   (`rate_limit`), which also smooths jumps (a restarted planner, the end of a hold);
-5. final guards: no non-finite value (`guard_finite`) and no angle outside the joint limits
-   (`clip_to_limits`, counted) ever reaches a servo, whatever the steps before computed.
-
-The inputs are bus data and defended here too: `dt` is clamped (`shared.timestep.clamp_dt`),
-the tilt command to +-tilt.max_deg (`clamp_tilt`).
+Per tick: tilt as foot height offsets (`tilt_feet`), reach clamp (`clamp_to_reach`), eq. 15
+and the joint limits (`solve_joints`), servo speed (`rate_limit`), final guards
+(`guard_finite`, `clip_to_limits`). The pipeline and its frames: README.md; decisions:
+docs/decisions.md.
 """
 
 from __future__ import annotations
@@ -37,38 +27,23 @@ from shared.timestep import clamp_dt
 
 # Excesses this small are rounding (a straight leg, a joint exactly at its limit), not faults:
 # they are clipped like the others but not flagged.
-REACH_TOL_M = 1e-9
-LIMIT_TOL_RAD = 1e-9
+REACH_TOL_M = 1e-9  # m
+LIMIT_TOL_RAD = 1e-9  # rad
 
 
 def tilt_feet(feet_body: np.ndarray, roll: float, pitch: float) -> np.ndarray:
-    """Foot targets for a body tilted by (roll, pitch) relative to the plane of the feet, as
-    per-foot height offsets (paper sec. 3.4: the leg motion controller applies the tilt
-    commands as foot height offsets):
-
-        dz_i = x_i sin(pitch) - y_i sin(roll)
-
-    A positive roll lowers the left feet (y > 0) in the body frame: the left side rises.
-    A positive pitch raises the front feet: the nose goes down (the ROS convention).
-
-    Decision: offsets, not the rotation R^T p about the body origin. To first order they are
-    the same tilt, but a rotation also moves the feet sideways by z sin(angle) (14 mm for
-    8 deg at 100 mm body height), so a foot would land that far from the foothold the planner
-    predicted on a slope the tilt holds level; with offsets the feet keep their planned x, y.
-    """
+    """(..., 3) body-frame foot targets (m) for a body tilted by `roll`, `pitch` (rad) relative
+    to the plane of the feet, as height offsets dz_i = x_i sin(pitch) - y_i sin(roll) (sec.
+    3.4); x, y kept. Positive roll lifts the left side, positive pitch lowers the nose."""
     out = np.array(feet_body, dtype=float, copy=True)
     out[..., 2] += out[..., 0] * math.sin(pitch) - out[..., 1] * math.sin(roll)
     return out
 
 
 def clamp_to_reach(cfg: RobotConfig, feet_leg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pull leg-frame targets onto the reachable annulus [|L2 - L3|, L2 + L3] around the femur
-    axis (where eq. 15 has |C3| <= 1): the femur-axis-to-foot vector is scaled, the coxa angle
-    kept, so the result is the nearest reachable point in the leg's plane.
-
-    Returns the clamped (..., 3) targets and which were out of reach. A target exactly on the
-    femur axis has no direction and is pushed straight down.
-    """
+    """Pull (..., 3) leg-frame targets (m) onto the reachable annulus [|L2 - L3|, L2 + L3]
+    around the femur axis (where eq. 15 has |C3| <= 1), the nearest point in the leg's plane.
+    Returns (clamped targets, out of reach (...)); one on the femur axis goes straight down."""
     leg = cfg.leg
     x, y, z = feet_leg[..., 0], feet_leg[..., 1], feet_leg[..., 2]
     heading = np.arctan2(y, x)
@@ -92,11 +67,9 @@ def clamp_to_reach(cfg: RobotConfig, feet_leg: np.ndarray) -> tuple[np.ndarray, 
 def solve_joints(
     cfg: RobotConfig, feet_body: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Body-frame foot targets (6, 3) -> (18,) joint angles via eq. 15, with out-of-reach
-    targets clamped (`clamp_to_reach`) and the angles clipped to the joint limits.
-
-    Returns (joints, unreachable (6,), limited (18,)).
-    """
+    """Body-frame foot targets (6, 3) m -> (18,) joint angles (rad, legs 1..6 x coxa, femur,
+    tibia) by eq. 15, out-of-reach targets clamped and the angles clipped to the joint limits.
+    Returns (joints, unreachable (6,), limited (18,))."""
     clamped, unreachable = clamp_to_reach(cfg, body_to_leg(cfg, feet_body))
     q, _ = leg_ik(cfg, clamped)
     q = wrap_angle(q.reshape(-1))  # limits are stated on (-pi, pi]
@@ -108,8 +81,8 @@ def solve_joints(
 def rate_limit(
     previous: np.ndarray, target: np.ndarray, max_step: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Move each joint from `previous` towards `target` by at most `max_step` (rad): the servo
-    speed over one tick (sec. 3.2, interpolation in time). A negative `max_step` is none.
+    """Move each joint (rad) from `previous` towards `target` by at most `max_step` (rad, the
+    servo speed over one tick: sec. 3.2's interpolation in time; negative = 0).
     Returns (joints, limited)."""
     max_step = max(max_step, 0.0)
     step = target - previous
@@ -118,14 +91,16 @@ def rate_limit(
 
 
 def guard_finite(joints: np.ndarray, last_good: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Replace any non-finite joint by the last good command (eq. 15 note: never send a NaN).
+    """Replace any non-finite joint (rad) by the last good command (PAPER_NOTES, eq. 15: never
+    send a NaN).
     Returns (joints, replaced)."""
     bad = ~np.isfinite(joints)
     return np.where(bad, last_good, joints), bad
 
 
 def clip_to_limits(cfg: RobotConfig, joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The command within the joint limits, whatever computed it. Returns (joints, clipped)."""
+    """The (18,) command (rad) within the joint limits, whatever computed it.
+    Returns (joints, clipped)."""
     lo, hi = joint_limits(cfg)
     clipped = (joints < lo - LIMIT_TOL_RAD) | (joints > hi + LIMIT_TOL_RAD)
     return np.clip(joints, lo, hi), clipped

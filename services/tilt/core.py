@@ -1,11 +1,8 @@
 """Body tilt controller core (paper sec. 3.4): pure numpy, no I/O.
 
-A PI controller per axis (roll, pitch) on the attitude error e = desired - measured (IMU).
-Plant, for reasoning and tests: the legs realise the command relative to the feet as height
-offsets (services.legs tilt_feet), so the body attitude is (the slope the planner's foot
-heights do not know) + command; on such a slope the integral term is what holds the command
-at -slope, the proportional term only speeds it up. The planner takes the command over into
-its foot heights slowly (gait.tilt_takeover_per_s), and the integral unwinds as it does.
+A PI controller per axis (roll, pitch) on the attitude error e = desired - measured (IMU), with
+conditional-integration anti-windup and a defined behaviour on a stale IMU. The plant and the
+stale-IMU states: README.md; decisions: docs/decisions.md.
 """
 
 from __future__ import annotations
@@ -20,22 +17,18 @@ from shared.config import TiltGains
 
 
 def apply_deadband(error: np.ndarray, deadband: float) -> np.ndarray:
-    """Errors within +-deadband count as zero; beyond it the error is shifted by the deadband,
-    so the command has no jump at its edge (tilt.deadband_deg: IMU noise does not dither
-    the legs)."""
+    """Errors (rad) within +-`deadband` (rad) count as zero; beyond it the error is shifted by
+    the deadband, so the command has no jump at its edge."""
     return np.sign(error) * np.maximum(np.abs(error) - deadband, 0.0)
 
 
 def pi_step(
     integral: np.ndarray, error: np.ndarray, dt: float, gains: TiltGains
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One PI step on a deadbanded error (sec. 3.4); returns (command, integral), rad.
-
-    Anti-windup by conditional integration: the integrator moves only until the output meets
-    the saturation, never past it, and one already beyond (because the P term grew) is held,
-    not unwound; it is also clamped to the saturation on its own. So after a long saturated
-    error the command leaves the limit as soon as the error turns.
-    """
+    """One PI step of `dt` (s) on the deadbanded (2,) `error` (rad), from `integral` (rad):
+    command = kp e + integral, both within +-max_deg. The integrator moves only until the
+    output meets the saturation, never past it; one already beyond is held (README.md).
+    Returns (command, integral), rad."""
     limit = math.radians(gains.max_deg)
     e = apply_deadband(error, math.radians(gains.deadband_deg))
     p = gains.kp * e
@@ -47,7 +40,7 @@ def pi_step(
 
 
 def ease_to_zero(command: np.ndarray, max_step: float) -> np.ndarray:
-    """Move each axis towards zero by at most `max_step` (rad)."""
+    """Move each axis of `command` (rad) towards zero by at most `max_step` (rad)."""
     return np.sign(command) * np.maximum(np.abs(command) - max_step, 0.0)
 
 
@@ -71,7 +64,7 @@ class TiltController:
     """PI body tilt controller with a defined behaviour on a stale IMU (sec. 3.4)."""
 
     def __init__(self, gains: TiltGains, desired: np.ndarray, max_dt_s: float) -> None:
-        """`desired` (roll, pitch) rad; `max_dt_s` caps one integration step (a longer gap
+        """`desired` (roll, pitch) rad; `max_dt_s` (s) caps one integration step (a longer gap
         between IMU samples means the IMU was stale, not that the error lasted that long)."""
         self._gains = gains
         self._desired = np.asarray(desired, dtype=float)
@@ -83,7 +76,7 @@ class TiltController:
         self._last_active: float | None = None
 
     def update(self, stamp: float, attitude: tuple[float, float] | None) -> TiltOutput:
-        """One tick at bus time `stamp`; `attitude` = measured (roll, pitch) rad, None if the
+        """One tick at bus time `stamp` (s); `attitude` = measured (roll, pitch) rad, None if the
         IMU is stale or missing."""
         dt = 0.0 if self._last_stamp is None else max(stamp - self._last_stamp, 0.0)
         self._last_stamp = stamp
