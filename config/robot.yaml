@@ -95,7 +95,7 @@ sim:  # Simulator physics and sensor noise.
   gravity_mps2: 9.81  # m/s^2 [0.0, 20.0]: gravity
   foot_friction: 1.0  # 1 [0.0, 5.0]: lateral friction of the feet
   ground_friction: 1.0  # 1 [0.0, 5.0]: lateral friction of the terrain
-  servo_gain: 0.1  # 1 [0.01, 1.0]: position gain of the simulated servo (stiffer: stance legs fight)
+  servo_time_constant_s: 0.04  # s [0.001, 1.0]: time constant of the simulated servo's position loop (shorter: stiffer, legs fight)
   imu_noise_deg: 0.05  # deg [0.0, 10.0]: IMU roll/pitch/yaw noise (1 sigma)
   gyro_noise_dps: 0.1  # deg/s [0.0, 50.0]: gyro noise (1 sigma)
   lps_noise_m: 0.005  # m [0.0, 0.5]: LPS position noise (1 sigma)

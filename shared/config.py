@@ -251,8 +251,12 @@ class SimSettings:
     gravity_mps2: float = _f(9.81, "m/s^2", 0.0, 20.0, "gravity")
     foot_friction: float = _f(1.0, "1", 0.0, 5.0, "lateral friction of the feet")
     ground_friction: float = _f(1.0, "1", 0.0, 5.0, "lateral friction of the terrain")
-    servo_gain: float = _f(
-        0.1, "1", 0.01, 1.0, "position gain of the simulated servo (stiffer: stance legs fight)"
+    servo_time_constant_s: float = _f(
+        0.04,
+        "s",
+        0.001,
+        1.0,
+        "time constant of the simulated servo's position loop (shorter: stiffer, legs fight)",
     )
     imu_noise_deg: float = _f(0.05, "deg", 0.0, 10.0, "IMU roll/pitch/yaw noise (1 sigma)")
     gyro_noise_dps: float = _f(0.1, "deg/s", 0.0, 50.0, "gyro noise (1 sigma)")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -61,6 +62,29 @@ def test_start_pose_clears_the_highest_terrain_under_the_feet() -> None:
     z = start_height(CFG, terrain, 0.2, -0.1, 0.5)
     assert z == pytest.approx(0.04 + CFG.gait.body_height_m)
     assert float(terrain_height(terrain, 0.2, -0.1)) == 0.0  # not under the body origin
+
+
+@pytest.mark.parametrize("rate_hz", [50.0, 100.0])
+def test_the_servo_time_constant_holds_at_any_control_rate(rate_hz: float) -> None:
+    """A small coxa step (no speed limit, in the air) closes 1 - 1/e of the error in one
+    sim.servo_time_constant_s, at any control rate: pybullet's position gain is per physics
+    step, a fixed one made the servo twice as stiff at 100 Hz (88 % closed; stance legs fought
+    and the footholds were twice as far off)."""
+    timing = dataclasses.replace(CFG.timing, control_rate_hz=rate_hz)
+    cfg = dataclasses.replace(CFG, timing=timing)
+    w = World(cfg, build_terrain([]))
+    try:
+        w.reset(np.array([0.0, 0.0, 1.0]), 0.0, STANCE)
+        step = 0.05  # rad: 1.25 rad/s at first, far below the servo speed
+        target = STANCE.copy()
+        target[0::3] += step
+        w.set_targets(target)
+        for _ in range(round(cfg.sim.servo_time_constant_s * rate_hz)):
+            w.step()
+        closed = (w.joint_states().position - STANCE)[0::3] / step
+        assert closed == pytest.approx(np.full(6, 1.0 - math.exp(-1.0)), abs=0.03)
+    finally:
+        w.close()
 
 
 def test_servos_are_limited_to_their_speed() -> None:

@@ -42,6 +42,15 @@ class JointStates:
     effort: np.ndarray  # (18,) N m, applied motor torque
 
 
+def servo_position_gain(cfg: RobotConfig) -> float:
+    """pybullet's position gain for the servo time constant `sim.servo_time_constant_s`.
+    The gain is the share of the position error that the motor's velocity target closes in one
+    physics step (target velocity = gain x error / step), so a fixed gain would make the servo
+    stiffer at a shorter step (a faster control rate). At most 1: the whole error in one step."""
+    step_s = cfg.control_period_s / cfg.timing.physics_substeps
+    return min(1.0, step_s / cfg.sim.servo_time_constant_s)
+
+
 def _quat_yaw(yaw: float) -> list[float]:
     return [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)]
 
@@ -191,7 +200,7 @@ class World:
                 targetPosition=float(q),
                 force=s.stall_torque_nm,
                 maxVelocity=max_speed,
-                positionGain=self.cfg.sim.servo_gain,
+                positionGain=servo_position_gain(self.cfg),
                 physicsClientId=self.c,
             )
         return clipped
