@@ -3,6 +3,11 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# The suite on two xdist workers, the machine's two cores (`make test WORKERS=0`: one process).
+# loadgroup hands out tests one at a time in collection order (conftest.py: dearest first) and
+# keeps the tests that share one run (an xdist_group mark) on one worker.
+WORKERS ?= 2
+PYTEST := $(BIN)/pytest -q -n $(WORKERS) --dist loadgroup --no-loadscope-reorder
 
 .PHONY: setup run test lint format unit integration bench determinism fuzz clean docs
 
@@ -26,13 +31,13 @@ format: $(STAMP)
 	$(BIN)/ruff format .
 
 unit: $(STAMP)
-	$(BIN)/pytest -q -m "not integration"
+	$(PYTEST) -m "not integration"
 
 integration: $(STAMP)
-	$(BIN)/pytest -q -m integration
+	$(PYTEST) -m integration
 
 test: lint $(STAMP) ## lint, unit and integration tests: one gate
-	$(BIN)/pytest -q
+	$(PYTEST)
 
 fuzz: $(STAMP) ## decoder property tests with 20,000 examples each, then 100,000 payloads at `hexapod up`
 	HYPOTHESIS_PROFILE=fuzz $(BIN)/pytest -q tests/test_shared_messages.py

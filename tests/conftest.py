@@ -12,6 +12,7 @@ import uuid
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import settings
@@ -26,6 +27,23 @@ ROOT = Path(__file__).resolve().parent.parent
 settings.register_profile("fuzz", max_examples=20_000, deadline=None)
 default_profile = "ci" if os.environ.get("CI") else "default"
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", default_profile))
+
+# Test modules, dearest first (their seconds on 3daa241, `pytest --durations`): `make test`'s
+# two xdist workers take tests in collection order, so the long runs start first and the
+# short tests fill the end. Order only: no test depends on it.
+DEAREST_FIRST = (
+    "test_run_guidance.py",
+    "test_run_terrain.py",
+    "test_run_scenarios.py",
+    "test_up_supervision.py",
+    "test_run_recording.py",
+    "test_determinism.py",
+)
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    rank = {name: i for i, name in enumerate(DEAREST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: else as collected
 
 
 def free_port() -> int:
@@ -107,3 +125,20 @@ def running_nodes(
             n.stop()
         for t in threads:
             t.join(10)
+
+
+@pytest.fixture(scope="session")
+def scenario_runs(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], dict[str, Any]]:
+    """`run_scenario` of a scenario as it is, once a session (an xdist worker): tests that check
+    different figures of one run share it (the summary and its recording: read only). Such
+    tests carry the same `xdist_group` mark, so one worker runs them all."""
+    from test_run_scenarios import run_scenario
+
+    runs: dict[str, dict[str, Any]] = {}
+
+    def run(scenario: str) -> dict[str, Any]:
+        if scenario not in runs:
+            runs[scenario] = run_scenario(tmp_path_factory.mktemp(scenario), scenario)
+        return runs[scenario]
+
+    return run

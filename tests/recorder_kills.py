@@ -18,7 +18,7 @@ import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -26,6 +26,9 @@ sys.path.insert(0, str(ROOT))
 from shared import keys  # noqa: E402 (after the path, when run as a script)
 from shared.mcaplog import Recording  # noqa: E402
 from shared.messages import Clock, DecodeError, decode  # noqa: E402
+
+if TYPE_CHECKING:
+    import zenoh
 
 PID_LINE = re.compile(r"(?:started|restarted) recorder \(pid (\d+)")
 
@@ -70,14 +73,28 @@ def wall_gaps(record: Path, period_s: float) -> list[float]:
     ]
 
 
-def run_killing_recorder(
-    workdir: Path, scenario: str, duration_s: float, kill_at_s: list[float]
-) -> KilledRun:
-    """`hexapod run` with SIGKILL to its recorder at each sim time of `kill_at_s`."""
+def open_session(port: str) -> zenoh.Session:
+    """A zenoh session on the hub at `port`. zenoh_config reads the port from the environment:
+    it is set for the call alone (a test process goes on to other tests, xdist in any order)."""
     import zenoh
 
     from shared.runtime import zenoh_config
 
+    saved = os.environ.get("HEXAPOD_ZENOH_PORT")
+    os.environ["HEXAPOD_ZENOH_PORT"] = port
+    try:
+        return zenoh.open(zenoh_config("peer"))
+    finally:
+        if saved is None:
+            del os.environ["HEXAPOD_ZENOH_PORT"]
+        else:
+            os.environ["HEXAPOD_ZENOH_PORT"] = saved
+
+
+def run_killing_recorder(
+    workdir: Path, scenario: str, duration_s: float, kill_at_s: list[float]
+) -> KilledRun:
+    """`hexapod run` with SIGKILL to its recorder at each sim time of `kill_at_s`."""
     port, robot = str(_free_port()), f"k{uuid.uuid4().hex[:8]}"
     env = dict(os.environ, HEXAPOD_ZENOH_PORT=port, HEXAPOD_ROBOT=robot, PYTHONUNBUFFERED="1")
     record, summary = workdir / "run.mcap", workdir / "summary.json"
@@ -114,8 +131,7 @@ def run_killing_recorder(
                 os.kill(pids[-1], signal.SIGKILL)
                 kills.append((stamp, time.monotonic() - wall0))
 
-    os.environ.update(HEXAPOD_ZENOH_PORT=port, HEXAPOD_ROBOT=robot)
-    session = zenoh.open(zenoh_config("peer"))
+    session = open_session(port)
     session.declare_subscriber(keys.key("clock", robot), on_clock)
     try:
         proc.wait(600)

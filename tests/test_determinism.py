@@ -19,7 +19,8 @@ from test_up_supervision import Watch
 
 from hexapod.metrics import read_log
 
-pytestmark = pytest.mark.integration
+# Both tests read the one quiet run (`quiet_run`): one worker runs them.
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("determinism")]
 
 
 def record(tmp_path: Path, name: str, seconds: float, **run: Any) -> dict[str, Any]:
@@ -29,14 +30,20 @@ def record(tmp_path: Path, name: str, seconds: float, **run: Any) -> dict[str, A
     return run_scenario(tmp_path / name, "flat-straight", "--duration", str(seconds), **run)
 
 
+@pytest.fixture(scope="module")
+def quiet_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """A 4 s flat-straight run on the machine as it is (`record`): the reference of the loaded
+    run and the recording that replay verifies; read only."""
+    return record(tmp_path_factory.mktemp("quiet"), "a", 4.0)
+
+
 def test_two_runs_are_identical_even_under_load(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    quiet_run: dict[str, Any], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The second run under two busy loops on both cores and with the planner frozen for 1 s
     (SIGSTOP: still alive for the 2 s link lease), as a loaded machine starves a service:
     the same log and summary to the bit, no missed tick. Before (defect 9) the sim stepped on
     after timing.lockstep_timeout_s (0.5 s) without a command, the planner without inputs."""
-    quiet = record(tmp_path, "a", 4.0)
     env = dict(os.environ, HEXAPOD_ZENOH_PORT=str(free_port()), HEXAPOD_ROBOT=f"det{os.getpid()}")
     for k in ("HEXAPOD_ZENOH_PORT", "HEXAPOD_ROBOT"):
         monkeypatch.setenv(k, env[k])
@@ -51,9 +58,9 @@ def test_two_runs_are_identical_even_under_load(
             loaded = record(tmp_path, "b", 4.0, env=env, during=stall_the_planner)
     finally:
         watch.session.close()
-    assert quiet["missed_ticks"] == loaded["missed_ticks"] == 0
-    assert differences(quiet, loaded) == []
-    a, b = read_log(quiet["_record"]), read_log(loaded["_record"])
+    assert quiet_run["missed_ticks"] == loaded["missed_ticks"] == 0
+    assert differences(quiet_run, loaded) == []
+    a, b = read_log(quiet_run["_record"]), read_log(loaded["_record"])
     for key, field in KEY_FIELDS.items():
         xs, ys = a.get(key), b.get(key)
         assert len(xs) == len(ys) > 0, key
@@ -70,8 +77,8 @@ KEY_FIELDS = {
 }
 
 
-def test_replay_verify_planner_and_legs_reports_no_difference(tmp_path: Path) -> None:
-    path = record(tmp_path, "run", 4.0)["_record"]
+def test_replay_verify_planner_and_legs_reports_no_difference(quiet_run: dict[str, Any]) -> None:
+    path = quiet_run["_record"]
     proc = subprocess.run(
         [sys.executable, "-m", "hexapod", "replay", str(path), "--verify", "planner", "legs"],
         cwd=ROOT,

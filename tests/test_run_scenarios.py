@@ -74,17 +74,24 @@ def check_walk(s: dict[str, Any], crab_deg: float) -> None:
     assert all(v == 0 for v in s["decode_errors"].values())
 
 
+# The flat-straight run is test_run_terrain's foothold run as well (`scenario_runs`).
+SHARED_RUN = pytest.mark.xdist_group("flat-straight")
 # (scenario, crab angle commanded, expected distance in m or None)
 WALKS = [
-    ("flat-straight", 0.0, 2.0),
-    ("flat-crab-30", 30.0, None),
-    ("flat-crab-90", 90.0, None),
+    pytest.param("flat-straight", 0.0, 2.0, id="flat-straight", marks=SHARED_RUN),
+    pytest.param("flat-crab-30", 30.0, None, id="flat-crab-30"),
+    pytest.param("flat-crab-90", 90.0, None, id="flat-crab-90"),
 ]
 
 
-@pytest.mark.parametrize(("scenario", "crab", "distance"), WALKS, ids=[w[0] for w in WALKS])
-def test_flat_walks(tmp_path: Path, scenario: str, crab: float, distance: float | None) -> None:
-    s = run_scenario(tmp_path, scenario)
+@pytest.mark.parametrize(("scenario", "crab", "distance"), WALKS)
+def test_flat_walks(
+    scenario_runs: Callable[[str], dict[str, Any]],
+    scenario: str,
+    crab: float,
+    distance: float | None,
+) -> None:
+    s = scenario_runs(scenario)
     check_walk(s, crab)
     if distance is not None:
         assert abs(s["distance_m"] - distance) < 0.25 * distance, s["distance_m"]

@@ -5,13 +5,14 @@ steps (paper Fig. 11-14)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from test_run_scenarios import run_scenario
+from test_run_scenarios import SHARED_RUN, run_scenario
 
 from hexapod.metrics import foothold_landings, read_log
 from shared.config import load_config
@@ -77,9 +78,12 @@ def check_terrain_run(s: dict[str, Any]) -> None:
     assert s["swings_without_touchdown"] == 0
 
 
-def test_flat_footholds_with_a_100_mm_step(tmp_path: Path) -> None:
+@SHARED_RUN
+def test_flat_footholds_with_a_100_mm_step(
+    scenario_runs: Callable[[str], dict[str, Any]],
+) -> None:
     """Fig. 9-10: the predicted footholds against where the feet land, 0.1 m steps."""
-    s = run_scenario(tmp_path, "flat-straight")
+    s = scenario_runs("flat-straight")
     f = s["foothold_error_mm"]
     assert f["n"] >= 50 and f["rms"] < 5.0 and f["max"] < 15.0, f
     assert s["swings_without_touchdown"] == 0
