@@ -39,7 +39,7 @@ from shared.runtime import REPLAY_ATTACHMENT, zenoh_config
 
 ROOT = Path(__file__).resolve().parent.parent
 CFG = RobotConfig()
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.wall_clock]  # rates, latencies
 
 ROLL, PITCH, YAW = 0.05, -0.1, 1.0
 POSITION_MM = (1234, -567, 89)

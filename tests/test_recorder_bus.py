@@ -14,6 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import msgpack
+import pytest
 import yaml
 from recorder_support import ROOT, StatusWatch, clock, depth, imu, start_service, wait_until
 
@@ -104,6 +105,7 @@ def test_records_every_key_and_finishes_on_sigterm(
     assert meta["software"]["version"] and meta["software"]["zenoh"] == "1.10.2"
 
 
+@pytest.mark.wall_clock
 def test_sigkill_loses_at_most_a_second(
     bus_env: dict[str, str], node: Node, tmp_path: Path
 ) -> None:

@@ -15,6 +15,9 @@ from conftest import ROOT, free_port
 from hexapod import supervisor as sv
 from hexapod.supervisor import Child, ChildState, Supervisor
 
+# Quick crash or healthy run: the supervisor tells them apart by how long a child ran.
+pytestmark = pytest.mark.wall_clock
+
 SLEEP = "import time; time.sleep(60)"
 
 

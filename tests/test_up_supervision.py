@@ -71,6 +71,7 @@ class Watch:
         return False
 
 
+@pytest.mark.wall_clock
 def test_killed_services_restart_within_a_second(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
