@@ -3,11 +3,13 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-# The suite on two xdist workers, the machine's two cores (`make test WORKERS=0`: one process).
+# Tests on two xdist workers, the machine's two cores (`make test WORKERS=0`: one process).
 # loadgroup hands out tests one at a time in collection order (conftest.py: dearest first) and
-# keeps the tests that share one run (an xdist_group mark) on one worker.
+# keeps the tests that share one run (an xdist_group mark) on one worker. The wall_clock tests
+# (they assert wall-clock rates and latencies) then run alone, in one process, as before.
 WORKERS ?= 2
-PYTEST := $(BIN)/pytest -q -n $(WORKERS) --dist loadgroup --no-loadscope-reorder
+PARALLEL := $(BIN)/pytest -q -n $(WORKERS) --dist loadgroup --no-loadscope-reorder
+ALONE := $(BIN)/pytest -q
 
 .PHONY: setup run test lint format unit integration bench determinism fuzz clean docs
 
@@ -31,13 +33,16 @@ format: $(STAMP)
 	$(BIN)/ruff format .
 
 unit: $(STAMP)
-	$(PYTEST) -m "not integration"
+	$(PARALLEL) -m "not integration and not wall_clock"
+	$(ALONE) -m "not integration and wall_clock"
 
 integration: $(STAMP)
-	$(PYTEST) -m integration
+	$(PARALLEL) -m "integration and not wall_clock"
+	$(ALONE) -m "integration and wall_clock"
 
 test: lint $(STAMP) ## lint, unit and integration tests: one gate
-	$(PYTEST)
+	$(PARALLEL) -m "not wall_clock"
+	$(ALONE) -m wall_clock
 
 fuzz: $(STAMP) ## decoder property tests with 20,000 examples each, then 100,000 payloads at `hexapod up`
 	HYPOTHESIS_PROFILE=fuzz $(BIN)/pytest -q tests/test_shared_messages.py

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import fcntl
 import os
 import socket
 import subprocess
@@ -55,40 +54,6 @@ DEAREST_FIRST = (
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     rank = {name: i for i, name in enumerate(DEAREST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: else as collected
-
-
-@contextmanager
-def cpu_lock(tmp_path_factory: pytest.TempPathFactory, mode: int) -> Iterator[None]:
-    """flock (`mode`: fcntl.LOCK_SH or LOCK_EX) on a file every xdist worker of this session
-    shares, for the block; nothing to hold when the session runs without workers."""
-    if not os.environ.get("PYTEST_XDIST_WORKER"):
-        yield
-        return
-    # A worker's basetemp is popen-gwN in the session's own directory.
-    with (tmp_path_factory.getbasetemp().parent / "cpu.lock").open("a") as f:
-        fcntl.flock(f, mode)
-        yield  # closing the file releases the lock
-
-
-@pytest.fixture(autouse=True)
-def _wall_clock_not_beside_a_loaded_machine(
-    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
-) -> Iterator[None]:
-    """A `wall_clock` test holds the CPU lock shared: it never runs while another worker's
-    test loads the machine on purpose (`machine_to_itself`)."""
-    if request.node.get_closest_marker("wall_clock") is None:
-        yield
-        return
-    with cpu_lock(tmp_path_factory, fcntl.LOCK_SH):
-        yield
-
-
-@pytest.fixture
-def machine_to_itself(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
-    """For a test that loads the machine on purpose (busy loops): the CPU lock held exclusive,
-    so no `wall_clock` test of another worker runs meanwhile."""
-    with cpu_lock(tmp_path_factory, fcntl.LOCK_EX):
-        yield
 
 
 def free_port() -> int:

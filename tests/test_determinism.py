@@ -38,10 +38,7 @@ def quiet_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
 
 
 def test_two_runs_are_identical_even_under_load(
-    quiet_run: dict[str, Any],
-    tmp_path: Path,
-    monkeypatch: pytest.MonkeyPatch,
-    machine_to_itself: None,
+    quiet_run: dict[str, Any], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The second run under two busy loops on both cores and with the planner frozen for 1 s
     (SIGSTOP: still alive for the 2 s link lease), as a loaded machine starves a service:
