@@ -18,7 +18,7 @@ import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -26,6 +26,9 @@ sys.path.insert(0, str(ROOT))
 from shared import keys  # noqa: E402 (after the path, when run as a script)
 from shared.mcaplog import Recording  # noqa: E402
 from shared.messages import Clock, DecodeError, decode  # noqa: E402
+
+if TYPE_CHECKING:
+    import zenoh
 
 PID_LINE = re.compile(r"(?:started|restarted) recorder \(pid (\d+)")
 
@@ -70,14 +73,20 @@ def wall_gaps(record: Path, period_s: float) -> list[float]:
     ]
 
 
-def run_killing_recorder(
-    workdir: Path, scenario: str, duration_s: float, kill_at_s: list[float]
-) -> KilledRun:
-    """`hexapod run` with SIGKILL to its recorder at each sim time of `kill_at_s`."""
+def open_session(port: str) -> zenoh.Session:
+    """A zenoh session on the hub at `port` (the environment is left as it is: a test process
+    goes on to other tests, xdist in any order)."""
     import zenoh
 
     from shared.runtime import BusOptions, zenoh_config
 
+    return zenoh.open(zenoh_config("peer", BusOptions(hub_port=int(port))))
+
+
+def run_killing_recorder(
+    workdir: Path, scenario: str, duration_s: float, kill_at_s: list[float]
+) -> KilledRun:
+    """`hexapod run` with SIGKILL to its recorder at each sim time of `kill_at_s`."""
     port, robot = str(_free_port()), f"k{uuid.uuid4().hex[:8]}"
     env = dict(os.environ, HEXAPOD_ZENOH_PORT=port, HEXAPOD_ROBOT=robot, PYTHONUNBUFFERED="1")
     record, summary = workdir / "run.mcap", workdir / "summary.json"
@@ -114,8 +123,7 @@ def run_killing_recorder(
                 os.kill(pids[-1], signal.SIGKILL)
                 kills.append((stamp, time.monotonic() - wall0))
 
-    os.environ.update(HEXAPOD_ZENOH_PORT=port, HEXAPOD_ROBOT=robot)
-    session = zenoh.open(zenoh_config("peer", BusOptions.from_env()))
+    session = open_session(port)
     session.declare_subscriber(keys.key("clock", robot), on_clock)
     try:
         proc.wait(600)
