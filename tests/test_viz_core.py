@@ -190,5 +190,5 @@ def test_a_failing_viz_handler_is_counted_and_dropped() -> None:
 
     run = guarded(node, "sensors/joints", handler)  # type: ignore[arg-type]
     for msg in (1, 0, 2):
-        run(msg)
+        run(msg, None)  # type: ignore[arg-type]  (the handlers take no inputs of the tick)
     assert seen == [1.0, 0.5] and node.counters["handler_errors"] == 1
