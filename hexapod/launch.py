@@ -22,6 +22,7 @@ from hexapod.supervisor import HARDWARE_SERVICES, SERVICES, Supervisor
 from shared import keys
 from shared.config import RobotConfig, resolve_run_config, write_run_config
 from shared.runtime import BusOptions, parse_overrides, zenoh_config
+from shared.runtime import add_config_args as config_args
 from shared.scenario import Scenario, load_scenario
 
 DEFAULT_SCENARIO = "flat-straight"
@@ -142,15 +143,4 @@ def add_services(
 
 def add_config_args(p: argparse.ArgumentParser) -> None:
     """--config and --set, which the launcher resolves into the run's config file."""
-    p.add_argument(
-        "--config",
-        default=os.environ.get("HEXAPOD_CONFIG"),
-        help="robot config YAML (default $HEXAPOD_CONFIG, else config/robot.yaml)",
-    )
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="config override, after the scenario's (repeatable)",
-    )
+    config_args(p, "config override, after the scenario's (repeatable)")

@@ -816,20 +816,19 @@ def install_signal_handlers(node: Node) -> None:
     signal.signal(signal.SIGINT, handler)
 
 
-def base_parser(name: str, description: str) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=f"python -m services.{name}", description=description)
+def add_config_args(p: argparse.ArgumentParser, set_help: str) -> None:
+    """--config (default $HEXAPOD_CONFIG, read here at the entry point) and --set."""
     p.add_argument(
         "--config",
         default=os.environ.get("HEXAPOD_CONFIG"),
         help="robot config YAML (default $HEXAPOD_CONFIG, else config/robot.yaml)",
     )
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a config key, e.g. --set gait.step_size_m=0.08 (repeatable)",
-    )
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=set_help)
+
+
+def base_parser(name: str, description: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=f"python -m services.{name}", description=description)
+    add_config_args(p, "override a config key, e.g. --set gait.step_size_m=0.08 (repeatable)")
     p.add_argument(
         "--robot", help="robot id in the key space (default: config name or $HEXAPOD_ROBOT)"
     )
