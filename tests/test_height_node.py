@@ -100,7 +100,8 @@ def test_footholds_request_gets_a_reply_with_its_stamp(bus: Node) -> None:
         imu_out.put(imu(msg.stamp).encode())
         time.sleep(0.05)
     depth_out.put(image.encode())
-    assert wait_for(lambda: statuses[-1].counters.get("msgs_in", 0) >= 7 or None, 5.0)
+    # delivery, as the startup waits above: 5 s was too short beside a loaded xdist worker
+    assert wait_for(lambda: statuses[-1].counters.get("msgs_in", 0) >= 7 or None, 15.0)
     # 0.34 is 2 cm onto the box: read with the request's pose (5 cm ahead) it would be floor
     xy = np.array([[0.34, 0.0], [0.29, 0.0], [0.40, 0.2]])
     request_out.put(footholds(1.1, 7, xy).encode())
