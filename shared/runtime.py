@@ -163,7 +163,7 @@ class Counters:
 
 class Timing(enum.Enum):
     """Which message of an input belongs to a tick: declared once, when the input is
-    subscribed (`Node.input`), and resolved by the runtime (`Tick`), never at the call site.
+    subscribed (`Node.subscribe`), and resolved by the runtime (`Tick`), never at the call site.
     Off lockstep (hardware) every timing takes the latest message."""
 
     # A sensor key: exactly the sample the tick's clock lists in `sources`; any other key: the

@@ -84,17 +84,18 @@ class Sim:
         if self.wait_for:
             node.log.info("all of %s alive", ", ".join(self.wait_for))
 
-    def finish(self, completed: bool) -> None:
-        """Announce the end of the run (once): at the duration, or when stopped early."""
-        if self.started and not self.finished:
-            self.finished = True
-            self.node.state = "done"
-            _, end = self.stepper.run_end(completed, held_s=self.held_s)
-            self.node.publish([end])
-            self.node.log.info("run %s: %s", "done" if completed else "stopped", end.details)
+    def finish(self, completed: bool) -> list[Message]:
+        """The end of the run's announcement (once): at the duration, or when stopped early."""
+        if not self.started or self.finished:
+            return []
+        self.finished = True
+        self.node.state = "done"
+        _, end = self.stepper.run_end(completed, held_s=self.held_s)
+        self.node.log.info("run %s: %s", "done" if completed else "stopped", end.details)
+        return [end]
 
     def close(self) -> None:
-        self.finish(completed=False)
+        self.node.publish(self.finish(completed=False))
         self.stepper.close()
 
     # --- one tick -------------------------------------------------------------------------
@@ -118,10 +119,8 @@ class Sim:
         self._hold_for_services()
         sent = self._tick(out)
         if stepper.done:
-            self.node.publish(sent)
-            self.finish(completed=True)
-            self.node.stop()
-            return []
+            self.node.stop()  # after this step's messages, the last the loop publishes
+            return [*sent, *self.finish(completed=True)]
         return sent
 
     def _hold_for_services(self) -> None:
