@@ -64,10 +64,13 @@ determinism: bytecode ## flat-straight and rubble as is and under two busy loops
 	PYTHONPATH=. $(BIN)/python tests/determinism_support.py flat-straight rubble
 
 # The zenohd configs of docker/zenoh (tests/test_secure_router.py holds them current).
+# docs and firmware-header need a venv, not a fresh one: a git worktree that links another
+# tree's .venv would reinstall it, pointing its editable install at the worktree.
+VENV_ONCE := $(if $(wildcard $(STAMP)),,$(STAMP))
 ROBOT_ROUTER := --robot hx1 --certs /certs --name robot --operator laptop --listen tls/0.0.0.0:7448
 LAPTOP_ROUTER := --robot hx1 --certs /certs --name laptop
 LOCAL_ROUTER := --robot hx1
-docs: $(STAMP)
+docs: $(VENV_ONCE)
 	$(BIN)/python -m shared.keys > docs/keys.md
 	$(BIN)/python -m hexapod.cli config --docs > docs/config.md
 	$(BIN)/python -m hexapod router $(ROBOT_ROUTER) --print-config > docker/zenoh/router-robot.json5
@@ -77,7 +80,7 @@ docs: $(STAMP)
 # The firmware's per-channel pulse limits from the robot config (checked in; a test holds it
 # current for config/robot.yaml). For a calibrated robot: `make firmware-header CONFIG=FILE`.
 CONFIG ?= config/robot.yaml
-firmware-header: $(STAMP)
+firmware-header: $(VENV_ONCE)
 	$(BIN)/python -m services.hw_gateway.firmware_header --config $(CONFIG)
 
 # The deployment files, by the real tools (PyPI wheels, in a venv of their own: the first run
