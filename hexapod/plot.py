@@ -1,5 +1,6 @@
 """Small PNG plots drawn with OpenCV (the stack has no matplotlib): a titled figure with axes,
-ticks, grid, axis labels with units, a legend; lines, scatter markers, segments, rectangles."""
+ticks, grid, axis labels with units, a legend; lines, scatter markers, segments, rectangles,
+and a shaded background field (terrain seen from above)."""
 
 from __future__ import annotations
 
@@ -23,7 +24,10 @@ PALETTE: tuple[Color, ...] = (
     (189, 103, 148),
     (75, 86, 140),
 )
+SHADE_DEPTH = 130  # grey levels (of 255) from a shaded field's 0 to its maximum
+SHADE_LEGEND: Color = (190, 190, 190)  # the legend swatch of a shaded field
 FONT = cv2.FONT_HERSHEY_SIMPLEX
+TITLE_SCALE, MIN_TITLE_SCALE = 0.7, 0.4  # font scales of a title, and of a long one
 MARGIN_L, MARGIN_R, MARGIN_T, MARGIN_B = 90, 25, 50, 60
 
 
@@ -46,7 +50,7 @@ def tick_label(value: float, step: float) -> str:
 
 @dataclass
 class _Item:
-    kind: str  # line | scatter | cross | segments | rect
+    kind: str  # line | scatter | cross | segments | rect | shade
     data: tuple[np.ndarray, ...]
     color: Color
     label: str | None
@@ -104,11 +108,24 @@ class Figure:
     ) -> None:
         self.items.append(_Item("rect", (np.array([x0, x1]), np.array([y0, y1])), color, label, 0))
 
+    def shade(
+        self, x: np.ndarray, y: np.ndarray, values: np.ndarray, label: str | None = None
+    ) -> None:
+        """A background of grey levels, white at 0 to dark grey at `values.max()`, sampled
+        at grid centres `x` (nx,) and `y` (ny,): `values` (ny, nx). It sets no axis limits:
+        give it a grid wider than the data and the panel shows the part it covers."""
+        top = max(float(np.max(values)), 1e-9)
+        grey = (255 - SHADE_DEPTH * np.clip(np.asarray(values, float) / top, 0, 1)).astype(np.uint8)
+        self.items.insert(0, _Item("shade", (np.asarray(x, float), np.asarray(y, float), grey),
+                                   SHADE_LEGEND, label, 0))  # fmt: skip
+
     # --- rendering ----------------------------------------------------------------------------
 
     def _points(self) -> tuple[np.ndarray, np.ndarray]:
         xs, ys = [], []
         for it in self.items:
+            if it.kind == "shade":
+                continue
             if it.kind == "segments":
                 for xy in it.data:
                     xs.append(xy[:, 0])
@@ -146,12 +163,15 @@ class Figure:
             v = MARGIN_T + (y1 - np.asarray(y)) / (y1 - y0) * ph
             return np.stack([u, v], -1).round().astype(np.int32)
 
+        for it in self.items:
+            if it.kind == "shade":
+                self._shade(img, it, (x0, x1, y0, y1), pw, ph)
         self._axes(img, px, (x0, x1, y0, y1), pw, ph)
         for it in self.items:
             self._draw(img, it, px)
         cv2.rectangle(img, (MARGIN_L, MARGIN_T), (MARGIN_L + pw, MARGIN_T + ph), BLACK, 1)
         self._legend(img, pw, ph, px(*self._points()))
-        self._text(img, self.title, (MARGIN_L, 32), 0.7, 2)
+        self._title(img)
         return img
 
     def _axes(
@@ -186,7 +206,24 @@ class Figure:
         h = min(label.shape[0], img.shape[0] - top)
         img[top : top + h, 4 : 4 + label.shape[1]] = label[:h]
 
+    @staticmethod
+    def _shade(
+        img: np.ndarray, it: _Item, lim: tuple[float, float, float, float], pw: int, ph: int
+    ) -> None:
+        """Each panel pixel takes the grey of the nearest grid sample (none outside the grid)."""
+        x0, x1, y0, y1 = lim
+        gx, gy, grey = it.data
+        u = x0 + (np.arange(pw) + 0.5) / pw * (x1 - x0)
+        v = y1 - (np.arange(ph) + 0.5) / ph * (y1 - y0)
+        i = np.rint(np.interp(u, gx, np.arange(gx.size), left=-1, right=-1)).astype(int)
+        j = np.rint(np.interp(v, gy, np.arange(gy.size), left=-1, right=-1)).astype(int)
+        inside = (j[:, None] >= 0) & (i[None, :] >= 0)
+        panel = img[MARGIN_T : MARGIN_T + ph, MARGIN_L : MARGIN_L + pw]
+        panel[inside] = grey[j[:, None], i[None, :]][inside][:, None]
+
     def _draw(self, img: np.ndarray, it: _Item, px) -> None:
+        if it.kind == "shade":
+            return
         if it.kind == "line":
             x, y = it.data
             ok = np.isfinite(x) & np.isfinite(y)
@@ -247,11 +284,18 @@ class Figure:
             cv2.line(img, (left + 5, y - 4), (left + 22, y - 4), it.color, 2)
         elif it.kind == "cross":
             cv2.drawMarker(img, (left + 13, y - 4), it.color, cv2.MARKER_CROSS, 9, 2)
-        elif it.kind == "rect":
+        elif it.kind in ("rect", "shade"):
             cv2.rectangle(img, (left + 6, y - 9), (left + 20, y + 1), it.color, -1)
         else:
             cv2.circle(img, (left + 13, y - 4), 4, it.color, -1)
         self._text(img, text, (left + 27, y), 0.45)
+
+    def _title(self, img: np.ndarray) -> None:
+        """The title from the panel's left edge, its font shrunk until it fits the width."""
+        scale, room = TITLE_SCALE, self.width - MARGIN_L - MARGIN_R // 2
+        while scale > MIN_TITLE_SCALE and cv2.getTextSize(self.title, FONT, scale, 2)[0][0] > room:
+            scale -= 0.05
+        self._text(img, self.title, (MARGIN_L, 32), scale, 2 if scale >= 0.55 else 1)
 
     @staticmethod
     def _text(

@@ -1,12 +1,27 @@
 """`hexapod report FILE.mcap [--out DIR]`: figures and summary metrics from a recording alone.
 
-PNG figures (each titled, with axes and units), drawn when the log has their data:
+PNG figures (each titled, with axes and units), drawn when the log has their data. The
+analogues of the paper's Figs. 9-14 (sec. 4; `hexapod.paperfigs`), with the legs the paper
+names, each named from the recorded robot config's hip yaws ("front right"):
 
-- `footholds.png`: predicted footholds (control/footholds) against the foot tip where each
-  swing landed, joined pairwise (paper Fig. 10; `hexapod.runlog.landings`, the same match
-  and the same tip as the summary's `foothold_error_mm`);
-- `foot_height_x_leg6.png`: leg 6 foot height against x (truth/state; Fig. 12);
-- `foot_height_t_legs123.png`: foot heights of legs 1-3 against time (truth/state; Fig. 14);
+- `fig09_step_positions.png`: the robot from above in mid-run as legs 1, 3, 5 start a step,
+  with their predicted footholds (control/footholds): this step's and the ones taken;
+- `fig10_footholds.png`: the predicted footholds of legs 1, 3, 5 against the foot tip where
+  each swing landed, joined pairwise (`hexapod.runlog.landings`, the same match and tip as
+  the summary's `foothold_error_mm`; predicted only without truth/touchdown);
+- `fig11_step7_even_legs.png`: legs 2, 4, 6 landing their 7th step, from above with their
+  footholds and from the side over the terrain under each foot;
+- `fig12_height_x_leg6.png`: leg 6 foot height against x, over the terrain under its track;
+- `fig13_obstacles.png`: the robot from above when the most support feet stand above the
+  floor, those legs and their heights named (skipped when none ever does);
+- `fig14_height_t_legs123.png`: foot heights of legs 1, 2, 3 against time.
+
+Their feet are the ground truth (truth/state) where the log has it, else the planner's foot
+targets placed with its body pose estimate (control/feet; a real robot's log), as each title
+says. Their terrain is the recording's scenario (metadata), else there is none (footholds
+only). A figure the log has no data for is skipped with one line on stderr saying why.
+Further figures:
+
 - `path.png`: the body path (truth/state, else the planner's estimate in control/feet) against
   the waypoints and ground track (guidance/mission, else the mission or the scenario), with
   the cross-track error (guidance/progress) below;
@@ -27,85 +42,13 @@ from pathlib import Path
 
 import numpy as np
 
-from hexapod import metrics
+from hexapod import metrics, paperfigs
 from hexapod.plot import BLACK, GREY, PALETTE, Figure, save_stacked
-from hexapod.runlog import RunLog, landing_error_mm, landings, read_log, run_config
+from hexapod.runlog import RunLog, read_log, run_config
 from shared.config import RobotConfig
 from shared.geometry import TRIPOD_A, TRIPOD_B
 from shared.mcaplog import META_SCENARIO, LogError, Recording
 from shared.scenario import ScenarioError, scenario_from_text
-
-LEG_HEIGHT_X = 6  # paper Fig. 12
-LEGS_HEIGHT_T = (1, 2, 3)  # paper Fig. 14
-
-
-def fig_footholds(log: RunLog, cfg: RobotConfig) -> Figure | None:
-    """Each predicted foothold (+) joined to the foot tip where its swing landed (o), matched
-    as the summary's foothold error is (`runlog.landings`)."""
-    footholds = log.get("control/footholds")
-    if not footholds:
-        return None
-    landed, _ = landings(log, cfg)
-    if landed:
-        err_mm = np.mean([landing_error_mm(x) for x in landed])
-        title = f"Predicted (+) vs actual (o) footholds, mean error {err_mm:.0f} mm"
-    else:
-        truth = log.get("truth/touchdown")
-        title = "Predicted footholds (+)" + ("" if truth else ", no ground truth in the log")
-    fig = Figure(title, "world x (m)", "world y (m)", height=620, equal_aspect=True)
-    if landed:
-        fig.segments(
-            np.array([x.predicted for x in landed]), np.array([x.tip[:2] for x in landed]), GREY
-        )
-    for leg in range(1, 7):
-        color = PALETTE[leg - 1]
-        pred = np.array(
-            [
-                xy
-                for fh in footholds
-                for lg, xy in zip(fh.legs, fh.world_xy, strict=True)
-                if lg == leg
-            ]
-        )
-        actual = np.array([x.tip[:2] for x in landed if x.leg == leg])
-        if actual.size:
-            fig.scatter(actual[:, 0], actual[:, 1], color, f"leg {leg}")
-        if pred.size:
-            fig.scatter(
-                pred[:, 0], pred[:, 1], color, None if actual.size else f"leg {leg}", cross=True
-            )
-    return fig
-
-
-def fig_foot_height_x(log: RunLog) -> Figure | None:
-    states = log.get("truth/state")
-    if not states:
-        return None
-    feet = np.array([s.feet[LEG_HEIGHT_X - 1] for s in states])
-    fig = Figure(
-        f"Leg {LEG_HEIGHT_X} foot height against x (ground truth)",
-        "world x (m)",
-        "foot tip centre z (mm)",
-    )
-    fig.line(feet[:, 0], 1000 * feet[:, 2], PALETTE[LEG_HEIGHT_X - 1], f"leg {LEG_HEIGHT_X}")
-    return fig
-
-
-def fig_foot_height_t(log: RunLog) -> Figure | None:
-    states = log.get("truth/state")
-    if not states:
-        return None
-    t = log.times("truth/state")
-    z = np.array([s.feet[:, 2] for s in states])
-    legs = ", ".join(map(str, LEGS_HEIGHT_T))
-    fig = Figure(
-        f"Foot heights of legs {legs} against time (ground truth)",
-        "time (s)",
-        "foot tip centre z (mm)",
-    )
-    for leg in LEGS_HEIGHT_T:
-        fig.line(t, 1000 * z[:, leg - 1], PALETTE[leg - 1], f"leg {leg}")
-    return fig
 
 
 def ground_track(log: RunLog, start_xy: np.ndarray) -> np.ndarray | None:
@@ -211,6 +154,28 @@ def fig_gait(log: RunLog) -> Figure | None:
     return fig
 
 
+def paper_figures(log: RunLog, cfg: RobotConfig) -> dict[str, Figure | list[Figure]]:
+    """File name -> the panels of each of Figs. 9-14 the log has data for; each it has not is
+    said on stderr, one line."""
+    terrain = paperfigs.scenario_terrain(log)
+    drawn = {
+        "fig09_step_positions": paperfigs.fig9_step_positions(log, cfg, terrain),
+        "fig10_footholds": paperfigs.fig10_footholds(log, cfg),
+        "fig11_step7_even_legs": paperfigs.fig11_even_step(log, cfg, terrain),
+        "fig12_height_x_leg6": paperfigs.fig12_height_x(log, cfg, terrain),
+        "fig13_obstacles": paperfigs.fig13_obstacles(log, cfg, terrain),
+        "fig14_height_t_legs123": paperfigs.fig14_height_t(log, cfg),
+    }
+    for name, fig in drawn.items():
+        if isinstance(fig, paperfigs.Skipped):
+            print(f"hexapod report: {name}.png skipped: {fig.reason}", file=sys.stderr)
+    return {k: v for k, v in drawn.items() if not isinstance(v, paperfigs.Skipped)}
+
+
+def save(path: Path, fig: Figure | list[Figure]) -> Path:
+    return save_stacked(path, *fig) if isinstance(fig, list) else fig.save(path)
+
+
 def write_report(path: Path, out: Path) -> list[Path]:
     recording = Recording(path)
     log = read_log(recording)
@@ -220,14 +185,8 @@ def write_report(path: Path, out: Path) -> list[Path]:
         raise LogError(f"{path}: no messages to report on")
     cfg = run_config(log)
     out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for name, fig in (
-        ("footholds", fig_footholds(log, cfg)),
-        ("foot_height_x_leg6", fig_foot_height_x(log)),
-        ("foot_height_t_legs123", fig_foot_height_t(log)),
-        ("attitude", fig_attitude(log)),
-        ("gait", fig_gait(log)),
-    ):
+    written = [save(out / f"{name}.png", fig) for name, fig in paper_figures(log, cfg).items()]
+    for name, fig in (("attitude", fig_attitude(log)), ("gait", fig_gait(log))):
         if fig is not None:
             written.append(fig.save(out / f"{name}.png"))
     path_figs = fig_path(log)
