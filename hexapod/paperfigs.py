@@ -67,6 +67,12 @@ class Feet:
     yaw: np.ndarray  # (n,) rad
     source: str
 
+    @property
+    def z_label(self) -> str:
+        """What the heights are: the sphere's centre (truth) or the tip target (planner)."""
+        what = "foot tip centre" if self.source == "ground truth" else "foot target"
+        return f"{what} z (mm)"
+
     def index(self, t: float) -> int:
         return int(np.clip(np.searchsorted(self.t, t), 0, len(self.t) - 1))
 
@@ -171,10 +177,11 @@ def swing_times(log: RunLog, leg: int, end: float) -> list[tuple[float, float]]:
     return [(float(times[i]), float(times[i + 1]) if i + 1 < len(times) else end) for i in plans]
 
 
-def fig9_step_positions(log: RunLog, cfg: RobotConfig, terrain: Terrain | None) -> Figure | Skipped:
+def fig9_step_positions(
+    log: RunLog, cfg: RobotConfig, feet: Feet | None, terrain: Terrain | None
+) -> Figure | Skipped:
     """Fig. 9: the robot from above in mid-run as it starts a step of legs 1, 3, 5, with the
     footholds the planner predicted for them: the ones taken (o) and this step's (+)."""
-    feet = feet_of(log)
     swings = [] if feet is None else swing_times(log, FIG10_LEGS[0], float(feet.t[-1]))
     if feet is None or not swings:
         return Skipped("no control/footholds or foot positions (truth/state, control/feet)")
@@ -232,12 +239,11 @@ def side_profile(terrain: Terrain | None, x: np.ndarray, y: float) -> np.ndarray
 
 
 def fig11_even_step(
-    log: RunLog, cfg: RobotConfig, terrain: Terrain | None
+    log: RunLog, cfg: RobotConfig, feet: Feet | None, terrain: Terrain | None
 ) -> list[Figure] | Skipped:
     """Fig. 11: the robot as the 7th step of legs 2, 4, 6 lands: from above with their
     predicted footholds (o, the last +), and from the side with the terrain under each of
     those feet, their footholds on the floor as the paper's circles (+) and the feet (o)."""
-    feet = feet_of(log)
     swings = [] if feet is None else swing_times(log, FIG11_LEGS[0], float(feet.t[-1]))
     if feet is None or not swings:
         return Skipped("no control/footholds or foot positions (truth/state, control/feet)")
@@ -261,7 +267,7 @@ def fig11_even_step(
     side = Figure(
         f"Side view ({feet.source}): terrain under each foot (thin), footholds (+), feet (o)",
         "world x (m)",
-        "height z (mm)",
+        feet.z_label,
         height=420,
     )
     for leg, plans in planned.items():
@@ -277,16 +283,17 @@ def fig11_even_step(
     return [top, side]
 
 
-def fig12_height_x(log: RunLog, cfg: RobotConfig, terrain: Terrain | None) -> Figure | Skipped:
+def fig12_height_x(
+    cfg: RobotConfig, feet: Feet | None, terrain: Terrain | None
+) -> Figure | Skipped:
     """Fig. 12: leg 6's foot height against its x, over the terrain under its track."""
-    feet = feet_of(log)
     if feet is None:
         return Skipped("no foot positions (truth/state, control/feet)")
     track = feet.feet[:, FIG12_LEG - 1]
     fig = Figure(
         f"Fig. 12 analogue: height of leg {legs_named(cfg, [FIG12_LEG])} against x ({feet.source})",
         "world x (m)",
-        "foot height z (mm)",
+        feet.z_label,
     )
     if terrain is not None:
         ground = 1000 * terrain_height(terrain, track[:, 0], track[:, 1])
@@ -309,10 +316,11 @@ def obstacle_moment(feet: Feet, terrain: Terrain | None) -> tuple[int, np.ndarra
     return k, np.flatnonzero(up[k]) + 1
 
 
-def fig13_obstacles(log: RunLog, cfg: RobotConfig, terrain: Terrain | None) -> Figure | Skipped:
+def fig13_obstacles(
+    cfg: RobotConfig, feet: Feet | None, terrain: Terrain | None
+) -> Figure | Skipped:
     """Fig. 13: the robot from above when the most feet stand on the obstacles, those legs
     named in the title with their height; the terrain shaded under it."""
-    feet = feet_of(log)
     if feet is None:
         return Skipped("no foot positions (truth/state, control/feet)")
     k, legs = obstacle_moment(feet, terrain)
@@ -333,15 +341,14 @@ def fig13_obstacles(log: RunLog, cfg: RobotConfig, terrain: Terrain | None) -> F
     return fig
 
 
-def fig14_height_t(log: RunLog, cfg: RobotConfig) -> Figure | Skipped:
+def fig14_height_t(cfg: RobotConfig, feet: Feet | None) -> Figure | Skipped:
     """Fig. 14: the foot heights of legs 1, 2, 3 against time."""
-    feet = feet_of(log)
     if feet is None:
         return Skipped("no foot positions (truth/state, control/feet)")
     fig = Figure(
         f"Fig. 14 analogue: heights of legs {legs_named(cfg, FIG14_LEGS)} ({feet.source})",
         "time (s)",
-        "foot height z (mm)",
+        feet.z_label,
     )
     for leg in FIG14_LEGS:
         fig.line(feet.t, 1000 * feet.feet[:, leg - 1, 2], PALETTE[leg - 1], f"leg {leg}")

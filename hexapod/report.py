@@ -157,14 +157,14 @@ def fig_gait(log: RunLog) -> Figure | None:
 def paper_figures(log: RunLog, cfg: RobotConfig) -> dict[str, Figure | list[Figure]]:
     """File name -> the panels of each of Figs. 9-14 the log has data for; each it has not is
     said on stderr, one line."""
-    terrain = paperfigs.scenario_terrain(log)
+    feet, terrain = paperfigs.feet_of(log), paperfigs.scenario_terrain(log)
     drawn = {
-        "fig09_step_positions": paperfigs.fig9_step_positions(log, cfg, terrain),
+        "fig09_step_positions": paperfigs.fig9_step_positions(log, cfg, feet, terrain),
         "fig10_footholds": paperfigs.fig10_footholds(log, cfg),
-        "fig11_step7_even_legs": paperfigs.fig11_even_step(log, cfg, terrain),
-        "fig12_height_x_leg6": paperfigs.fig12_height_x(log, cfg, terrain),
-        "fig13_obstacles": paperfigs.fig13_obstacles(log, cfg, terrain),
-        "fig14_height_t_legs123": paperfigs.fig14_height_t(log, cfg),
+        "fig11_step7_even_legs": paperfigs.fig11_even_step(log, cfg, feet, terrain),
+        "fig12_height_x_leg6": paperfigs.fig12_height_x(cfg, feet, terrain),
+        "fig13_obstacles": paperfigs.fig13_obstacles(cfg, feet, terrain),
+        "fig14_height_t_legs123": paperfigs.fig14_height_t(cfg, feet),
     }
     for name, fig in drawn.items():
         if isinstance(fig, paperfigs.Skipped):
