@@ -76,6 +76,17 @@ class Feet:
     def index(self, t: float) -> int:
         return int(np.clip(np.searchsorted(self.t, t), 0, len(self.t) - 1))
 
+    def landed(self, k: int, legs: tuple[int, ...]) -> int:
+        """The first sample after `k` at which the feet of `legs` all stand again, once one
+        of them has lifted; the last sample if they never do."""
+        down = self.support[k:, np.array(legs) - 1].all(axis=1)
+        lifted = np.flatnonzero(~down)
+        if lifted.size:
+            again = np.flatnonzero(down[lifted[0] :])
+            if again.size:
+                return k + int(lifted[0] + again[0])
+        return len(self.t) - 1
+
 
 def feet_of(log: RunLog) -> Feet | None:
     """The true foot tip centres (truth/state), else the planner's foot targets in the world
@@ -169,12 +180,11 @@ def footholds_of(log: RunLog, legs: tuple[int, ...], until: float = math.inf) ->
     return out
 
 
-def swing_times(log: RunLog, leg: int, end: float) -> list[tuple[float, float]]:
-    """(plan, landing) times (s) of each planned swing of `leg`: a swing lands when the next
-    plan (of the other tripod) is made; the last one at `end`."""
+def plan_times(log: RunLog, leg: int) -> list[float]:
+    """When each swing of `leg` was planned (s): its control/footholds stamps."""
     times = log.times("control/footholds")
-    plans = [i for i, fh in enumerate(log.get("control/footholds")) if leg in fh.legs]
-    return [(float(times[i]), float(times[i + 1]) if i + 1 < len(times) else end) for i in plans]
+    return [float(t) for t, fh in zip(times, log.get("control/footholds"), strict=True)
+            if leg in fh.legs]  # fmt: skip
 
 
 def fig9_step_positions(
@@ -182,10 +192,10 @@ def fig9_step_positions(
 ) -> Figure | Skipped:
     """Fig. 9: the robot from above in mid-run as it starts a step of legs 1, 3, 5, with the
     footholds the planner predicted for them: the ones taken (o) and this step's (+)."""
-    swings = [] if feet is None else swing_times(log, FIG10_LEGS[0], float(feet.t[-1]))
-    if feet is None or not swings:
+    plans = plan_times(log, FIG10_LEGS[0])
+    if feet is None or not plans:
         return Skipped("no control/footholds or foot positions (truth/state, control/feet)")
-    t_plan = swings[len(swings) // 2][0]
+    t_plan = plans[len(plans) // 2]
     k = feet.index(t_plan)
     planned = footholds_of(log, FIG10_LEGS, t_plan)
     fig = Figure(
@@ -242,15 +252,15 @@ def fig11_even_step(
     log: RunLog, cfg: RobotConfig, feet: Feet | None, terrain: Terrain | None
 ) -> list[Figure] | Skipped:
     """Fig. 11: the robot as the 7th step of legs 2, 4, 6 lands: from above with their
-    predicted footholds (o, the last +), and from the side with the terrain under each of
-    those feet, their footholds on the floor as the paper's circles (+) and the feet (o)."""
-    swings = [] if feet is None else swing_times(log, FIG11_LEGS[0], float(feet.t[-1]))
-    if feet is None or not swings:
+    predicted footholds (o, the last +), and from the side: those feet's paths to here over
+    the terrain under each, their footholds on the floor (+) as the paper's circles are."""
+    plans = plan_times(log, FIG11_LEGS[0])
+    if feet is None or not plans:
         return Skipped("no control/footholds or foot positions (truth/state, control/feet)")
-    n = min(FIG11_STEP, len(swings))
-    t_land = swings[n - 1][1]
-    k = feet.index(t_land)
-    planned = footholds_of(log, FIG11_LEGS, swings[n - 1][0])
+    n = min(FIG11_STEP, len(plans))
+    k = feet.landed(feet.index(plans[n - 1]), FIG11_LEGS)
+    t_land = float(feet.t[k])
+    planned = footholds_of(log, FIG11_LEGS, plans[n - 1])
     step = f"step {n}" + ("" if n == FIG11_STEP else f" (the log has {n})")
     legs = legs_named(cfg, FIG11_LEGS)
     top = Figure(
@@ -265,21 +275,24 @@ def fig11_even_step(
     draw_robot_top(top, cfg, feet, k, FIG11_LEGS)
     draw_planned(top, planned, "this step's footholds (+), earlier (o)")
     side = Figure(
-        f"Side view ({feet.source}): terrain under each foot (thin), footholds (+), feet (o)",
+        f"Side view ({feet.source}): the feet's paths to here, footholds on the floor (+)",
         "world x (m)",
         feet.z_label,
         height=420,
     )
+    x = np.arange(points[:, 0].min() - 0.1, points[:, 0].max() + 0.1, PROFILE_STEP_M)
+    ground = "terrain under each foot"
+    for leg in FIG11_LEGS:
+        profile = side_profile(terrain, x, float(feet.feet[k, leg - 1, 1]))
+        if profile is not None:
+            side.line(x, profile, GREY, ground, thickness=1)
+            ground = None
     for leg, plans in planned.items():
-        color, tip = PALETTE[leg - 1], feet.feet[k, leg - 1]
+        color, path = PALETTE[leg - 1], feet.feet[: k + 1, leg - 1]
+        side.line(path[:, 0], 1000 * path[:, 2], color, f"leg {leg} {leg_name(cfg, leg)}")
         if plans:
             xy = np.array([p for _, p in plans])
             side.scatter(xy[:, 0], np.zeros(len(xy)), color, size=5, cross=True)
-        x = np.arange(points[:, 0].min() - 0.1, points[:, 0].max() + 0.1, PROFILE_STEP_M)
-        profile = side_profile(terrain, x, float(tip[1]))
-        if profile is not None:
-            side.line(x, profile, color, thickness=1)
-        side.scatter(tip[:1], 1000 * tip[2:], color, f"leg {leg} {leg_name(cfg, leg)}", size=6)
     return [top, side]
 
 

@@ -44,7 +44,7 @@ def nice_ticks(lo: float, hi: float, n: int = 6) -> np.ndarray:
 def tick_label(value: float, step: float) -> str:
     """A tick value with as many decimals as the step needs."""
     decimals = max(0, -math.floor(math.log10(step) + 1e-9))
-    decimals += round(step / 10.0 ** math.floor(math.log10(step) + 1e-9), 6) == 2.5
+    decimals += step < 10 and round(step / 10.0 ** math.floor(math.log10(step) + 1e-9), 6) == 2.5
     return f"{0.0 if abs(value) < step / 2 else value:.{decimals}f}"
 
 

@@ -274,6 +274,7 @@ def test_ticks() -> None:
     np.testing.assert_allclose(nice_ticks(-13, 41), [-10, 0, 10, 20, 30, 40])
     assert tick_label(0.25, 0.25) == "0.25" and tick_label(-1e-17, 0.2) == "0.0"
     assert tick_label(20.0, 10.0) == "20"
+    assert tick_label(75.0, 25.0) == "75" and tick_label(7.5, 2.5) == "7.5"
 
 
 @pytest.mark.parametrize("corner", ["top-right", "bottom-left"])
