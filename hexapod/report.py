@@ -12,8 +12,9 @@ names, each named from the recorded robot config's hip yaws ("front right"):
 - `fig11_step7_even_legs.png`: legs 2, 4, 6 landing their 7th step, from above with their
   footholds and from the side over the terrain under each foot;
 - `fig12_height_x_leg6.png`: leg 6 foot height against x, over the terrain under its track;
-- `fig13_obstacles.png`: the robot from above when the most support feet stand above the
-  floor, those legs and their heights named (skipped when none ever does);
+- `fig13_obstacles.png`: the robot from above when the most support feet stand 10 mm above
+  the floor (the terrain under them, else the lowest foot of the run), those legs and their
+  heights named (skipped when none ever does);
 - `fig14_height_t_legs123.png`: foot heights of legs 1, 2, 3 against time.
 
 Their feet are the ground truth (truth/state) where the log has it, else the planner's foot
@@ -28,8 +29,7 @@ Further figures:
 - `attitude.png`: body roll and pitch from the IMU (sensors/imu);
 - `gait.png`: support and swing of each leg against time (control/feet swing flags).
 
-Ground-truth figures need `truth/` keys, so a real robot's log gets the others. `summary.json`
-holds `hexapod.metrics.summarize` of the log. FILE is the first file of a recording set: the
+`summary.json` holds `hexapod.metrics.summarize` of the log. FILE is the first file of a recording set: the
 numbered files a restarted or rotating recorder added (`FILE.1.mcap`, ...) are read with it.
 """
 
