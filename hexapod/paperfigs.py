@@ -316,24 +316,28 @@ def fig12_height_x(
 
 
 def obstacle_moment(feet: Feet, terrain: Terrain | None) -> tuple[int, np.ndarray]:
-    """The first sample with the most support feet above the floor, and those legs: above by
-    `ON_OBSTACLE_M`, measured from the terrain under the foot where known (the floor is 0),
-    else from the lowest foot of the run."""
+    """The first sample with the most support feet above the floor while another support foot
+    stands on it (the robot among obstacles, not on a platform; any sample where it never
+    is), and those legs: above by `ON_OBSTACLE_M`, measured from the terrain under the foot
+    where known (the floor is 0), else from the lowest foot of the run."""
     z = feet.feet[..., 2]
     if terrain is not None:
         above = terrain_height(terrain, feet.feet[..., 0], feet.feet[..., 1]) > ON_OBSTACLE_M
     else:
         above = z - z.min() > ON_OBSTACLE_M
     up = above & feet.support
-    k = int(np.argmax(up.sum(axis=1)))
+    count = up.sum(axis=1)
+    among = (~above & feet.support).any(axis=1)
+    k = int(np.argmax(np.where(among, count, -1) if (among & (count > 0)).any() else count))
     return k, np.flatnonzero(up[k]) + 1
 
 
 def fig13_obstacles(
     cfg: RobotConfig, feet: Feet | None, terrain: Terrain | None
 ) -> Figure | Skipped:
-    """Fig. 13: the robot from above when the most feet stand on the obstacles, those legs
-    named in the title with their height; the terrain shaded under it."""
+    """Fig. 13: the robot from above when the most feet stand on the obstacles
+    (`obstacle_moment`), those legs named in the title with their height; the terrain shaded
+    under it."""
     if feet is None:
         return Skipped("no foot positions (truth/state, control/feet)")
     k, legs = obstacle_moment(feet, terrain)

@@ -13,8 +13,8 @@ names, each named from the recorded robot config's hip yaws ("front right"):
   footholds and from the side over the terrain under each foot;
 - `fig12_height_x_leg6.png`: leg 6 foot height against x, over the terrain under its track;
 - `fig13_obstacles.png`: the robot from above when the most support feet stand 10 mm above
-  the floor (the terrain under them, else the lowest foot of the run), those legs and their
-  heights named (skipped when none ever does);
+  the floor (the terrain under them, else the lowest foot of the run) while another stands on
+  it, those legs and their heights named (skipped when no foot ever stands above it);
 - `fig14_height_t_legs123.png`: foot heights of legs 1, 2, 3 against time.
 
 Their feet are the ground truth (truth/state) where the log has it, else the planner's foot
@@ -29,8 +29,9 @@ Further figures:
 - `attitude.png`: body roll and pitch from the IMU (sensors/imu);
 - `gait.png`: support and swing of each leg against time (control/feet swing flags).
 
-`summary.json` holds `hexapod.metrics.summarize` of the log. FILE is the first file of a recording set: the
-numbered files a restarted or rotating recorder added (`FILE.1.mcap`, ...) are read with it.
+`summary.json` holds `hexapod.metrics.summarize` of the log. FILE is the first file of a
+recording set: the numbered files a restarted or rotating recorder added (`FILE.1.mcap`, ...)
+are read with it.
 """
 
 from __future__ import annotations

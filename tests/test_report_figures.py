@@ -13,7 +13,7 @@ import pytest
 import yaml
 from recorder_support import clock
 
-from hexapod.paperfigs import Skipped, fig10_footholds, leg_name
+from hexapod.paperfigs import Feet, Skipped, fig10_footholds, leg_name, obstacle_moment
 from hexapod.plot import PALETTE, SHADE_DEPTH, Figure, nice_ticks, tick_label
 from hexapod.report import ground_track, paper_figures, support_intervals, write_report
 from hexapod.runlog import RunLog, landing_error_mm, landings, read_log, run_config
@@ -172,7 +172,8 @@ def test_leg_names_from_the_hip_yaws(robot: str) -> None:
 @pytest.mark.parametrize("robot", sorted(LAYOUTS))
 def test_titles_name_the_papers_legs(tmp_path: Path, robot: str) -> None:
     """Each figure's legs, named from the recorded config; Fig. 13's are the support feet on
-    the box when the most stand on it (legs 1, 3, 5 from 3.6 s on)."""
+    the box when the most stand on it while another stands on the floor (legs 1 and 3 as
+    tripod A lands, 3 s in; from 3.6 s on leg 5 is up too, none on the floor)."""
     path = tmp_path / "walk.mcap"
     walk(path, truth=True, cfg=layout(robot), box=True)
     log = read_log(path)
@@ -190,7 +191,7 @@ def test_titles_name_the_papers_legs(tmp_path: Path, robot: str) -> None:
     )
     assert f"leg {named[6]} against x (ground truth)" in title["fig12_height_x_leg6"]
     assert title["fig13_obstacles"].startswith(
-        f"Fig. 13 analogue: legs {named[1]}, {named[3]}, {named[5]} on the obstacles, t = 3.6 s"
+        f"Fig. 13 analogue: legs {named[1]}, {named[3]} on the obstacles, t = 3.0 s"
     )
     assert (
         f"legs {named[1]}, {named[2]}, {named[3]} (ground truth)"
@@ -240,8 +241,25 @@ def test_obstacles_of_a_log_without_terrain(tmp_path: Path) -> None:
     walk(path, truth=False, box=True, scenario=False)
     fig = paper_figures(read_log(path), CFG)["fig13_obstacles"]
     assert not isinstance(fig, list)
-    assert fig.title.startswith("Fig. 13 analogue: legs 1 (front right), 3 (back right), 5 (")
-    assert fig.title.endswith("t = 3.6 s, no terrain in the log")
+    assert fig.title.startswith("Fig. 13 analogue: legs 1 (front right), 3 (back right) on ")
+    assert fig.title.endswith("t = 3.0 s, no terrain in the log")
+
+
+def test_obstacles_are_where_the_robot_straddles_them() -> None:
+    """Fig. 13's moment: 3 feet up while 3 stand on the floor beats 6 up on a platform, and
+    4 up beats 3; on a platform only, the platform; swinging feet do not count."""
+    z = np.array([[0.05] * 6, [0.05] * 3 + [0.0] * 3, [0.05] * 4 + [0.0] * 2, [0.05] * 6])
+    support = np.ones((4, 6), bool)
+    support[3] = False  # all up but in swing: never counts
+    feet = Feet(np.arange(4.0), np.dstack([np.zeros((4, 6, 2)), z]), support,
+                np.zeros((4, 3)), np.zeros(4), "ground truth")  # fmt: skip
+    k, legs = obstacle_moment(feet, None)
+    assert k == 2 and legs.tolist() == [1, 2, 3, 4]
+    # on the platform, then every foot swinging at floor level (the run's lowest)
+    on = np.dstack([np.zeros((2, 6, 2)), [[0.05] * 6, [0.0] * 6]])
+    platform = Feet(feet.t[:2], on, support[[0, 3]], feet.body[:2], feet.yaw[:2], "x")
+    k, legs = obstacle_moment(platform, None)
+    assert k == 0 and legs.tolist() == [1, 2, 3, 4, 5, 6]
 
 
 def test_report_of_a_log_without_steps_says_what_it_skipped(
