@@ -170,6 +170,29 @@ def draw_planned(fig: Figure, planned: dict[int, list], label: str) -> None:
             label = None
 
 
+def view_points(feet: Feet, k: int, planned: dict[int, list]) -> np.ndarray:
+    """(n, 2) world xy a top view at sample `k` shows: the feet and the planned footholds."""
+    return np.vstack([feet.feet[k, :, :2], *[xy for p in planned.values() for _, xy in p]])
+
+
+def top_view(
+    title: str,
+    cfg: RobotConfig,
+    feet: Feet,
+    k: int,
+    terrain: Terrain | None,
+    legs: tuple[int, ...],
+    planned: dict[int, list],
+    notes: dict[int, str] | None = None,
+) -> Figure:
+    """The robot at sample `k` from above over the terrain, with the `planned` footholds."""
+    fig = Figure(title, "world x (m)", "world y (m)", height=620, equal_aspect=True)
+    draw_terrain(fig, terrain, view_points(feet, k, planned))
+    draw_robot_top(fig, cfg, feet, k, legs, notes)
+    draw_planned(fig, planned, "this step's footholds (+), earlier (o)")
+    return fig
+
+
 def footholds_of(log: RunLog, legs: tuple[int, ...], until: float = math.inf) -> dict[int, list]:
     """leg -> [(t, world xy)] of its predicted footholds planned before `until` (s)."""
     out: dict[int, list] = {leg: [] for leg in legs}
@@ -197,19 +220,9 @@ def fig9_step_positions(
         return Skipped("no control/footholds or foot positions (truth/state, control/feet)")
     t_plan = plans[len(plans) // 2]
     k = feet.index(t_plan)
+    title = f"Fig. 9 analogue: steps of legs {legs_named(cfg, FIG10_LEGS)}, t = {t_plan:.1f} s"
     planned = footholds_of(log, FIG10_LEGS, t_plan)
-    fig = Figure(
-        f"Fig. 9 analogue: steps of legs {legs_named(cfg, FIG10_LEGS)}, t = {t_plan:.1f} s",
-        "world x (m)",
-        "world y (m)",
-        height=620,
-        equal_aspect=True,
-    )
-    points = np.vstack([feet.feet[k, :, :2], *[xy for p in planned.values() for _, xy in p]])
-    draw_terrain(fig, terrain, points)
-    draw_robot_top(fig, cfg, feet, k, FIG10_LEGS)
-    draw_planned(fig, planned, "this step's footholds (+), earlier (o)")
-    return fig
+    return top_view(title, cfg, feet, k, terrain, FIG10_LEGS, planned)
 
 
 def fig10_footholds(log: RunLog, cfg: RobotConfig) -> Figure | Skipped:
@@ -263,24 +276,16 @@ def fig11_even_step(
     planned = footholds_of(log, FIG11_LEGS, plans[n - 1])
     step = f"step {n}" + ("" if n == FIG11_STEP else f" (the log has {n})")
     legs = legs_named(cfg, FIG11_LEGS)
-    top = Figure(
-        f"Fig. 11 analogue: legs {legs} land at their {step}, t = {t_land:.1f} s",
-        "world x (m)",
-        "world y (m)",
-        height=620,
-        equal_aspect=True,
-    )
-    points = np.vstack([feet.feet[k, :, :2], *[xy for p in planned.values() for _, xy in p]])
-    draw_terrain(top, terrain, points)
-    draw_robot_top(top, cfg, feet, k, FIG11_LEGS)
-    draw_planned(top, planned, "this step's footholds (+), earlier (o)")
+    title = f"Fig. 11 analogue: legs {legs} land at their {step}, t = {t_land:.1f} s"
+    top = top_view(title, cfg, feet, k, terrain, FIG11_LEGS, planned)
     side = Figure(
         f"Side view ({feet.source}): the feet's paths to here, footholds on the floor (+)",
         "world x (m)",
         feet.z_label,
         height=420,
     )
-    x = np.arange(points[:, 0].min() - 0.1, points[:, 0].max() + 0.1, PROFILE_STEP_M)
+    xs = view_points(feet, k, planned)[:, 0]
+    x = np.arange(xs.min() - 0.1, xs.max() + 0.1, PROFILE_STEP_M)
     ground = "terrain under each foot"
     for leg in FIG11_LEGS:
         profile = side_profile(terrain, x, float(feet.feet[k, leg - 1, 1]))
@@ -344,18 +349,10 @@ def fig13_obstacles(
     if not legs.size:
         return Skipped(f"no support foot ever stood {1000 * ON_OBSTACLE_M:.0f} mm above the floor")
     ground = "" if terrain is not None else ", no terrain in the log"
-    fig = Figure(
-        f"Fig. 13 analogue: legs {legs_named(cfg, legs.tolist())} on the obstacles, "
-        f"t = {feet.t[k]:.1f} s{ground}",
-        "world x (m)",
-        "world y (m)",
-        height=620,
-        equal_aspect=True,
-    )
-    draw_terrain(fig, terrain, feet.feet[k, :, :2])
+    title = f"Fig. 13 analogue: legs {legs_named(cfg, legs.tolist())} on the obstacles, "
+    title += f"t = {feet.t[k]:.1f} s{ground}"
     notes = {int(leg): f": z {1000 * feet.feet[k, leg - 1, 2]:.0f} mm" for leg in legs}
-    draw_robot_top(fig, cfg, feet, k, tuple(range(1, 7)), notes)
-    return fig
+    return top_view(title, cfg, feet, k, terrain, tuple(range(1, 7)), {}, notes)
 
 
 def fig14_height_t(cfg: RobotConfig, feet: Feet | None) -> Figure | Skipped:
