@@ -18,6 +18,7 @@ import numpy as np
 
 from hexapod.plot import BLACK, GREY, PALETTE, Figure
 from hexapod.runlog import RunLog, landing_error_mm, landings
+from services.planner.planner import PlannerState
 from services.sim.terrain import Terrain, TerrainError, build_terrain, terrain_height
 from shared.config import RobotConfig
 from shared.geometry import hip_positions, hip_yaws, rot_z
@@ -90,7 +91,8 @@ class Feet:
 
 def feet_of(log: RunLog) -> Feet | None:
     """The true foot tip centres (truth/state), else the planner's foot targets in the world
-    (control/feet: body-frame targets placed with its body pose estimate), else None."""
+    (control/feet: body-frame targets placed with its body pose estimate, once it has one),
+    else None."""
     states = log.get("truth/state")
     if states:
         return Feet(
@@ -101,13 +103,15 @@ def feet_of(log: RunLog) -> Feet | None:
             np.array([s.rpy[2] for s in states]),
             "ground truth",
         )
-    targets = log.get("control/feet")
-    if not targets:
+    posed = [(t, f) for t, f in zip(log.times("control/feet"), log.get("control/feet"), strict=True)
+             if f.state != PlannerState.INITIALISING.value]  # fmt: skip
+    if not posed:
         return None
+    times, targets = np.array([t for t, _ in posed]), [f for _, f in posed]
     pose = np.array([f.body_pose for f in targets])
     body = np.array([f.feet for f in targets]) @ np.transpose(rot_z(pose[:, 3]), (0, 2, 1))
     return Feet(
-        log.times("control/feet"),
+        times,
         body + pose[:, None, :3],
         ~np.array([f.swing for f in targets]),
         pose[:, :3],

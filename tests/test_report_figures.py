@@ -25,6 +25,7 @@ from shared.geometry import TRIPOD_A, body_ik, neutral_feet
 from shared.mcaplog import META_RUN_CONFIG, META_SCENARIO
 
 TICKS, HALF = 200, 50  # 4 s at 50 Hz, a swing every 50 ticks
+POSED = 3  # ticks the planner initialises (no pose estimate) for
 WAYPOINTS = np.array([[0.2, 0.05], [0.5, 0.0]])
 BOX_X0_M, BOX_TOP_M = 0.3, 0.03  # m: a box from this x on (the feet stand on its top)
 FOOT_Z_M = 0.01  # m: the foot tip centre above the ground it stands on
@@ -103,10 +104,11 @@ def walk(
         feet_world[:, 2] = ground + FOOT_Z_M + np.where(swing, apex * np.sin(np.pi * phase), 0)
         put(f, "sensors/imu", m.Imu(stamp=t, roll=0.01 * np.sin(t), pitch=0.02, yaw=0.0,
                                     gyro=np.zeros(3), accel=np.zeros(3)), k)  # fmt: skip
+        posed = k >= POSED  # before, no pose: the planner's targets hang below the origin
         put(f, "control/feet", m.FootTargets(
             stamp=t, tick=k, feet=feet_world - body, swing=swing,
-            body_pose=np.array([*body, 0.0]), phase=phase, step_frequency_hz=0.5,
-            step_index=k // HALF, state="walking"), k)  # fmt: skip
+            body_pose=np.array([*body, 0.0]) * posed, phase=phase, step_frequency_hz=0.5,
+            step_index=k // HALF, state="walking" if posed else "initialising"), k)  # fmt: skip
         put(f, "guidance/progress", m.GuidanceProgress(
             stamp=t, leg_index=0, waypoints_total=2, waypoints_reached=0,
             cross_track_m=0.01 * np.sin(t), in_track_m=0.1 * t, done=False,
@@ -219,9 +221,9 @@ def test_footholds_figure_matches_as_the_summary(tmp_path: Path) -> None:
 def test_report_without_truth_uses_the_planners_targets(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """A real robot's log: the feet are the planner's targets, the footholds predicted only,
-    and Fig. 13 is skipped on a flat floor (no scenario, no foot ever above the others), one
-    line saying why."""
+    """A real robot's log: the feet are the planner's targets once it has a pose, the
+    footholds predicted only, and Fig. 13 is skipped on a flat floor (no scenario, no foot
+    ever above the others), one line saying why."""
     log = tmp_path / "robot.mcap"
     walk(log, truth=False)
     capsys.readouterr()
