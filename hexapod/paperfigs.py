@@ -36,6 +36,9 @@ SHADE_MARGIN_M = 0.3  # m: terrain drawn this far beyond the data, for the panel
 PROFILE_STEP_M = 0.002  # m: terrain sampling of the side views
 
 
+Planned = dict[int, list[tuple[float, np.ndarray]]]  # leg -> (s, world xy (m)) of its footholds
+
+
 @dataclass(frozen=True)
 class Skipped:
     """A figure the log has no data for, and why."""
@@ -44,8 +47,8 @@ class Skipped:
 
 
 def leg_name(cfg: RobotConfig, leg: int) -> str:
-    """ "front", "front right", "middle left", ... from the leg's hip yaw (counter-clockwise
-    from body +x, so negative is right), in 45 deg sectors."""
+    """Where the leg sits ("front", "front right", "middle left", ...), from its hip yaw
+    (counter-clockwise from body +x, so negative is right) in 45 deg sectors."""
     yaw = (math.degrees(float(hip_yaws(cfg)[leg - 1])) + 180.0) % 360.0 - 180.0
     fore = "front" if abs(yaw) < 67.5 else "middle" if abs(yaw) <= 112.5 else "back"
     if abs(yaw) < 22.5 or abs(yaw) > 157.5:
@@ -164,7 +167,7 @@ def draw_robot_top(
         fig.scatter(tip[:1], tip[1:2], PALETTE[leg - 1], label, size=6)
 
 
-def draw_planned(fig: Figure, planned: dict[int, list], label: str) -> None:
+def draw_planned(fig: Figure, planned: Planned, label: str) -> None:
     """Predicted footholds from above: the earlier ones (o) and the last of each leg (+)."""
     for leg, plans in planned.items():
         if plans:
@@ -174,7 +177,7 @@ def draw_planned(fig: Figure, planned: dict[int, list], label: str) -> None:
             label = None
 
 
-def view_points(feet: Feet, k: int, planned: dict[int, list]) -> np.ndarray:
+def view_points(feet: Feet, k: int, planned: Planned) -> np.ndarray:
     """(n, 2) world xy a top view at sample `k` shows: the feet and the planned footholds."""
     return np.vstack([feet.feet[k, :, :2], *[xy for p in planned.values() for _, xy in p]])
 
@@ -186,7 +189,7 @@ def top_view(
     k: int,
     terrain: Terrain | None,
     legs: tuple[int, ...],
-    planned: dict[int, list],
+    planned: Planned,
     notes: dict[int, str] | None = None,
 ) -> Figure:
     """The robot at sample `k` from above over the terrain, with the `planned` footholds."""
@@ -197,9 +200,9 @@ def top_view(
     return fig
 
 
-def footholds_of(log: RunLog, legs: tuple[int, ...], until: float = math.inf) -> dict[int, list]:
+def footholds_of(log: RunLog, legs: tuple[int, ...], until: float = math.inf) -> Planned:
     """leg -> [(t, world xy)] of its predicted footholds planned before `until` (s)."""
-    out: dict[int, list] = {leg: [] for leg in legs}
+    out: Planned = {leg: [] for leg in legs}
     for t, fh in zip(log.times("control/footholds"), log.get("control/footholds"), strict=True):
         for leg, xy in zip(fh.legs, fh.world_xy, strict=True):
             if int(leg) in out and t <= until:
