@@ -3,20 +3,20 @@
 
 name: hx1  # -: robot id in the key space (1-32 of A-Z a-z 0-9 _ -)
 leg:  # Link lengths of one leg (all six legs are alike).
-  coxa_m: 0.052  # m [0.005, 0.5]: coxa length, hip yaw axis to femur pitch axis
+  coxa_m: 0.0532  # m [0.005, 0.5]: coxa length, hip yaw axis to femur pitch axis
   coxa_drop_m: 0.0  # m [-0.2, 0.2]: femur axis height above the hip (L1z)
-  femur_m: 0.066  # m [0.01, 0.5]: femur length, femur axis to tibia axis
-  tibia_m: 0.133  # m [0.01, 0.5]: tibia length, tibia axis to foot tip
+  femur_m: 0.1019  # m [0.01, 0.5]: femur length, femur axis to tibia axis
+  tibia_m: 0.1474  # m [0.01, 0.5]: tibia length, tibia axis to foot tip
   foot_radius_m: 0.01  # m [0.001, 0.05]: radius of the spherical foot tip
 body:  # Body and hip mounts. Hips are listed for legs 1..6 (see the module docstring).
-  length_m: 0.24  # m [0.05, 1.0]: body box length along x
-  width_m: 0.14  # m [0.05, 1.0]: body box width along y
+  length_m: 0.25  # m [0.05, 1.0]: body box length along x
+  width_m: 0.2165  # m [0.05, 1.0]: body box width along y
   thickness_m: 0.04  # m [0.005, 0.3]: body box thickness along z
   mass_kg: 2.0  # kg [0.1, 50.0]: body mass without legs
   leg_mass_kg: 0.07  # kg [0.001, 5.0]: mass of one leg, shared over its links
-  hip_x_m: [0.12, 0.0, -0.12, -0.12, 0.0, 0.12]  # m [-1.0, 1.0]: hip x, legs 1..6
-  hip_y_m: [-0.06, -0.1, -0.06, 0.06, 0.1, 0.06]  # m [-1.0, 1.0]: hip y, legs 1..6
-  hip_yaw_deg: [-45.0, -90.0, -135.0, 135.0, 90.0, 45.0]  # deg [-180.0, 180.0]: mount yaw of each coxa, counter-clockwise from body +x
+  hip_x_m: [0.125, 0.0625, -0.0625, -0.125, -0.0625, 0.0625]  # m [-1.0, 1.0]: hip x, legs 1..6
+  hip_y_m: [0.0, -0.10825, -0.10825, 0.0, 0.10825, 0.10825]  # m [-1.0, 1.0]: hip y, legs 1..6
+  hip_yaw_deg: [0.0, -60.0, -120.0, 180.0, 120.0, 60.0]  # deg [-180.0, 180.0]: mount yaw of each coxa, counter-clockwise from body +x
 joints:  # Joint angle limits. Angles: coxa about +z; femur and tibia positive upwards.
   coxa_min_deg: -75.0  # deg [-180.0, 0.0]: coxa lower limit
   coxa_max_deg: 75.0  # deg [0.0, 180.0]: coxa upper limit
@@ -34,8 +34,8 @@ servo:  # Servo capability, applied by the simulator and the hardware gateway al
 gait:  # Tripod gait of the foot trajectory planner (paper eqs. 1-5).
   step_size_m: 0.1  # m [0.01, 0.3]: S_s, stride length of the fastest foot
   step_height_m: 0.04  # m [0.005, 0.2]: S_h, swing apex above the support plane
-  body_height_m: 0.1  # m [0.03, 0.4]: H, body centre above the support plane
-  foot_reach_m: 0.13  # m [0.05, 0.6]: horizontal distance from hip to the neutral foot position
+  body_height_m: 0.14  # m [0.03, 0.4]: H, body centre above the support plane
+  foot_reach_m: 0.16  # m [0.05, 0.6]: horizontal distance from hip to the neutral foot position
   duty_factor: 0.5  # 1 [0.5, 0.5]: beta; the tripod gait has 0.5
   max_step_frequency_hz: 0.6  # Hz [0.1, 5.0]: stride frequency limit (what the servos can follow: config --check)
   min_step_frequency_hz: 0.5  # Hz [0.05, 5.0]: slowest stride: below 2 f S_s the step shrinks instead
@@ -48,7 +48,7 @@ gait:  # Tripod gait of the foot trajectory planner (paper eqs. 1-5).
   tilt_takeover_per_s: 0.25  # 1/s [0.0, 5.0]: rate at which the foot heights take over the tilt command
 camera:  # Depth camera mount and model (paper eq. 12, Fig. 6).
   height_m: 0.06  # m [0.0, 1.0]: H_cam: camera optical centre above the body origin
-  forward_m: 0.12  # m [-0.5, 1.0]: L: camera optical centre ahead of the body origin
+  forward_m: 0.14  # m [-0.5, 1.0]: L: camera optical centre ahead of the body origin
   tilt_deg: 45.0  # deg [0.0, 90.0]: theta_cam: downward tilt from horizontal
   left_imager_m: 0.0  # m [-0.1, 0.1]: L_I: depth origin offset to the left imager
   width_px: 424  # px [16, 1920]: image width

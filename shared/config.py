@@ -8,13 +8,17 @@ naming the key and the expected range for any missing, unknown or out-of-range v
 
 Frames (used everywhere in the project):
 
-        +x (forward)                 legs, seen from above, numbered clockwise
-          ^                          from the front right (paper Fig. 5):
-          |                               6 ---- 1
-  +y <----o  body frame, z up              |      |
-   (left)                             5 --+      +-- 2
-                                          |      |
-                                          4 ---- 3
+        +x (forward)                 legs, seen from above: leg 1 straight ahead, numbered
+          ^                          clockwise at 60 deg (the paper's alpha, "the clockwise
+          |                          rotation relative to leg 1", eqs. 2-4; sec. 4 names leg 1
+  +y <----o  body frame, z up        the front leg, 2 front right, 3 back right, 6 front left):
+   (left)                                     1
+                                         6 /     \ 2
+                                          |       |
+                                         5 \     / 3
+                                              4
+  The default robot is that hexagonal one (ref. [8]); config/phantomx.yaml is a rectangular
+  PhantomX-like body numbered the same way round (1 front right, 2 middle right, ..., 6 front left).
   Tripod A = legs 1, 3, 5; tripod B = legs 2, 4, 6. The world frame is ENU (x east, y north,
   z up); yaw is counter-clockwise from world +x.
 """
@@ -79,10 +83,10 @@ def _v(default: list[float], unit: str, lo: float, hi: float, n: int, doc: str) 
 class LegGeometry:
     """Link lengths of one leg (all six legs are alike)."""
 
-    coxa_m: float = _f(0.052, "m", 0.005, 0.5, "coxa length, hip yaw axis to femur pitch axis")
+    coxa_m: float = _f(0.0532, "m", 0.005, 0.5, "coxa length, hip yaw axis to femur pitch axis")
     coxa_drop_m: float = _f(0.0, "m", -0.2, 0.2, "femur axis height above the hip (L1z)")
-    femur_m: float = _f(0.066, "m", 0.01, 0.5, "femur length, femur axis to tibia axis")
-    tibia_m: float = _f(0.133, "m", 0.01, 0.5, "tibia length, tibia axis to foot tip")
+    femur_m: float = _f(0.1019, "m", 0.01, 0.5, "femur length, femur axis to tibia axis")
+    tibia_m: float = _f(0.1474, "m", 0.01, 0.5, "tibia length, tibia axis to foot tip")
     foot_radius_m: float = _f(0.01, "m", 0.001, 0.05, "radius of the spherical foot tip")
 
 
@@ -90,19 +94,19 @@ class LegGeometry:
 class BodyGeometry:
     """Body and hip mounts. Hips are listed for legs 1..6 (see the module docstring)."""
 
-    length_m: float = _f(0.24, "m", 0.05, 1.0, "body box length along x")
-    width_m: float = _f(0.14, "m", 0.05, 1.0, "body box width along y")
+    length_m: float = _f(0.25, "m", 0.05, 1.0, "body box length along x")
+    width_m: float = _f(0.2165, "m", 0.05, 1.0, "body box width along y")
     thickness_m: float = _f(0.04, "m", 0.005, 0.3, "body box thickness along z")
     mass_kg: float = _f(2.0, "kg", 0.1, 50.0, "body mass without legs")
     leg_mass_kg: float = _f(0.07, "kg", 0.001, 5.0, "mass of one leg, shared over its links")
     hip_x_m: list[float] = _v(
-        [0.12, 0.0, -0.12, -0.12, 0.0, 0.12], "m", -1.0, 1.0, 6, "hip x, legs 1..6"
+        [0.125, 0.0625, -0.0625, -0.125, -0.0625, 0.0625], "m", -1.0, 1.0, 6, "hip x, legs 1..6"
     )
     hip_y_m: list[float] = _v(
-        [-0.06, -0.10, -0.06, 0.06, 0.10, 0.06], "m", -1.0, 1.0, 6, "hip y, legs 1..6"
+        [0.0, -0.10825, -0.10825, 0.0, 0.10825, 0.10825], "m", -1.0, 1.0, 6, "hip y, legs 1..6"
     )
     hip_yaw_deg: list[float] = _v(
-        [-45.0, -90.0, -135.0, 135.0, 90.0, 45.0],
+        [0.0, -60.0, -120.0, 180.0, 120.0, 60.0],
         "deg",
         -180.0,
         180.0,
@@ -143,9 +147,9 @@ class Gait:
 
     step_size_m: float = _f(0.10, "m", 0.01, 0.3, "S_s, stride length of the fastest foot")
     step_height_m: float = _f(0.04, "m", 0.005, 0.2, "S_h, swing apex above the support plane")
-    body_height_m: float = _f(0.10, "m", 0.03, 0.4, "H, body centre above the support plane")
+    body_height_m: float = _f(0.14, "m", 0.03, 0.4, "H, body centre above the support plane")
     foot_reach_m: float = _f(
-        0.13, "m", 0.05, 0.6, "horizontal distance from hip to the neutral foot position"
+        0.16, "m", 0.05, 0.6, "horizontal distance from hip to the neutral foot position"
     )
     duty_factor: float = _f(0.5, "1", 0.5, 0.5, "beta; the tripod gait has 0.5")
     # The caps follow from servo.max_speed_dps (hexapod/workspace.py, `hexapod config --check`):
@@ -186,7 +190,7 @@ class Camera:
     """Depth camera mount and model (paper eq. 12, Fig. 6)."""
 
     height_m: float = _f(0.06, "m", 0.0, 1.0, "H_cam: camera optical centre above the body origin")
-    forward_m: float = _f(0.12, "m", -0.5, 1.0, "L: camera optical centre ahead of the body origin")
+    forward_m: float = _f(0.14, "m", -0.5, 1.0, "L: camera optical centre ahead of the body origin")
     tilt_deg: float = _f(45.0, "deg", 0.0, 90.0, "theta_cam: downward tilt from horizontal")
     left_imager_m: float = _f(0.0, "m", -0.1, 0.1, "L_I: depth origin offset to the left imager")
     width_px: int = _f(424, "px", 16, 1920, "image width")
