@@ -1,4 +1,4 @@
-"""The robot config: one YAML file, the single source of truth for geometry, limits, gains and
+r"""The robot config: one YAML file, the single source of truth for geometry, limits, gains and
 the camera mount (DEVELOPERS.md, design point 6).
 
 Every key states its unit in its name (`_m`, `_deg`, `_hz`, `_s`, ...) and in `docs/config.md`.

@@ -37,7 +37,7 @@ LEG = CFG.leg
 LO, HI = joint_limits(CFG)
 NEUTRAL = neutral_feet(CFG)
 DT = CFG.control_period_s
-LEFT, RIGHT = [3, 4, 5], [0, 1, 2]  # rows of legs 4-6 (y > 0) and 1-3 (y < 0)
+
 MIN_REACH, MAX_REACH = abs(LEG.femur_m - LEG.tibia_m), LEG.femur_m + LEG.tibia_m
 
 
@@ -182,10 +182,11 @@ def test_legs_tilted_stance_offsets_the_planned_feet_in_height(roll, pitch) -> N
 def test_legs_positive_roll_raises_the_left_side_and_positive_pitch_lowers_the_nose() -> None:
     rolled = body_fk(CFG, settle(LegController(CFG), NEUTRAL, (0.1, 0.0)).joints)
     dz = rolled[:, 2] - NEUTRAL[:, 2]
-    assert np.all(dz[LEFT] < -0.005) and np.all(dz[RIGHT] > 0.005)  # left legs extend
+    x, y = NEUTRAL[:, 0], NEUTRAL[:, 1]  # m: a leg off an axis by 10 mm is on a side of it
+    assert np.all(dz[y > 0.01] < -0.005) and np.all(dz[y < -0.01] > 0.005)  # left legs extend
     pitched = body_fk(CFG, settle(LegController(CFG), NEUTRAL, (0.0, 0.1)).joints)
     dz = pitched[:, 2] - NEUTRAL[:, 2]
-    assert dz[0] > 0.005 and dz[5] > 0.005 and dz[2] < -0.005 and dz[3] < -0.005
+    assert np.all(dz[x > 0.01] > 0.005) and np.all(dz[x < -0.01] < -0.005)  # the front rises
 
 
 @given(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3))

@@ -33,11 +33,11 @@ def test_legs_on_their_paths_measure_zero_and_a_jump_its_size() -> None:
     feet = [base + np.array([0.0, 0.0, 0.001 * k]) for k in range(5)]
     joints = [legs.update(0.02, f, None).joints for f in feet]
     assert path_errors(log_of(feet, joints), CFG)["path_error_mm"]["max"] < 1e-6
-    jump = [*feet[:4], base + np.array([0.0, 0.0, 0.05])]  # 46 mm in one tick: past the servo speed
+    jump = [*feet[:4], base + np.array([0.0, 0.0, 0.07])]  # 66 mm in one tick: past the servo speed
     out = path_errors(
         log_of(jump, [*joints[:4], LegController(CFG).update(0.02, jump[4], None).joints]), CFG
     )
-    assert out["path_error_mm"]["max"] > 40.0
+    assert out["path_error_mm"]["max"] > 50.0  # a servo tick covers at most ~10 mm of it
 
 
 def test_the_previous_ticks_tilt_is_applied() -> None:

@@ -97,7 +97,7 @@ BODY_CASES = [  # (support heights, the rule that binds): mean + H, or apex room
 def test_body_target_is_clearance_above_the_mean_and_room_over_the_highest(
     ground: list[float], rule: str
 ) -> None:
-    z, room = np.array(ground), 0.09
+    z, room = np.array(ground), G.body_height_m - 0.01  # m: 10 mm short of H, the max binds
     target = body_height_target(z, G, room)
     assert target >= z.mean() + G.body_height_m and target >= z.max() + room
     bound = z.mean() + G.body_height_m if rule == "mean" else z.max() + room

@@ -49,8 +49,10 @@ def test_neutral_stance_is_reachable_and_symmetric() -> None:
     np.testing.assert_allclose(g.body_fk(CFG, q), feet, atol=1e-12)
     lo, hi = g.joint_limits(CFG)
     assert np.all((q >= lo) & (q <= hi))
-    # Right legs 1..3 mirror left legs 6..4 across the body x axis.
-    np.testing.assert_allclose(feet[:3] * [1, -1, 1], feet[[5, 4, 3]], atol=1e-12)
+    # The stance is its own mirror image across the body x axis (whatever the numbering).
+    mirrored = feet * [1, -1, 1]
+    gaps = np.linalg.norm(mirrored[:, None, :] - feet[None, :, :], axis=2).min(axis=1)
+    np.testing.assert_allclose(gaps, 0.0, atol=1e-12)
 
 
 def test_rot_rpy_matches_axis_rotations() -> None:
