@@ -1,5 +1,8 @@
 # Robot config: the single source of truth (shared/config.py defines the schema).
 # Every key states its unit; `hexapod config --check FILE` validates a file.
+# The paper's hexagonal robot (ref. [8]): leg 1 ahead, legs clockwise at 60 deg; where
+# each value comes from (paper, ref. [8], tuned): docs/decisions.md D26. The rectangular
+# robot: config/phantomx.yaml.
 
 name: hx1  # -: robot id in the key space (1-32 of A-Z a-z 0-9 _ -)
 leg:  # Link lengths of one leg (all six legs are alike).

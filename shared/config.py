@@ -642,6 +642,9 @@ def default_yaml() -> str:
     lines = [
         "# Robot config: the single source of truth (shared/config.py defines the schema).",
         "# Every key states its unit; `hexapod config --check FILE` validates a file.",
+        "# The paper's hexagonal robot (ref. [8]): leg 1 ahead, legs clockwise at 60 deg; where",
+        "# each value comes from (paper, ref. [8], tuned): docs/decisions.md D26. The rectangular",
+        "# robot: config/phantomx.yaml.",
         "",
     ]
 

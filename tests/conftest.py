@@ -137,18 +137,32 @@ def running_nodes(
             t.join(10)
 
 
+# The robots every scenario runs with: the default config and the rectangular PhantomX-like one
+# (`--config`); tests that run both take ROBOTS as a parameter.
+ROBOTS = ("config/robot.yaml", "config/phantomx.yaml")
+
+
+def robot_id(config: str) -> str:
+    """`robot` / `phantomx`: a test id of a config path."""
+    return Path(config).stem
+
+
 @pytest.fixture(scope="session")
-def scenario_runs(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], dict[str, Any]]:
-    """`run_scenario` of a scenario as it is, once a session (an xdist worker): tests that check
-    different figures of one run share it (the summary and its recording: read only). Such
-    tests carry the same `xdist_group` mark, so one worker runs them all."""
+def scenario_runs(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> Callable[..., dict[str, Any]]:
+    """`run_scenario` of a scenario as it is, with a robot config (default `config/robot.yaml`),
+    once a session (an xdist worker): tests that check different figures of one run share it
+    (the summary and its recording: read only). Such tests carry the same `xdist_group` mark, so
+    one worker runs them all."""
     from test_run_scenarios import run_scenario
 
-    runs: dict[str, dict[str, Any]] = {}
+    runs: dict[tuple[str, str], dict[str, Any]] = {}
 
-    def run(scenario: str) -> dict[str, Any]:
-        if scenario not in runs:
-            runs[scenario] = run_scenario(tmp_path_factory.mktemp(scenario), scenario)
-        return runs[scenario]
+    def run(scenario: str, config: str = ROBOTS[0]) -> dict[str, Any]:
+        if (scenario, config) not in runs:
+            tmp = tmp_path_factory.mktemp(f"{scenario}-{robot_id(config)}")
+            runs[(scenario, config)] = run_scenario(tmp, scenario, "--config", config)
+        return runs[(scenario, config)]
 
     return run

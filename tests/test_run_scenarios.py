@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import ROOT
+from conftest import ROBOTS, ROOT
 
 pytestmark = pytest.mark.integration
 
@@ -74,24 +74,29 @@ def check_walk(s: dict[str, Any], crab_deg: float) -> None:
     assert all(v == 0 for v in s["decode_errors"].values())
 
 
-# The flat-straight run is test_run_terrain's foothold run as well (`scenario_runs`).
+# The flat-straight runs are test_run_terrain's foothold runs as well (`scenario_runs`).
 SHARED_RUN = pytest.mark.xdist_group("flat-straight")
-# (scenario, crab angle commanded, expected distance in m or None)
+SHARED_RUN_PX = pytest.mark.xdist_group("flat-straight-phantomx")
+# (scenario, robot config, crab angle commanded, expected distance in m or None)
 WALKS = [
-    pytest.param("flat-straight", 0.0, 2.0, id="flat-straight", marks=SHARED_RUN),
-    pytest.param("flat-crab-30", 30.0, None, id="flat-crab-30"),
-    pytest.param("flat-crab-90", 90.0, None, id="flat-crab-90"),
+    pytest.param("flat-straight", ROBOTS[0], 0.0, 2.0, id="flat-straight", marks=SHARED_RUN),
+    pytest.param(
+        "flat-straight", ROBOTS[1], 0.0, 2.0, id="flat-straight-phantomx", marks=SHARED_RUN_PX
+    ),
+    pytest.param("flat-crab-30", ROBOTS[0], 30.0, None, id="flat-crab-30"),
+    pytest.param("flat-crab-90", ROBOTS[0], 90.0, None, id="flat-crab-90"),
 ]
 
 
-@pytest.mark.parametrize(("scenario", "crab", "distance"), WALKS)
+@pytest.mark.parametrize(("scenario", "config", "crab", "distance"), WALKS)
 def test_flat_walks(
-    scenario_runs: Callable[[str], dict[str, Any]],
+    scenario_runs: Callable[..., dict[str, Any]],
     scenario: str,
+    config: str,
     crab: float,
     distance: float | None,
 ) -> None:
-    s = scenario_runs(scenario)
+    s = scenario_runs(scenario, config)
     check_walk(s, crab)
     if distance is not None:
         assert abs(s["distance_m"] - distance) < 0.25 * distance, s["distance_m"]

@@ -12,7 +12,8 @@ from typing import Any
 
 import numpy as np
 import pytest
-from test_run_scenarios import SHARED_RUN, run_scenario
+from conftest import ROBOTS, robot_id
+from test_run_scenarios import SHARED_RUN, SHARED_RUN_PX, run_scenario
 
 from hexapod.runlog import landings, read_log
 from shared.config import load_config
@@ -34,10 +35,11 @@ class Step:
     error_mm: float  # predicted foothold to the foot tip
 
 
-def steps(record: Path, scenario: str) -> list[Step]:
-    """Every swing's landing in time order (a swing the run cut short has none)."""
+def steps(record: Path, scenario: str, config: str | None = None) -> list[Step]:
+    """Every swing's landing in time order (a swing the run cut short has none); `config`: the
+    robot config file of the run (default `config/robot.yaml`)."""
     log = read_log(record)
-    cfg = load_config(overrides=load_scenario(scenario).config)  # the robot of the run
+    cfg = load_config(config, overrides=load_scenario(scenario).config)  # the robot of the run
     landed, _ = landings(log, cfg)
     nth: dict[tuple[int, int], int] = {}
     count: dict[int, int] = {}
@@ -78,61 +80,105 @@ def check_terrain_run(s: dict[str, Any]) -> None:
     assert s["swings_without_touchdown"] == 0
 
 
-@SHARED_RUN
+@pytest.mark.parametrize(
+    "config",
+    [
+        pytest.param(ROBOTS[0], id="robot", marks=SHARED_RUN),
+        pytest.param(ROBOTS[1], id="phantomx", marks=SHARED_RUN_PX),
+    ],
+)
 def test_flat_footholds_with_a_100_mm_step(
-    scenario_runs: Callable[[str], dict[str, Any]],
+    scenario_runs: Callable[..., dict[str, Any]], config: str
 ) -> None:
     """Fig. 9-10: the predicted footholds against where the feet land, 0.1 m steps."""
-    s = scenario_runs("flat-straight")
+    s = scenario_runs("flat-straight", config)
     f = s["foothold_error_mm"]
     assert f["n"] >= 50 and f["rms"] < 5.0 and f["max"] < 15.0, f
     assert s["swings_without_touchdown"] == 0
 
 
-def test_step_up(tmp_path: Path) -> None:
-    """Fig. 11-12: leg 6 (front left) steps onto the 50 mm platform at its third step, the
-    first foot on it, where it was predicted; then every foot follows and stays up."""
-    s = run_scenario(tmp_path, "step-up")
+def run_with(tmp_path: Path, scenario: str, config: str) -> tuple[dict[str, Any], list[Step]]:
+    """A terrain run with a robot config: its summary, checked, and its landings."""
+    s = run_scenario(tmp_path, scenario, "--config", config)
     check_terrain_run(s)
-    all_steps = steps(s["_record"], "step-up")
+    return s, steps(s["_record"], scenario, config)
+
+
+@pytest.mark.parametrize("config", ROBOTS, ids=robot_id)
+def test_step_up(tmp_path: Path, config: str) -> None:
+    """Fig. 11-12: leg 6 (front left) steps onto the 50 mm platform at its third step, where it
+    was predicted; leg 1, ahead of it on either robot, is the first foot on, at its third
+    step; then every foot follows and stays up."""
+    _, all_steps = run_with(tmp_path, "step-up", config)
     assert surfaces(all_steps, 6)[:3] == [FLOOR, FLOOR, PLATFORM]
+    leg6 = next(s for s in all_steps if s.leg == 6 and s.terrain_m == PLATFORM)
+    assert leg6.error_mm < 15.0
     first = first_on(all_steps, PLATFORM)
-    assert (first.leg, first.swing) == (6, 3)
-    assert first.error_mm < 15.0
+    assert (first.leg, first.swing) == (1, 3)
     for leg in range(1, 7):
         on = surfaces(all_steps, leg)
         up = on.index(PLATFORM)
         assert set(on[:up]) == {FLOOR} and set(on[up:]) == {PLATFORM}, (leg, on)
 
 
-def test_two_obstacles(tmp_path: Path) -> None:
-    """Fig. 13-14: the 60 mm box slightly right, the 30 mm box slightly left. Leg 6 (front
-    left) steps onto the low box at its third step and leg 2 onto the high one at its
-    fourth, each the first foot there; legs 1, 3 and 5 never leave the floor; leg 4 follows
-    leg 6; every foot steps back down beyond the boxes."""
-    s = run_scenario(tmp_path, "two-obstacles")
+# Per robot: (legs onto the 60 mm box, legs onto the 30 mm box, first foot on each as (leg,
+# its swing)); every other leg stays on the floor. The hexagon's legs 2 and 3 share the right
+# track, 5 and 6 the left, 1 and 4 the middle; the PhantomX's leg 2 has the right track to
+# itself (1 and 3 share y -0.15), 4, 5 and 6 are under the wide low box.
+TWO_OBSTACLES = {
+    ROBOTS[0]: ({2, 3}, {5, 6}, (2, 3), (6, 3)),
+    ROBOTS[1]: ({2}, {4, 5, 6}, (2, 4), (6, 3)),
+}
+
+
+# The default robot's two-obstacles run serves both of its tests (`scenario_runs`).
+TWO_RUN = pytest.mark.xdist_group("two-obstacles")
+
+
+@pytest.mark.parametrize(
+    "config",
+    [pytest.param(ROBOTS[0], id="robot", marks=TWO_RUN), pytest.param(ROBOTS[1], id="phantomx")],
+)
+def test_two_obstacles(scenario_runs: Callable[..., dict[str, Any]], config: str) -> None:
+    """Fig. 13-14: the 60 mm box slightly right, the 30 mm box slightly left. Leg 2 is the
+    first foot on the high one, leg 6 on the low one; the legs under neither never leave the
+    floor; every foot on a box steps back down beyond it."""
+    s = scenario_runs("two-obstacles", config)
     check_terrain_run(s)
-    all_steps = steps(s["_record"], "two-obstacles")
-    assert surfaces(all_steps, 6)[:3] == [FLOOR, FLOOR, LOW_BOX]
-    assert surfaces(all_steps, 2)[:4] == [FLOOR, FLOOR, FLOOR, HIGH_BOX]
-    assert (first_on(all_steps, LOW_BOX).leg, first_on(all_steps, LOW_BOX).swing) == (6, 3)
-    assert (first_on(all_steps, HIGH_BOX).leg, first_on(all_steps, HIGH_BOX).swing) == (2, 4)
-    for leg in (1, 3, 5):
-        assert set(surfaces(all_steps, leg)) == {FLOOR}, leg
-    assert LOW_BOX in surfaces(all_steps, 4)
-    for leg, box in ((2, HIGH_BOX), (4, LOW_BOX), (6, LOW_BOX)):
+    all_steps = steps(s["_record"], "two-obstacles", config)
+    high, low, first_high, first_low = TWO_OBSTACLES[config]
+    on_high = first_on(all_steps, HIGH_BOX)
+    on_low = first_on(all_steps, LOW_BOX)
+    assert (on_high.leg, on_high.swing) == first_high
+    assert (on_low.leg, on_low.swing) == first_low
+    for leg in range(1, 7):
+        box = HIGH_BOX if leg in high else LOW_BOX if leg in low else None
         on = surfaces(all_steps, leg)
-        assert on[-1] == FLOOR and set(on) == {FLOOR, box}, (leg, on)
+        assert set(on) == ({FLOOR, box} if box else {FLOOR}), (leg, on)
+        assert on[-1] == FLOOR, (leg, on)
 
 
-def test_step_down(tmp_path: Path) -> None:
-    """Off the end of a 50 mm platform: leg 6 first, at its third step; each foot steps
-    down once and stays on the floor (the start height kept until the step ends)."""
-    s = run_scenario(tmp_path, "step-down")
-    check_terrain_run(s)
-    all_steps = steps(s["_record"], "step-down")
+@TWO_RUN
+def test_two_obstacles_as_fig_14(scenario_runs: Callable[..., dict[str, Any]]) -> None:
+    """Fig. 14 as printed, with the default (the paper's) robot: leg 2 steps onto the higher
+    obstacle first, leg 3 onto it two steps later (its second landing after leg 2's), and
+    leg 1 keeps stepping on the floor."""
+    all_steps = steps(scenario_runs("two-obstacles")["_record"], "two-obstacles")
+    first = first_on(all_steps, HIGH_BOX)
+    assert first.leg == 2
+    leg3 = [s for s in all_steps if s.leg == 3 and s.stamp > first.stamp]
+    assert [s.terrain_m for s in leg3[:2]] == [FLOOR, HIGH_BOX]
+    assert set(surfaces(all_steps, 1)) == {FLOOR} and len(surfaces(all_steps, 1)) >= 8
+
+
+@pytest.mark.parametrize("config", ROBOTS, ids=robot_id)
+def test_step_down(tmp_path: Path, config: str) -> None:
+    """Off the end of a 50 mm platform: leg 1 first and leg 6 at its third step; each foot
+    steps down once and stays on the floor (the start height kept until the step ends)."""
+    _, all_steps = run_with(tmp_path, "step-down", config)
     first = first_on(all_steps, FLOOR)
-    assert (first.leg, first.swing) == (6, 3)
+    assert (first.leg, first.swing) == (1, 3)
+    assert surfaces(all_steps, 6)[:3] == [PLATFORM, PLATFORM, FLOOR]
     for leg in range(1, 7):
         on = surfaces(all_steps, leg)
         down = on.index(FLOOR)
