@@ -4,9 +4,10 @@ duration_s: 78
 start: {x_m: 0.0, y_m: 0.0, yaw_deg: 0.0}
 config: {guidance.walk_mode: turn}
 terrain:
-  # east, y = 0: a 60 mm box under the right legs and a 30 mm box under the left legs
+  # east, y = 0: a 60 mm box under the right legs and a 30 mm box under the left legs, laid out
+  # across y as in two-obstacles (under the outer tracks of either robot)
   - {type: box, center_m: [0.75, -0.245, 0.03], size_m: [0.39, 0.11, 0.06]}
-  - {type: box, center_m: [0.75, 0.14, 0.015], size_m: [0.39, 0.08, 0.03]}
+  - {type: box, center_m: [0.75, 0.20, 0.015], size_m: [0.39, 0.20, 0.03]}
   # a 50 mm platform: up at x = 1.5 (east), the turn north on it, down at y = 0.8 (north)
   - {type: box, center_m: [2.2, 0.15, 0.025], size_m: [1.4, 1.3, 0.05]}
   # west, y = 1.5: up 10 deg from x = 1.7 (rising towards -x) to a 100 mm plateau at x = 1.133,
