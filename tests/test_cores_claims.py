@@ -1,5 +1,5 @@
 """The figures the legs, tilt and guidance docs state (services/{legs,tilt,guidance}/README.md,
-docs/decisions.md), checked against the real cores with the default config."""
+docs/decisions.md), checked against the real cores with config/phantomx.yaml."""
 
 from __future__ import annotations
 
@@ -7,13 +7,16 @@ import math
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from services.guidance.core import AT_WAYPOINT_M, PositionFilter
 from services.legs.core import tilt_feet
-from shared.config import RobotConfig
+from shared.config import load_config
 from shared.geometry import neutral_feet, rot_rpy
 
-CFG = RobotConfig()
+# The figures these docs state were measured on the PhantomX-like robot (config/phantomx.yaml,
+# the default until issue 13): they are checked on it.
+CFG = load_config(ROOT / "config" / "phantomx.yaml")
 
 
 def test_a_rotation_would_move_the_feet_14_mm_sideways_at_8_deg_the_offsets_do_not() -> None:

@@ -1,5 +1,5 @@
 """The figures the height service's docs state (services/height/README.md, docs/decisions.md),
-checked against the real core with the default config and analytic depth images."""
+checked against the real core with config/phantomx.yaml and analytic depth images."""
 
 from __future__ import annotations
 
@@ -9,15 +9,18 @@ import math
 import cv2
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from services.height.depth import sample_bilinear
 from services.height.frames import CameraMount, body_to_camera, project
 from services.height.ring import PoseHistory, SnapshotRing
 from services.height.search import SHADOW_FACTOR, Sweep, shadow_edge, terrain_heights
 from services.height.synthetic import Intrinsics, box_on_floor, render_depth
-from shared.config import RobotConfig
+from shared.config import load_config
 
-CFG = RobotConfig()
+# The figures these docs state were measured on the PhantomX-like robot (config/phantomx.yaml,
+# the default until issue 13): they are checked on it.
+CFG = load_config(ROOT / "config" / "phantomx.yaml")
 MOUNT = CameraMount.from_config(CFG.camera)
 INTR = Intrinsics(
     CFG.camera.width_px,

@@ -1,5 +1,5 @@
 """The figures the planner's docs state (services/planner/README.md, docs/decisions.md),
-checked against the real cores with the default config."""
+checked against the real cores with config/phantomx.yaml."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import ROOT
 from numpy.polynomial import polynomial as P
 from test_planner_sim import constant, simulate
 
@@ -15,11 +16,13 @@ from services.planner import gait, heights, stride, swing
 from services.planner.estimator import INITIAL_AVERAGE_S, StandingFixes
 from services.planner.plane import rot2
 from services.planner.reach import REACH_MARGIN_M, ReachCeiling
-from shared.config import RobotConfig
+from shared.config import load_config
 from shared.geometry import neutral_feet
 from shared.messages import LpsFix
 
-CFG = RobotConfig()
+# The figures these docs state were measured on the PhantomX-like robot (config/phantomx.yaml,
+# the default until issue 13): they are checked on it.
+CFG = load_config(ROOT / "config" / "phantomx.yaml")
 G = CFG.gait
 CEILING = ReachCeiling.of(CFG)
 FRONT = (0, 5)  # indices of legs 1 and 6

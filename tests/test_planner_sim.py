@@ -12,12 +12,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from services.legs.core import tilt_feet
 from services.planner.heights import RISE_BY_S
 from services.planner.planner import LATE_REPLY_S, FootPlanner, PlannerState
 from services.planner.reach import ReachCeiling
-from shared.config import RobotConfig
+from shared.config import load_config
 from shared.geometry import neutral_feet
 from shared.messages import (
     Footholds,
@@ -29,7 +30,9 @@ from shared.messages import (
     TiltCommand,
 )
 
-CFG = RobotConfig()
+# The figures these docs state were measured on the PhantomX-like robot (config/phantomx.yaml,
+# the default until issue 13): they are checked on it.
+CFG = load_config(ROOT / "config" / "phantomx.yaml")
 DT = CFG.control_period_s
 LPS_EVERY = round(CFG.timing.control_rate_hz / CFG.timing.lps_rate_hz)
 H = CFG.gait.body_height_m

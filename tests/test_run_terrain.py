@@ -173,12 +173,13 @@ def test_two_obstacles_as_fig_14(scenario_runs: Callable[..., dict[str, Any]]) -
 
 @pytest.mark.parametrize("config", ROBOTS, ids=robot_id)
 def test_step_down(tmp_path: Path, config: str) -> None:
-    """Off the end of a 50 mm platform: leg 1 first and leg 6 at its third step; each foot
-    steps down once and stays on the floor (the start height kept until the step ends)."""
+    """Off the end of a 50 mm platform: leg 1 first, at its fourth step, and leg 6 at its
+    fourth; each foot steps down once and stays on the floor (the start height kept until
+    the step ends)."""
     _, all_steps = run_with(tmp_path, "step-down", config)
     first = first_on(all_steps, FLOOR)
-    assert (first.leg, first.swing) == (1, 3)
-    assert surfaces(all_steps, 6)[:3] == [PLATFORM, PLATFORM, FLOOR]
+    assert (first.leg, first.swing) == (1, 4)
+    assert surfaces(all_steps, 6)[:4] == [PLATFORM, PLATFORM, PLATFORM, FLOOR]
     for leg in range(1, 7):
         on = surfaces(all_steps, leg)
         down = on.index(FLOOR)

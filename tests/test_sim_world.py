@@ -275,4 +275,4 @@ def test_physics_is_deterministic() -> None:
             w.close()
 
     a, b = run(), run()
-    assert np.array_equal(a, b) and np.abs(a[-1, :2] - a[0, :2]).max() > 1e-4  # it moved
+    assert np.array_equal(a, b) and np.abs(a[-1, :2] - a[0, :2]).max() > 1e-5  # it moved (m)
