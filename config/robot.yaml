@@ -51,7 +51,7 @@ gait:  # Tripod gait of the foot trajectory planner (paper eqs. 1-5).
   tilt_takeover_per_s: 0.25  # 1/s [0.0, 5.0]: rate at which the foot heights take over the tilt command
 camera:  # Depth camera mount and model (paper eq. 12, Fig. 6).
   height_m: 0.06  # m [0.0, 1.0]: H_cam: camera optical centre above the body origin
-  forward_m: 0.14  # m [-0.5, 1.0]: L: camera optical centre ahead of the body origin
+  forward_m: 0.17  # m [-0.5, 1.0]: L: camera optical centre ahead of the body origin
   tilt_deg: 45.0  # deg [0.0, 90.0]: theta_cam: downward tilt from horizontal
   left_imager_m: 0.0  # m [-0.1, 0.1]: L_I: depth origin offset to the left imager
   width_px: 424  # px [16, 1920]: image width

@@ -190,7 +190,7 @@ class Camera:
     """Depth camera mount and model (paper eq. 12, Fig. 6)."""
 
     height_m: float = _f(0.06, "m", 0.0, 1.0, "H_cam: camera optical centre above the body origin")
-    forward_m: float = _f(0.14, "m", -0.5, 1.0, "L: camera optical centre ahead of the body origin")
+    forward_m: float = _f(0.17, "m", -0.5, 1.0, "L: camera optical centre ahead of the body origin")
     tilt_deg: float = _f(45.0, "deg", 0.0, 90.0, "theta_cam: downward tilt from horizontal")
     left_imager_m: float = _f(0.0, "m", -0.1, 0.1, "L_I: depth origin offset to the left imager")
     width_px: int = _f(424, "px", 16, 1920, "image width")
