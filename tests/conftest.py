@@ -139,7 +139,7 @@ def running_nodes(
 
 # The robots every scenario runs with: the default config and the rectangular PhantomX-like one
 # (`--config`); tests that run both take ROBOTS as a parameter.
-ROBOTS = ("config/robot.yaml", "config/phantomx.yaml")
+ROBOTS = tuple(str(ROOT / "config" / name) for name in ("robot.yaml", "phantomx.yaml"))
 
 
 def robot_id(config: str) -> str:

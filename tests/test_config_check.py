@@ -6,13 +6,13 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
+from conftest import ROBOTS, robot_id
 
 from hexapod import workspace
 from hexapod.config import cmd_config
 from hexapod.launch import add_config_args
 from shared.config import RobotConfig, from_dict, load_config
 
-ROBOTS = ("config/robot.yaml", "config/phantomx.yaml")  # the messages fit either robot
 COARSE_DEG = 90.0  # crab angles 0, 90, 180: the tests' sweep (the default sweep is finer)
 
 # (name, overrides {section: {key: value}}, pieces the message must hold; none: passes)
@@ -56,7 +56,7 @@ RUNS = [(*c, ROBOTS[0]) for c in CASES] + [("default", {}, None, ROBOTS[1])]
 
 
 @pytest.mark.parametrize(
-    ("name", "overrides", "message", "robot"), RUNS, ids=[f"{c[0]}-{c[3]}" for c in RUNS]
+    ("name", "overrides", "message", "robot"), RUNS, ids=[f"{c[0]}-{robot_id(c[3])}" for c in RUNS]
 )
 def test_check_cases(name: str, overrides: dict, message: list[str] | None, robot: str) -> None:
     found = workspace.check(config(overrides, robot), COARSE_DEG)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import ROBOTS
 
 from hexapod.paths import path_errors
 from hexapod.runlog import RunLog
@@ -72,10 +73,10 @@ def walked_open_loop(cfg: RobotConfig, speed: float, crab_deg: float, duration_s
 # within 5 mm of their planned paths: the default robot at its cap (its tibia keeps clear of the
 # fold). The PhantomX-like robot's tibia folds to its -150 deg limit near the hip there: its
 # known 6-8 mm (`hexapod paths` of sim runs: 6.26 straight, 7.5 crab 90) is held, not met.
-PATH_BOUNDS_MM = [("config/robot.yaml", 5.0), ("config/phantomx.yaml", 8.0)]
+PATH_BOUNDS_MM = [(ROBOTS[0], 5.0), (ROBOTS[1], 8.0)]  # (config, mm)
 
 
-@pytest.mark.parametrize(("robot", "bound_mm"), PATH_BOUNDS_MM)
+@pytest.mark.parametrize(("robot", "bound_mm"), PATH_BOUNDS_MM, ids=["robot", "phantomx"])
 @pytest.mark.parametrize("crab_deg", [0.0, 90.0])
 def test_feet_stay_on_their_paths_at_the_speed_cap(
     robot: str, bound_mm: float, crab_deg: float
