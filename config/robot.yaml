@@ -36,9 +36,8 @@ gait:  # Tripod gait of the foot trajectory planner (paper eqs. 1-5).
   step_height_m: 0.04  # m [0.005, 0.2]: S_h, swing apex above the support plane
   body_height_m: 0.1  # m [0.03, 0.4]: H, body centre above the support plane
   foot_reach_m: 0.13  # m [0.05, 0.6]: horizontal distance from hip to the neutral foot position
-  duty_factor: 0.5  # 1 [0.5, 0.5]: beta; the tripod gait has 0.5
   max_step_frequency_hz: 0.6  # Hz [0.1, 5.0]: stride frequency limit (what the servos can follow: config --check)
-  min_step_frequency_hz: 0.5  # Hz [0.05, 5.0]: slowest stride: below 2 f S_s the step shrinks instead
+  min_step_frequency_hz: 0.15  # Hz [0.05, 5.0]: slowest stride: below 2 f S_s the step shrinks instead
   max_speed_mps: 0.12  # m/s [0.01, 2.0]: commanded speed limit (<= 2 f_max S_s)
   max_yaw_rate_dps: 25.0  # deg/s [1.0, 180.0]: commanded yaw rate limit
   accel_mps2: 0.2  # m/s^2 [0.01, 5.0]: speed ramp for a smooth start
@@ -91,7 +90,9 @@ guidance:  # Waypoint guidance (paper section 3.3).
   slow_radius_m: 0.2  # m [0.0, 5.0]: slow down within this of the last waypoint
   min_speed_mps: 0.03  # m/s [0.0, 1.0]: slowest approach speed
   lps_filter_tau_s: 0.3  # s [0.0, 5.0]: low-pass time constant of LPS position
-  walk_mode: crab  # -: crab: hold yaw and walk at a crab angle; turn: face the track
+  walk_mode: turn  # -: turn (the paper's): face the track; crab: hold yaw, walk at a crab angle
+  turn_in_place_deg: 10.0  # deg [0.0, 180.0]: heading error beyond which the robot stops and turns in place
+  heading_tolerance_deg: 5.0  # deg [0.5, 45.0]: turning in place ends within this of the heading wanted
 sim:  # Simulator physics and sensor noise.
   gravity_mps2: 9.81  # m/s^2 [0.0, 20.0]: gravity
   foot_friction: 1.0  # 1 [0.0, 5.0]: lateral friction of the feet

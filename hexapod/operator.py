@@ -149,13 +149,15 @@ def cmd_walk(args: argparse.Namespace) -> int:
 
 
 def cmd_mission(args: argparse.Namespace) -> int:
-    waypoints = load_mission(args.file)  # a bad file: one line, exit 2 (cli)
+    waypoints, final_deg = load_mission(args.file)  # a bad file: one line, exit 2 (cli)
+    final = None if final_deg is None else math.radians(final_deg)
 
     def act(link: OperatorLink, stamp: float) -> int:
         if _not_ready(link, "mission"):
             return 1
-        taken = _guidance_does(link, ("tracking", "stale_stop", "done"), len(waypoints))
-        if not confirmed(link, lambda: link.mission(stamp, waypoints), taken):
+        states = ("tracking", "turning", "stale_stop", "done")
+        taken = _guidance_does(link, states, len(waypoints))
+        if not confirmed(link, lambda: link.mission(stamp, waypoints, final), taken):
             return _unconfirmed("mission")
         print(f"robot {link.robot}: mission of {len(waypoints)} waypoints taken")
         return 0

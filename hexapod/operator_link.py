@@ -99,8 +99,15 @@ class OperatorLink:
         self._publishers["operator/command"].put(msg.encode())
         return msg
 
-    def mission(self, stamp: float, waypoints: list[list[float]]) -> None:
-        msg = m.Mission(stamp=stamp, waypoints=np.array(waypoints, dtype="<f8").reshape(-1, 2))
+    def mission(
+        self, stamp: float, waypoints: list[list[float]], final_heading: float | None = None
+    ) -> None:
+        """Send a mission: `waypoints` world x y (m), `final_heading` (rad, world yaw) or None."""
+        msg = m.Mission(
+            stamp=stamp,
+            waypoints=np.array(waypoints, dtype="<f8").reshape(-1, 2),
+            final_heading=np.array([] if final_heading is None else [final_heading], "<f8"),
+        )
         self._publishers["mission"].put(msg.encode())
 
     def close(self) -> None:

@@ -147,7 +147,6 @@ class Gait:
     foot_reach_m: float = _f(
         0.13, "m", 0.05, 0.6, "horizontal distance from hip to the neutral foot position"
     )
-    duty_factor: float = _f(0.5, "1", 0.5, 0.5, "beta; the tripod gait has 0.5")
     # The caps follow from servo.max_speed_dps (hexapod/workspace.py, `hexapod config --check`):
     # at the full step the joint speeds grow with f, peak 555 deg/s per Hz (crab 90 deg), so
     # 354 deg/s allow 0.64 Hz; 0.6 Hz, and the speeds that need no more: 2 f S_s, and a spin
@@ -155,8 +154,10 @@ class Gait:
     max_step_frequency_hz: float = _f(
         0.6, "Hz", 0.1, 5.0, "stride frequency limit (what the servos can follow: config --check)"
     )
+    # guidance.min_speed_mps / (2 S_s) = 0.15 Hz: the slowest approach still walks full steps
+    # (eq. 1); slower than that the step shrinks.
     min_step_frequency_hz: float = _f(
-        0.5, "Hz", 0.05, 5.0, "slowest stride: below 2 f S_s the step shrinks instead"
+        0.15, "Hz", 0.05, 5.0, "slowest stride: below 2 f S_s the step shrinks instead"
     )
     max_speed_mps: float = _f(0.12, "m/s", 0.01, 2.0, "commanded speed limit (<= 2 f_max S_s)")
     max_yaw_rate_dps: float = _f(25.0, "deg/s", 1.0, 180.0, "commanded yaw rate limit")
@@ -267,12 +268,18 @@ class GuidanceGains:
     min_speed_mps: float = _f(0.03, "m/s", 0.0, 1.0, "slowest approach speed")
     lps_filter_tau_s: float = _f(0.3, "s", 0.0, 5.0, "low-pass time constant of LPS position")
     walk_mode: str = field(
-        default="crab",
+        default="turn",
         metadata={
             "unit": "-",
             "choices": ("crab", "turn"),
-            "doc": "crab: hold yaw and walk at a crab angle; turn: face the track",
+            "doc": "turn (the paper's): face the track; crab: hold yaw, walk at a crab angle",
         },
+    )
+    turn_in_place_deg: float = _f(
+        10.0, "deg", 0.0, 180.0, "heading error beyond which the robot stops and turns in place"
+    )
+    heading_tolerance_deg: float = _f(
+        5.0, "deg", 0.5, 45.0, "turning in place ends within this of the heading wanted"
     )
 
 

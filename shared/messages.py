@@ -99,11 +99,15 @@ def arr(
     hi: float | None = None,
     max_len: int = MAX_WAYPOINTS,
     min_len: int = 0,
+    optional: bool = False,
 ) -> Any:
     """An ndarray field with a fixed dtype and shape (-1 = any length from `min_len` to
     `max_len` on that axis) and, for numbers, every element within [lo, hi] (floats are
-    always finite)."""
+    always finite). `optional`: the constructor's default is the empty array (on the wire
+    the field is still required)."""
+    empty = tuple(0 if n == -1 else n for n in shape)
     return field(
+        **({"default_factory": lambda: np.zeros(empty, dtype)} if optional else {}),
         metadata={
             "dtype": np.dtype(dtype).str,
             "shape": shape,
@@ -542,10 +546,18 @@ class HeightReply(Message):
 
 @dataclass(frozen=True)
 class Mission(Message):
-    """A list of world waypoints (m); a new mission replaces the old one."""
+    """A list of world waypoints (m) and an optional final heading; a new mission replaces the
+    old one."""
 
     NAME: ClassVar[str] = "Mission"
     waypoints: np.ndarray = arr("<f8", (-1, 2), "m, world x y", -WORLD_M, WORLD_M)
+    final_heading: np.ndarray = arr(
+        "<f8", (-1,), "rad, world yaw at the last waypoint: none or one",
+        -TURN,
+        TURN,
+        max_len=1,
+        optional=True,
+    )
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,8 @@
     commands:                     # timed motion commands (guidance script mode)
       - {t_s: 0, speed_mps: 0.1, crab_deg: 0, yaw_rate_dps: 0}
     waypoints: [[0, 0], [2, 0]]   # or a mission: world x y in m (guidance waypoint mode)
+    final_heading_deg: 90         # with waypoints (optional): turn in place to this world
+                                  # yaw (counter-clockwise from east) at the last waypoint
     events:                       # sensor faults the sim injects
       - {t_s: 10, type: lps_dropout, duration_s: 3}
 
@@ -74,6 +76,7 @@ class Scenario:
     commands: list[Command] = field(default_factory=list)
     waypoints: list[list[float]] = field(default_factory=list)
     events: list[dict[str, Any]] = field(default_factory=list)
+    final_heading_deg: float | None = None  # deg, world yaw at the last waypoint (a mission)
 
     def command_at(self, t: float) -> Command | None:
         """The scripted command in force at sim time `t` (None before the first)."""
@@ -289,7 +292,7 @@ def config_overrides(v: Any, where: str) -> dict[str, Any]:
 
 
 SCENARIO_KEYS = ("name", "description", "duration_s", "start", "config", "terrain", "commands",
-                 "waypoints", "events")  # fmt: skip
+                 "waypoints", "final_heading_deg", "events")  # fmt: skip
 
 
 def _parse(data: Any) -> Scenario:
@@ -313,6 +316,7 @@ def _parse(data: Any) -> Scenario:
     waypoints = items(data.get("waypoints"), "waypoints", vector(2, POSITION))
     if bool(commands) == bool(waypoints):
         raise ScenarioError("give exactly one of commands and waypoints")
+    final = final_heading(data, bool(waypoints))
     start = data.get("start")
     return Scenario(
         name=name,
@@ -324,7 +328,17 @@ def _parse(data: Any) -> Scenario:
         commands=sorted(commands, key=lambda c: c.t_s),
         waypoints=waypoints,
         events=items(data.get("events"), "events", mapping(EVENT_FIELDS)),
+        final_heading_deg=final,
     )
+
+
+def final_heading(data: dict[str, Any], has_waypoints: bool) -> float | None:
+    """The optional `final_heading_deg` of a scenario or mission file (deg), waypoints only."""
+    if data.get("final_heading_deg") is None:
+        return None
+    if not has_waypoints:
+        raise ScenarioError("final_heading_deg: a mission's key, given without waypoints")
+    return ANGLE(data["final_heading_deg"], "final_heading_deg")
 
 
 def parse(data: Any, where: str = "scenario") -> Scenario:
@@ -365,19 +379,26 @@ def load_scenario(name_or_path: str) -> Scenario:
     return parse(data, f"scenario {path}")
 
 
-def load_mission(path: str | Path) -> list[list[float]]:
-    """The waypoints (world x y, m) of a mission file: `waypoints: [[x, y], ...]`, the same
-    form as a scenario's (`hexapod mission FILE`)."""
+MISSION_KEYS = ("waypoints", "final_heading_deg")
+
+
+def load_mission(path: str | Path) -> tuple[list[list[float]], float | None]:
+    """(waypoints (world x y, m), final heading (deg) or None) of a mission file:
+    `waypoints: [[x, y], ...]` and optionally `final_heading_deg: 90`, the same form as a
+    scenario's (`hexapod mission FILE`)."""
     try:
         data = load_yaml_file(path)
     except YamlError as exc:
         raise ScenarioError(f"mission {exc}") from None
-    if not isinstance(data, dict) or set(data) != {"waypoints"}:
-        raise ScenarioError(f"mission {path}: expected a mapping with one key, waypoints")
+    if not isinstance(data, dict) or "waypoints" not in data or set(data) - set(MISSION_KEYS):
+        raise ScenarioError(
+            f"mission {path}: expected a mapping of waypoints (and optionally final_heading_deg)"
+        )
     try:
         waypoints = items(data["waypoints"], "waypoints", vector(2, POSITION))
+        final = final_heading(data, True)
     except ScenarioError as exc:
         raise ScenarioError(f"mission {path}: {exc}") from None
     if not waypoints:
         raise ScenarioError(f"mission {path}: waypoints: expected at least one [x, y]")
-    return waypoints
+    return waypoints, final

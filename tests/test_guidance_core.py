@@ -18,15 +18,19 @@ from services.guidance.core import (
     GuidanceState,
     PositionFilter,
     TrackErrors,
+    Turning,
     approach_speed,
+    cone_yaw,
     course_command,
     fix_xy,
     mission_tracks,
     track_errors,
     walk_command,
 )
+from services.guidance.cover import covered_crab
 from services.guidance.node import scenario_arg
 from shared.config import RobotConfig
+from shared.geometry import neutral_feet
 from shared.messages import GuidanceProgress, Imu, LpsFix, MotionCommand
 from shared.scenario import parse
 
@@ -36,11 +40,14 @@ UNFILTERED = dataclasses.replace(GAINS, lps_filter_tau_s=0.0)
 MAX_YAW_RATE = math.radians(CFG.gait.max_yaw_rate_dps)
 MAX_GAP = CFG.timing.max_age_lps_s
 DT = CFG.control_period_s
+COVERED = covered_crab(neutral_feet(CFG), CFG.gait.step_size_m, CFG.camera)
+TURN = Turning.of(GAINS, MAX_YAW_RATE, COVERED)
+TOLERANCE = math.radians(GAINS.heading_tolerance_deg)
 XY = np.array
 
 
 def guidance(gains=UNFILTERED, script=None) -> Guidance:
-    return Guidance(gains, MAX_YAW_RATE, MAX_GAP, script)
+    return Guidance(gains, MAX_YAW_RATE, MAX_GAP, script, covered_crab=COVERED)
 
 
 def mission(*waypoints, gains=UNFILTERED) -> Guidance:
@@ -62,6 +69,7 @@ def tick(g: Guidance, t: float, xy, yaw) -> tuple[MotionCommand, GuidanceProgres
 
 
 TRACKING, DONE = GuidanceState.TRACKING.value, GuidanceState.DONE.value
+TURNING = GuidanceState.TURNING.value
 STALE, IDLE, SCRIPT = (
     GuidanceState.STALE_STOP.value,
     GuidanceState.IDLE.value,
@@ -174,8 +182,8 @@ def test_guidance_converges_onto_the_track_from_either_side(walk_mode, start) ->
     assert np.all(np.abs(cross[len(cross) // 2 :]) < 0.02)
     assert outs[-1][1].state == DONE and outs[-1][1].done and outs[-1][0].speed == 0.0
     assert pos[0] >= 4.0 and abs(pos[1]) < 0.02
-    if walk_mode == "crab":
-        assert yaw == pytest.approx(0.3, abs=1e-9)  # held at its value at mission start
+    if walk_mode == "crab":  # held at its value at mission start, brought into the cone
+        assert yaw == pytest.approx(min(0.3, TURN.aim), abs=1e-3)
     else:
         assert math.cos(yaw) == pytest.approx(1.0, abs=1e-3)  # faces the track
 
@@ -243,23 +251,105 @@ def test_guidance_slows_only_on_the_last_track() -> None:
     tick(g, 0.0, XY([0.0, 0.0]), 0.0)
     near_first, first = tick(g, 0.05, XY([0.95, 0.0]), 0.0)
     assert first.leg_index == 1 and near_first.speed == GAINS.cruise_speed_mps
-    near_last, last = tick(g, 0.1, XY([1.0, 0.9]), 0.0)
-    assert last.leg_index == 2
+    near_last, last = tick(g, 0.1, XY([1.0, 0.9]), math.pi / 2)  # facing the second track
+    assert last.leg_index == 2 and last.state == TRACKING
     assert near_last.speed == pytest.approx(GAINS.cruise_speed_mps * 0.1 / GAINS.slow_radius_m)
 
 
 def test_guidance_walk_command_modes() -> None:
-    # crab: yaw held at 0.2 while walking north; turn: turn to face north.
-    crab, rate = walk_command(math.pi / 2, 0.25, 0.2, GAINS, MAX_YAW_RATE)
-    assert crab == pytest.approx(math.pi / 2 - 0.25)
-    assert rate == pytest.approx(GAINS.k_heading * -0.05)
-    turn_gains = dataclasses.replace(GAINS, walk_mode="turn")
-    crab, rate = walk_command(math.pi / 2, 0.25, 0.2, turn_gains, MAX_YAW_RATE)
-    assert crab == pytest.approx(math.pi / 2 - 0.25)
+    # crab: yaw held at 0.2 while walking at 0.25 (within the camera's cone); turn (the
+    # default): turn to face the course.
+    crab_gains = dataclasses.replace(GAINS, walk_mode="crab")
+    assert GAINS.walk_mode == "turn"
+    crab, rate, error = walk_command(0.25, 0.3, 0.2, crab_gains, TURN)
+    assert crab == pytest.approx(-0.05)
+    assert rate == pytest.approx(GAINS.k_heading * -0.1) and error == pytest.approx(-0.1)
+    crab, rate, error = walk_command(math.pi / 2, 0.25, 0.2, GAINS, TURN)
+    assert crab == pytest.approx(math.pi / 2 - 0.25) == error
     assert rate == pytest.approx(MAX_YAW_RATE)  # k_heading * 1.32 rad, clipped
-    crab, rate = walk_command(-3.0, 3.0, 0.0, turn_gains, MAX_YAW_RATE)
+    crab, rate, _ = walk_command(-3.0, 3.0, 0.0, GAINS, TURN)
     assert crab == pytest.approx(2 * math.pi - 6.0)  # wrapped: the short way round
     assert rate > 0
+
+
+def test_guidance_crab_mode_holds_the_yaw_only_within_the_cameras_cone() -> None:
+    # Walking north with the yaw held east: the body turns to the cone's edge (aim), the
+    # nearest yaw to the held one from which the camera sees every foothold.
+    crab_gains = dataclasses.replace(GAINS, walk_mode="crab")
+    crab, rate, error = walk_command(math.pi / 2, 0.0, 0.0, crab_gains, TURN)
+    assert error == pytest.approx(math.pi / 2 - TURN.aim) and rate > 0
+    assert cone_yaw(math.pi / 2, 0.0, TURN.aim) == pytest.approx(math.pi / 2 - TURN.aim)
+    assert cone_yaw(0.1, 0.0, TURN.aim) == 0.0  # within the cone: the yaw wanted as it is
+    assert cone_yaw(math.pi, -math.pi + 0.01, 0.0) == pytest.approx(math.pi)  # wrapped
+
+
+@pytest.mark.parametrize("walk_mode", ["crab", "turn"])
+def test_guidance_turns_in_place_onto_a_track_then_walks(walk_mode: str) -> None:
+    # The second track turns by 90 deg: stop, turn in place to within the tolerance, walk on.
+    gains = dataclasses.replace(UNFILTERED, walk_mode=walk_mode)
+    g = mission((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), gains=gains)
+    outs, pos, yaw = walk(g, (0.0, 0.0), yaw=0.0, ticks=int(40 / DT))
+    turning = [(c, p) for c, p in outs if p.state == TURNING]
+    assert turning and all(c.speed == 0.0 and c.yaw_rate > 0 for c, _ in turning)
+    assert {p.leg_index for _, p in turning} == {2}  # at the corner only
+    after = next(k for k, (_, p) in enumerate(outs) if p.leg_index == 2 and p.state == TRACKING)
+    assert outs[after][0].speed > 0
+    walking = [c for c, p in outs if p.state == TRACKING]
+    assert max(abs(c.crab) for c in walking) <= COVERED  # never walks beyond the cover
+    assert outs[-1][1].state == DONE and math.dist(pos, (1.0, 1.0)) < 0.05
+
+
+def test_guidance_in_place_rule_starts_beyond_its_angle_and_ends_within_tolerance() -> None:
+    small = math.radians(GAINS.turn_in_place_deg) * 0.9
+    assert not TURN.in_place_next(False, small, small)  # walking: a small error turns on
+    assert TURN.in_place_next(False, 1.1 * TURN.in_place, 0.0)  # beyond its angle
+    assert TURN.in_place_next(False, 0.0, 1.1 * COVERED)  # a crab beyond the cover
+    assert TURN.in_place_next(True, small, small)  # turning: on until within tolerance
+    assert not TURN.in_place_next(True, 0.9 * TOLERANCE, 0.0)
+
+
+@pytest.mark.parametrize("final", [math.pi / 2, -2.5])
+def test_guidance_turns_to_the_final_heading_at_the_last_waypoint(final: float) -> None:
+    g = guidance()
+    g.set_mission(XY([[1.0, 0.0]]), final)
+    outs, pos, yaw = walk(g, (0.0, 0.0), yaw=0.0, ticks=int(30 / DT))
+    states = [p.state for _, p in outs]
+    assert states[-1] == DONE and "turning" in states
+    last = states.index("turning", states.index("tracking"))  # the turn after the track
+    assert all(c.speed == 0.0 for c, _ in outs[last:])
+    assert all(p.waypoints_reached == 1 and not p.done for _, p in outs[last:] if p.state != DONE)
+    assert abs(math.remainder(yaw - final, 2 * math.pi)) <= TOLERANCE
+    assert math.dist(pos, (1.0, 0.0)) < 0.05
+
+
+@pytest.mark.parametrize("crab_deg", [30.0, 60.0, 90.0, -120.0])
+def test_guidance_script_crab_beyond_the_cover_turns_the_body_keeping_the_direction(
+    crab_deg: float,
+) -> None:
+    script = scenario(
+        commands=[{"t_s": 0.0, "speed_mps": 0.1, "crab_deg": crab_deg, "yaw_rate_dps": 0.0}]
+    )
+    g = guidance(script=script)
+    outs, pos, yaw = walk(g, (0.0, 0.0), yaw=0.2, ticks=int(20 / DT))
+    direction = 0.2 + math.radians(crab_deg)
+    assert g.crab_guard.turns == 1
+    assert outs[0][0].speed == 0.0  # turns in place first: no step beyond the cover
+    assert all(abs(c.crab) <= COVERED for c, _ in outs if c.speed > 0)
+    assert math.remainder(yaw + math.copysign(TURN.aim, crab_deg) - direction, 2 * math.pi) == (
+        pytest.approx(0.0, abs=TOLERANCE)
+    )
+    travel = math.atan2(pos[1], pos[0])
+    assert math.remainder(travel - direction, 2 * math.pi) == pytest.approx(0.0, abs=0.02)
+    assert all(p.state == SCRIPT for _, p in outs)
+
+
+def test_guidance_script_crab_within_the_cover_passes_as_it_is() -> None:
+    crab = 0.9 * COVERED
+    script = scenario(commands=[{"t_s": 0.0, "speed_mps": 0.1, "crab_deg": math.degrees(crab)}])
+    g = guidance(script=script)
+    cmd, _ = tick(g, 0.0, None, 0.3)
+    assert (cmd.speed, cmd.crab, cmd.yaw_rate) == pytest.approx((0.1, crab, 0.0))
+    assert g.crab_guard.turns == 0
 
 
 # --- first track, stale LPS, missions, script ------------------------------------------------
@@ -267,10 +357,10 @@ def test_guidance_walk_command_modes() -> None:
 
 def test_guidance_first_track_starts_at_the_robot() -> None:
     g = mission((2.0, 1.0), (4.0, 1.0))
-    cmd, out = tick(g, 0.0, XY([0.0, 0.0]), 0.0)
+    cmd, out = tick(g, 0.0, XY([0.0, 0.0]), math.atan2(1.0, 2.0))  # facing waypoint 1
     assert out.state == TRACKING and out.leg_index == 0
     assert out.waypoints_reached == 0 and out.cross_track_m == pytest.approx(0.0)
-    assert cmd.crab == pytest.approx(math.atan2(1.0, 2.0))  # straight at waypoint 1
+    assert cmd.crab == pytest.approx(0.0, abs=1e-12) and cmd.speed > 0  # at waypoint 1
 
 
 def test_guidance_first_waypoint_at_the_robot_counts_as_reached() -> None:
@@ -301,14 +391,14 @@ def test_guidance_mission_at_the_robot_is_done_at_once() -> None:
 def test_guidance_stale_lps_stops_and_resumes() -> None:
     g = mission((0.0, 0.0), (3.0, 0.0))
     assert tick(g, 0.0, None, 0.0)[1].state == STALE  # no fix yet
-    moving, tracking = tick(g, 0.1, XY([0.5, 0.1]), 0.0)
+    moving, tracking = tick(g, 0.1, XY([0.0, 0.02]), 0.0)
     assert tracking.state == TRACKING and moving.speed > 0
     for t in (0.2, 0.3):
-        for xy, yaw in ((None, 0.0), (XY([0.5, 0.1]), None)):
+        for xy, yaw in ((None, 0.0), (XY([0.0, 0.02]), None)):
             cmd, out = tick(g, t, xy, yaw)
             assert out.state == STALE
             assert (cmd.speed, cmd.crab, cmd.yaw_rate) == (0.0, 0.0, 0.0)
-    back, resumed = tick(g, 0.4, XY([0.5, 0.1]), 0.0)
+    back, resumed = tick(g, 0.4, XY([0.0, 0.02]), 0.0)
     assert resumed.state == TRACKING and back.speed == moving.speed
     assert resumed.leg_index == tracking.leg_index
 
@@ -340,21 +430,25 @@ def scenario(**extra):
     return parse({"name": "t", "duration_s": 10, **extra})
 
 
+CRAB_DEG = (0.5 * math.degrees(COVERED), -0.8 * math.degrees(COVERED))  # within the cover
+
+
 def test_guidance_script_mode_publishes_the_timed_commands() -> None:
+    # crab angles within the camera's cover (the rest: the crab guard's tests)
     script = scenario(
         commands=[
-            {"t_s": 1.0, "speed_mps": 0.1, "crab_deg": 30.0, "yaw_rate_dps": 0.0},
-            {"t_s": 3.0, "speed_mps": 0.05, "crab_deg": -90.0, "yaw_rate_dps": 10.0},
+            {"t_s": 1.0, "speed_mps": 0.1, "crab_deg": CRAB_DEG[0], "yaw_rate_dps": 0.0},
+            {"t_s": 3.0, "speed_mps": 0.05, "crab_deg": CRAB_DEG[1], "yaw_rate_dps": 10.0},
         ]
     )
     g = guidance(script=script)
     # (t, speed, crab rad, yaw rate rad/s); before the first command: stand
     for t, speed, crab, rate in [
         (0.5, 0.0, 0.0, 0.0),
-        (1.0, 0.1, math.radians(30), 0.0),
-        (2.9, 0.1, math.radians(30), 0.0),
-        (3.0, 0.05, -math.pi / 2, math.radians(10)),
-        (9.0, 0.05, -math.pi / 2, math.radians(10)),
+        (1.0, 0.1, math.radians(CRAB_DEG[0]), 0.0),
+        (2.9, 0.1, math.radians(CRAB_DEG[0]), 0.0),
+        (3.0, 0.05, math.radians(CRAB_DEG[1]), math.radians(10)),
+        (9.0, 0.05, math.radians(CRAB_DEG[1]), math.radians(10)),
     ]:
         cmd, out = tick(g, t, None, None)  # no sensors needed
         assert out.state == SCRIPT

@@ -62,16 +62,108 @@ def approach_speed(remaining_m: float, gains: GuidanceGains) -> float:
     return min(gains.cruise_speed_mps, max(gains.min_speed_mps, scaled))
 
 
+def cone_yaw(course: float, wanted_yaw: float, aim: float) -> float:
+    """The body yaw (rad) nearest `wanted_yaw` (rad) from which `course` (rad, world) is a
+    crab angle within +-`aim` (rad): where the camera sees the footholds (cover.py)."""
+    return float(wrap_angle(course - np.clip(wrap_angle(course - wanted_yaw), -aim, aim)))
+
+
 def walk_command(
-    course: float, yaw: float, yaw_hold: float, gains: GuidanceGains, max_yaw_rate: float
-) -> tuple[float, float]:
-    """(crab rad, yaw_rate rad/s) that walk the body at `yaw` (rad) along `course` (rad,
-    world): crab mode holds `yaw_hold`, turn mode turns to face the course (k_heading, yaw
-    rate within +-`max_yaw_rate` rad/s); the crab angle is the course relative to `yaw`."""
-    target_yaw = yaw_hold if gains.walk_mode == "crab" else course
-    yaw_rate = gains.k_heading * float(wrap_angle(target_yaw - yaw))
-    crab = float(wrap_angle(course - yaw))
-    return crab, float(np.clip(yaw_rate, -max_yaw_rate, max_yaw_rate))
+    course: float, yaw: float, yaw_hold: float, gains: GuidanceGains, turn: Turning
+) -> tuple[float, float, float]:
+    """(crab rad, yaw_rate rad/s, heading error rad) that walk the body at `yaw` (rad) along
+    `course` (rad, world): crab mode holds `yaw_hold`, turn mode (the paper's) turns to face
+    the course, either within the camera's cone (`cone_yaw`); the crab angle is the course
+    relative to `yaw`, the heading error the yaw wanted less `yaw`."""
+    wanted = yaw_hold if gains.walk_mode == "crab" else course
+    target = cone_yaw(course, wanted, turn.aim)
+    return float(wrap_angle(course - yaw)), turn.rate(target, yaw), float(wrap_angle(target - yaw))
+
+
+@dataclass(frozen=True)
+class Turning:
+    """How guidance turns the body (from the config and the camera's cover, once)."""
+
+    k_heading: float  # 1/s, yaw rate per rad of heading error
+    max_yaw_rate: float  # rad/s
+    covered: float  # rad, the widest crab angle whose footholds the camera sees (cover.py)
+    in_place: float  # rad, a heading error beyond this: stop and turn in place
+    tolerance: float  # rad, turning in place ends within this of the heading wanted
+
+    @classmethod
+    def of(cls, gains: GuidanceGains, max_yaw_rate: float, covered: float) -> Turning:
+        return cls(
+            gains.k_heading,
+            max_yaw_rate,
+            covered,
+            math.radians(gains.turn_in_place_deg),
+            math.radians(gains.heading_tolerance_deg),
+        )
+
+    @property
+    def aim(self) -> float:
+        """rad, the widest crab angle guidance steers to: the cover less the tolerance."""
+        return max(self.covered - self.tolerance, 0.0)
+
+    def rate(self, target: float, yaw: float, feedforward: float = 0.0) -> float:
+        """Yaw rate (rad/s) toward `target` from `yaw` (rad): k_heading per rad of error plus
+        `feedforward` (rad/s), within +-max_yaw_rate."""
+        rate = feedforward + self.k_heading * float(wrap_angle(target - yaw))
+        return float(np.clip(rate, -self.max_yaw_rate, self.max_yaw_rate))
+
+    def in_place_next(self, turning: bool, error: float, crab: float) -> bool:
+        """Turn in place (zero speed) this tick: from a heading error (rad, to the yaw wanted)
+        beyond `in_place`, or a crab angle (rad) beyond the cover, until the error is within
+        `tolerance`."""
+        if abs(error) > self.in_place or abs(crab) > self.covered:
+            return True
+        return turning and abs(error) > self.tolerance
+
+
+class CrabGuard:
+    """Script and jog commands whose crab angle leads feet beyond the camera's cover
+    (`Turning.covered`): the command's world direction of travel is kept (set at its first
+    tick with a yaw, turning with its yaw rate) and the body turns toward it, in place, until
+    the crab angle is within the cone; then it walks (docs/architecture.md, "Look where you
+    walk"). Commands within the cover pass as they are."""
+
+    def __init__(self, turn: Turning) -> None:
+        self._turn = turn
+        self._command: tuple[float, float, float] | None = None  # (m/s, rad, rad/s)
+        self._course: float | None = None  # rad, world direction of travel of the command
+        self._stamp = 0.0  # s, when `_course` was last carried on
+        self._turning = False
+        self.turns = 0  # commands turned toward: the counter `crab_turns`
+
+    def command(
+        self, t: float, speed: float, crab: float, yaw_rate: float, yaw: float | None
+    ) -> MotionCommand:
+        """The MotionCommand of the command (`speed` m/s, `crab` rad, `yaw_rate` rad/s) at bus
+        time `t` (s) and IMU `yaw` (rad; None: stale, then a beyond-cover command stands)."""
+        if speed < 0.0:  # backwards is forwards at crab + pi
+            speed, crab = -speed, crab + math.pi
+        crab = float(wrap_angle(crab))
+        if (speed, crab, yaw_rate) != self._command:
+            self._command, self._course, self._turning = (speed, crab, yaw_rate), None, False
+        if speed == 0.0 or abs(crab) <= self._turn.covered:
+            return MotionCommand(stamp=t, speed=speed, crab=crab, yaw_rate=yaw_rate)
+        if yaw is None:
+            return still(t)
+        if self._course is None:
+            self._course, self._stamp, self._turning = yaw + crab, t, True
+            self.turns += 1
+        self._course += yaw_rate * (t - self._stamp)
+        self._stamp = t
+        target = self._course - float(np.clip(crab, -self._turn.aim, self._turn.aim))
+        error = float(wrap_angle(target - yaw))
+        along = float(wrap_angle(self._course - yaw))
+        self._turning = self._turn.in_place_next(self._turning, error, along)
+        return MotionCommand(
+            stamp=t,
+            speed=0.0 if self._turning else speed,
+            crab=along,
+            yaw_rate=self._turn.rate(target, yaw, yaw_rate),
+        )
 
 
 def mission_tracks(start: np.ndarray, waypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -118,6 +210,9 @@ class GuidanceState(Enum):
     SCRIPT = "script"  # the scenario's timed commands, as they are
     JOG = "jog"  # the operator's walk command (`hexapod walk`), as it is, until a stop
     TRACKING = "tracking"  # following the ground track to the current waypoint
+    TURNING = "turning"  # mission, turning in place: the heading is off by more than
+    #                      guidance.turn_in_place_deg or the crab angle beyond the camera's
+    #                      cover (until within heading_tolerance_deg), or to the final heading
     STALE_STOP = "stale_stop"  # mission, but the LPS fix (older than timing.max_age_lps_s) or
     #                            the IMU yaw is stale: a zero command, the planner halts at once
     #                            and resumes the step when the fix returns
@@ -143,15 +238,22 @@ class Guidance:
         max_yaw_rate: float,
         max_fix_gap_s: float,
         script: Scenario | None = None,
+        *,
+        covered_crab: float,
     ) -> None:
-        """`script`: a scenario; its `commands` drive script mode, its `waypoints` are the
-        first mission. `max_yaw_rate` rad/s; `max_fix_gap_s`: LPS older than this is stale."""
+        """`script`: a scenario; its `commands` drive script mode, its `waypoints` (and final
+        heading) are the first mission. `max_yaw_rate` rad/s; `max_fix_gap_s`: LPS older than
+        this is stale; `covered_crab` (rad): the widest crab angle whose footholds the camera
+        sees (`cover.covered_crab`)."""
         self._gains = gains
-        self._max_yaw_rate = max_yaw_rate
+        self._turn = Turning.of(gains, max_yaw_rate, covered_crab)
+        self.crab_guard = CrabGuard(self._turn)
         self._filter = PositionFilter(gains.lps_filter_tau_s, max_fix_gap_s)
         self._script = script if script is not None and script.commands else None
         self._jog: tuple[float, float, float] | None = None  # (m/s, rad, rad/s)
-        self.set_mission(np.array(script.waypoints if script is not None else []))
+        final = None if script is None else script.final_heading_deg
+        waypoints = np.array(script.waypoints if script is not None else [])
+        self.set_mission(waypoints, None if final is None else math.radians(final))
 
     def jog(self, speed: float, crab: float, yaw_rate: float) -> None:
         """Walk as the operator says (m/s, rad, rad/s) until `stop` or a mission."""
@@ -163,10 +265,14 @@ class Guidance:
         self.set_mission(np.zeros((0, 2)))
         self._script, self._jog = None, None
 
-    def set_mission(self, waypoints: np.ndarray) -> None:
+    def set_mission(self, waypoints: np.ndarray, final_heading: float | None = None) -> None:
         """A new mission replaces the old one (it starts at the next tick with a fix); an empty
-        one cancels it (back to the script, or IDLE)."""
+        one cancels it (back to the script, or IDLE). `final_heading` (rad, world yaw): at the
+        last waypoint, turn in place to it (within heading_tolerance_deg) before DONE."""
         self._waypoints = np.asarray(waypoints, dtype=float) if len(waypoints) else None
+        self._final_heading = final_heading
+        self._aligned = final_heading is None  # the final heading is reached (or none)
+        self._turning = False  # turning in place (TURNING)
         if self._waypoints is not None:
             self._jog = None
         self._points: np.ndarray | None = None  # track points, set at mission start
@@ -179,7 +285,7 @@ class Guidance:
     @property
     def done(self) -> bool:
         """The mission's last waypoint is reached."""
-        return self._points is not None and self._track == len(self._dest)
+        return self._points is not None and self._track == len(self._dest) and self._aligned
 
     def update(
         self, t: float, fix: LpsFix | None, imu: Imu | None
@@ -200,12 +306,9 @@ class Guidance:
         """`fix` = (stamp, world xy) of a valid fix or None; `yaw` (rad) None if stale."""
         position = None if fix is None else self._filter.update(*fix)
         if self._jog is not None:
-            speed, crab, yaw_rate = self._jog
-            return GuidanceState.JOG, MotionCommand(
-                stamp=t, speed=speed, crab=crab, yaw_rate=yaw_rate
-            )
+            return GuidanceState.JOG, self.crab_guard.command(t, *self._jog, yaw)
         if self._waypoints is None:
-            return self._scripted(t)
+            return self._scripted(t, yaw)
         if self.done:
             return GuidanceState.DONE, still(t)  # stays done whatever the sensors say
         if position is None or yaw is None:
@@ -215,24 +318,23 @@ class Guidance:
             self._yaw_hold = yaw
         return self._follow(t, position, yaw)
 
-    def _scripted(self, t: float) -> tuple[GuidanceState, MotionCommand]:
+    def _scripted(self, t: float, yaw: float | None) -> tuple[GuidanceState, MotionCommand]:
         if self._script is None:
             return GuidanceState.IDLE, still(t)
         cmd = self._script.command_at(t)
         if cmd is None:  # before the first scripted command: stand
             return GuidanceState.SCRIPT, still(t)
-        return GuidanceState.SCRIPT, MotionCommand(
-            stamp=t,
-            speed=cmd.speed_mps,
-            crab=math.radians(cmd.crab_deg),
-            yaw_rate=math.radians(cmd.yaw_rate_dps),
+        rad = math.radians
+        return GuidanceState.SCRIPT, self.crab_guard.command(
+            t, cmd.speed_mps, rad(cmd.crab_deg), rad(cmd.yaw_rate_dps), yaw
         )
 
     def _follow(
         self, t: float, position: np.ndarray, yaw: float
     ) -> tuple[GuidanceState, MotionCommand]:
         """Switch tracks while the in-track distance reaches the track length less the filter's
-        lag tau v (README.md), then steer."""
+        lag tau v (README.md), then steer; turn in place where `Turning.in_place_next` says,
+        and at the last waypoint to the final heading."""
         lag = self._gains.lps_filter_tau_s * self._speed
         while self._track < len(self._dest):
             a, b = self._points[self._track], self._points[self._track + 1]
@@ -240,16 +342,27 @@ class Guidance:
             if self._errors.in_track < self._errors.length - lag:
                 break
             self._track += 1
-        if self.done:
-            return GuidanceState.DONE, still(t)
+        if self._track == len(self._dest):
+            return self._final_turn(t, yaw)
         course = course_command(self._errors, self._gains)
-        crab, yaw_rate = walk_command(course, yaw, self._yaw_hold, self._gains, self._max_yaw_rate)
+        crab, yaw_rate, error = walk_command(course, yaw, self._yaw_hold, self._gains, self._turn)
+        self._turning = self._turn.in_place_next(self._turning, error, crab)
         speed = self._gains.cruise_speed_mps
         if self._track == len(self._dest) - 1:
             speed = approach_speed(self._errors.length - self._errors.in_track, self._gains)
-        return GuidanceState.TRACKING, MotionCommand(
-            stamp=t, speed=speed, crab=crab, yaw_rate=yaw_rate
+        state = GuidanceState.TURNING if self._turning else GuidanceState.TRACKING
+        return state, MotionCommand(
+            stamp=t, speed=0.0 if self._turning else speed, crab=crab, yaw_rate=yaw_rate
         )
+
+    def _final_turn(self, t: float, yaw: float) -> tuple[GuidanceState, MotionCommand]:
+        """At the last waypoint: turn in place to the final heading, DONE within tolerance."""
+        if self._final_heading is not None:
+            self._aligned = abs(wrap_angle(self._final_heading - yaw)) <= self._turn.tolerance
+        if self._aligned:
+            return GuidanceState.DONE, still(t)
+        rate = self._turn.rate(self._final_heading, yaw)
+        return GuidanceState.TURNING, MotionCommand(stamp=t, speed=0.0, crab=0.0, yaw_rate=rate)
 
     def _progress(self, t: float, state: GuidanceState) -> GuidanceProgress:
         """The guidance/progress message of this tick."""

@@ -15,8 +15,10 @@ from collections.abc import Collection
 import numpy as np
 
 from services.guidance.core import Guidance
+from services.guidance.cover import covered_crab
+from shared.geometry import neutral_feet
 from shared.lifecycle import HARDWARE_CLOCK, OperatorAction, following, too_old
-from shared.messages import Message, Mission, OperatorCommand
+from shared.messages import Message, Mission, MotionCommand, OperatorCommand
 from shared.runtime import Node, Service, Tick, Timing, service_main
 from shared.scenario import Scenario, ScenarioError, load_scenario
 
@@ -62,8 +64,13 @@ def build(node: Node, args: argparse.Namespace) -> Service:
     # Legs' life cycle: a walk or a mission only for a robot that stands ready (not one
     # disarmed or e-stopped: it would walk off the moment it is armed again).
     mode = node.subscribe("control/mode", max_age_s=cfg.timing.max_age_command_s)
-    missions: list[np.ndarray] = []  # the latest Mission's waypoints, kept over clock epochs
+    # the latest Mission's (waypoints, final heading), kept over clock epochs
+    missions: list[tuple[np.ndarray, float | None]] = []
     scenario: list[Scenario] = [] if args.scenario is None else [args.scenario]  # [] refused
+    # The widest crab angle whose footholds the camera sees (cover.py): beyond it guidance
+    # turns the body toward the walking direction ("look where you walk").
+    covered = covered_crab(neutral_feet(cfg), cfg.gait.step_size_m, cfg.camera)
+    node.details["crab_covered_deg"] = round(math.degrees(covered), 1)
 
     def new_guidance() -> Guidance:
         core = Guidance(
@@ -71,9 +78,10 @@ def build(node: Node, args: argparse.Namespace) -> Service:
             max_yaw_rate=math.radians(cfg.gait.max_yaw_rate_dps),
             max_fix_gap_s=cfg.timing.max_age_lps_s,
             script=scenario[0] if scenario else None,
+            covered_crab=covered,
         )
         if missions:
-            core.set_mission(missions[-1])
+            core.set_mission(*missions[-1])
         return core
 
     guidance = node.per_epoch(new_guidance)
@@ -88,8 +96,9 @@ def build(node: Node, args: argparse.Namespace) -> Service:
     def on_mission(msg: Mission, _tick: Tick) -> None:
         if not_ready("mission"):
             return
-        missions[:] = [msg.waypoints]
-        guidance.current.set_mission(msg.waypoints)
+        final = float(msg.final_heading[0]) if len(msg.final_heading) else None
+        missions[:] = [(msg.waypoints, final)]
+        guidance.current.set_mission(msg.waypoints, final)
 
     def on_operator(msg: OperatorCommand, _tick: Tick) -> None:
         """stop, disarm and estop end the script, mission or jog (the robot halts in place);
@@ -112,6 +121,15 @@ def build(node: Node, args: argparse.Namespace) -> Service:
             guidance.current.stop()
         node.counters.add(f"operator:{action.value}")
 
+    def count_crab_turn(motion: MotionCommand) -> None:
+        node.counters.add("crab_turns")
+        node.log.info(
+            "crab angle beyond the camera's %.0f deg: turning the body toward the walking "
+            "direction (kept in the world) before walking on; now %.0f deg",
+            math.degrees(covered),
+            math.degrees(motion.crab),
+        )
+
     def refuse_scenario() -> None:
         """Drop the scenario for good; a `mission` message's mission restarts from here."""
         scenario.clear()
@@ -126,8 +144,12 @@ def build(node: Node, args: argparse.Namespace) -> Service:
     def on_tick(tick: Tick) -> list[Message]:
         if scenario and script_refused(node.alive, args.script_on_hardware):
             refuse_scenario()  # before this tick's command: not one scripted tick on hardware
-        motion, progress, track = guidance.current.update(tick.clock.stamp, tick[lps], tick[imu])
+        core = guidance.current
+        before = core.crab_guard.turns
+        motion, progress, track = core.update(tick.clock.stamp, tick[lps], tick[imu])
         node.state = progress.state
+        if core.crab_guard.turns > before:
+            count_crab_turn(motion)
         # the ground track of a mission, once at its start
         return [motion, progress] if track is None else [motion, progress, track]
 
