@@ -76,7 +76,11 @@ KEYS: dict[str, KeySpec] = {
         KeySpec("control/motion", m.MotionCommand, ("guidance",), ("planner",), "control rate"),
         KeySpec("control/tilt", m.TiltCommand, ("tilt",), ("legs", "planner"), "control rate"),
         KeySpec(
-            "control/feet", m.FootTargets, ("planner",), ("legs", "height", "viz"), "control rate"
+            "control/feet",
+            m.FootTargets,
+            ("planner",),
+            ("legs", "height", "guidance", "viz"),
+            "control rate",
         ),
         KeySpec("control/footholds", m.Footholds, ("planner",), ("height", "viz"), "once per step"),
         KeySpec("height/reply", m.HeightReply, ("height",), ("planner",), "once per step"),

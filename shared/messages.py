@@ -115,7 +115,7 @@ def arr(
             "max_len": max_len,
             "min_len": min_len,
             "doc": doc,
-        }
+        },
     )
 
 
@@ -552,7 +552,9 @@ class Mission(Message):
     NAME: ClassVar[str] = "Mission"
     waypoints: np.ndarray = arr("<f8", (-1, 2), "m, world x y", -WORLD_M, WORLD_M)
     final_heading: np.ndarray = arr(
-        "<f8", (-1,), "rad, world yaw at the last waypoint: none or one",
+        "<f8",
+        (-1,),
+        "rad, world yaw at the last waypoint: none or one",
         -TURN,
         TURN,
         max_len=1,

@@ -24,6 +24,7 @@ from services.guidance.core import (
     course_command,
     fix_xy,
     mission_tracks,
+    step_ends,
     track_errors,
     walk_command,
 )
@@ -31,7 +32,7 @@ from services.guidance.cover import covered_crab
 from services.guidance.node import scenario_arg
 from shared.config import RobotConfig
 from shared.geometry import neutral_feet
-from shared.messages import GuidanceProgress, Imu, LpsFix, MotionCommand
+from shared.messages import FootTargets, GuidanceProgress, Imu, LpsFix, MotionCommand
 from shared.scenario import parse
 
 CFG = RobotConfig()
@@ -276,7 +277,7 @@ def test_guidance_crab_mode_holds_the_yaw_only_within_the_cameras_cone() -> None
     # Walking north with the yaw held east: the body turns to the cone's edge (aim), the
     # nearest yaw to the held one from which the camera sees every foothold.
     crab_gains = dataclasses.replace(GAINS, walk_mode="crab")
-    crab, rate, error = walk_command(math.pi / 2, 0.0, 0.0, crab_gains, TURN)
+    _, rate, error = walk_command(math.pi / 2, 0.0, 0.0, crab_gains, TURN)
     assert error == pytest.approx(math.pi / 2 - TURN.aim) and rate > 0
     assert cone_yaw(math.pi / 2, 0.0, TURN.aim) == pytest.approx(math.pi / 2 - TURN.aim)
     assert cone_yaw(0.1, 0.0, TURN.aim) == 0.0  # within the cone: the yaw wanted as it is
@@ -288,7 +289,7 @@ def test_guidance_turns_in_place_onto_a_track_then_walks(walk_mode: str) -> None
     # The second track turns by 90 deg: stop, turn in place to within the tolerance, walk on.
     gains = dataclasses.replace(UNFILTERED, walk_mode=walk_mode)
     g = mission((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), gains=gains)
-    outs, pos, yaw = walk(g, (0.0, 0.0), yaw=0.0, ticks=int(40 / DT))
+    outs, pos, _ = walk(g, (0.0, 0.0), yaw=0.0, ticks=int(40 / DT))
     turning = [(c, p) for c, p in outs if p.state == TURNING]
     assert turning and all(c.speed == 0.0 and c.yaw_rate > 0 for c, _ in turning)
     assert {p.leg_index for _, p in turning} == {2}  # at the corner only
@@ -301,11 +302,25 @@ def test_guidance_turns_in_place_onto_a_track_then_walks(walk_mode: str) -> None
 
 def test_guidance_in_place_rule_starts_beyond_its_angle_and_ends_within_tolerance() -> None:
     small = math.radians(GAINS.turn_in_place_deg) * 0.9
-    assert not TURN.in_place_next(False, small, small)  # walking: a small error turns on
-    assert TURN.in_place_next(False, 1.1 * TURN.in_place, 0.0)  # beyond its angle
-    assert TURN.in_place_next(False, 0.0, 1.1 * COVERED)  # a crab beyond the cover
-    assert TURN.in_place_next(True, small, small)  # turning: on until within tolerance
-    assert not TURN.in_place_next(True, 0.9 * TOLERANCE, 0.0)
+    assert not TURN.in_place_next(False, small, small, True)  # walking: a small error walks on
+    assert TURN.in_place_next(False, 1.1 * TURN.in_place, 0.0, True)  # beyond its angle
+    assert TURN.in_place_next(False, 0.0, 1.1 * COVERED, True)  # a crab beyond the cover
+    assert TURN.in_place_next(True, small, small, True)  # turning: on until within tolerance
+    assert TURN.in_place_next(True, 0.9 * TOLERANCE, 0.0, False)  # and at a step's end
+    assert not TURN.in_place_next(True, 0.9 * TOLERANCE, 0.0, True)
+
+
+def test_guidance_a_step_ends_within_the_time_left_of_its_phase() -> None:
+    def feet(phase: float, f: float, state: str = "walking") -> FootTargets:
+        return FootTargets(
+            stamp=0.0, tick=0, feet=np.zeros((6, 3)), swing=np.zeros(6, bool),
+            body_pose=np.zeros(4), phase=phase, step_frequency_hz=f, step_index=1, state=state,
+        )  # fmt: skip
+
+    assert step_ends(None, DT) and step_ends(feet(0.2, 0.0, "standing"), DT)
+    # 0.5 Hz: a step lasts 1 s; at phase 0.49 (step progress 0.98) 0.02 s are left
+    assert step_ends(feet(0.49, 0.5), 0.021) and not step_ends(feet(0.49, 0.5), 0.019)
+    assert step_ends(feet(0.99, 0.5), 0.021) and not step_ends(feet(0.7, 0.5), 0.5)
 
 
 @pytest.mark.parametrize("final", [math.pi / 2, -2.5])

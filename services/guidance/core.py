@@ -16,7 +16,7 @@ import numpy as np
 
 from shared.config import GuidanceGains
 from shared.geometry import wrap_angle
-from shared.messages import GuidanceProgress, Imu, LpsFix, Mission, MotionCommand
+from shared.messages import FootTargets, GuidanceProgress, Imu, LpsFix, Mission, MotionCommand
 from shared.scenario import Scenario
 
 AT_WAYPOINT_M = 0.05  # m: half a step and 10 LPS noise sigmas: the robot is there
@@ -111,13 +111,14 @@ class Turning:
         rate = feedforward + self.k_heading * float(wrap_angle(target - yaw))
         return float(np.clip(rate, -self.max_yaw_rate, self.max_yaw_rate))
 
-    def in_place_next(self, turning: bool, error: float, crab: float) -> bool:
+    def in_place_next(self, turning: bool, error: float, crab: float, step_end: bool) -> bool:
         """Turn in place (zero speed) this tick: from a heading error (rad, to the yaw wanted)
         beyond `in_place`, or a crab angle (rad) beyond the cover, until the error is within
-        `tolerance`."""
+        `tolerance` at a `step_end` (the planner's step ends this tick, or none is going on:
+        the planner plans a step for the command at its start, so the walk begins with one)."""
         if abs(error) > self.in_place or abs(crab) > self.covered:
             return True
-        return turning and abs(error) > self.tolerance
+        return turning and (abs(error) > self.tolerance or not step_end)
 
 
 class CrabGuard:
@@ -136,10 +137,17 @@ class CrabGuard:
         self.turns = 0  # commands turned toward: the counter `crab_turns`
 
     def command(
-        self, t: float, speed: float, crab: float, yaw_rate: float, yaw: float | None
+        self,
+        t: float,
+        speed: float,
+        crab: float,
+        yaw_rate: float,
+        yaw: float | None,
+        step_end: bool = True,
     ) -> MotionCommand:
         """The MotionCommand of the command (`speed` m/s, `crab` rad, `yaw_rate` rad/s) at bus
-        time `t` (s) and IMU `yaw` (rad; None: stale, then a beyond-cover command stands)."""
+        time `t` (s) and IMU `yaw` (rad; None: stale, then a beyond-cover command stands);
+        `step_end`: as `Turning.in_place_next`."""
         if speed < 0.0:  # backwards is forwards at crab + pi
             speed, crab = -speed, crab + math.pi
         crab = float(wrap_angle(crab))
@@ -157,13 +165,23 @@ class CrabGuard:
         target = self._course - float(np.clip(crab, -self._turn.aim, self._turn.aim))
         error = float(wrap_angle(target - yaw))
         along = float(wrap_angle(self._course - yaw))
-        self._turning = self._turn.in_place_next(self._turning, error, along)
+        self._turning = self._turn.in_place_next(self._turning, error, along, step_end)
         return MotionCommand(
             stamp=t,
             speed=0.0 if self._turning else speed,
             crab=along,
             yaw_rate=self._turn.rate(target, yaw, yaw_rate),
         )
+
+
+def step_ends(feet: FootTargets | None, dt: float) -> bool:
+    """The planner's step (of the latest control/feet, None: none) ends within the next
+    `dt` s, or no step is going on (not walking): its phase runs two steps per stride at
+    step_frequency_hz."""
+    if feet is None or feet.state != "walking" or feet.step_frequency_hz <= 0.0:
+        return True
+    progress = (2.0 * feet.phase) % 1.0  # of the step: two per stride
+    return (1.0 - progress) / (2.0 * feet.step_frequency_hz) <= dt
 
 
 def mission_tracks(start: np.ndarray, waypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -251,6 +269,7 @@ class Guidance:
         self._filter = PositionFilter(gains.lps_filter_tau_s, max_fix_gap_s)
         self._script = script if script is not None and script.commands else None
         self._jog: tuple[float, float, float] | None = None  # (m/s, rad, rad/s)
+        self._step_end = True  # this tick's `update` argument
         final = None if script is None else script.final_heading_deg
         waypoints = np.array(script.waypoints if script is not None else [])
         self.set_mission(waypoints, None if final is None else math.radians(final))
@@ -288,11 +307,13 @@ class Guidance:
         return self._points is not None and self._track == len(self._dest) and self._aligned
 
     def update(
-        self, t: float, fix: LpsFix | None, imu: Imu | None
+        self, t: float, fix: LpsFix | None, imu: Imu | None, step_end: bool = True
     ) -> tuple[MotionCommand, GuidanceProgress, Mission | None]:
         """One tick at bus time `t` (s) with this tick's fresh LPS fix and IMU sample (None:
-        stale; an invalid fix is none). Returns control/motion, guidance/progress and, on the
-        tick a mission starts, its ground track (guidance/mission: the track points)."""
+        stale; an invalid fix is none); `step_end`: the planner's step ends within this tick
+        or none is going on (`step_ends`). Returns control/motion, guidance/progress and, on
+        the tick a mission starts, its ground track (guidance/mission: the track points)."""
+        self._step_end = step_end
         started = self._points is not None
         state, motion = self._decide(t, fix_xy(fix), None if imu is None else imu.yaw)
         self._speed = motion.speed
@@ -306,7 +327,7 @@ class Guidance:
         """`fix` = (stamp, world xy) of a valid fix or None; `yaw` (rad) None if stale."""
         position = None if fix is None else self._filter.update(*fix)
         if self._jog is not None:
-            return GuidanceState.JOG, self.crab_guard.command(t, *self._jog, yaw)
+            return GuidanceState.JOG, self.crab_guard.command(t, *self._jog, yaw, self._step_end)
         if self._waypoints is None:
             return self._scripted(t, yaw)
         if self.done:
@@ -326,7 +347,7 @@ class Guidance:
             return GuidanceState.SCRIPT, still(t)
         rad = math.radians
         return GuidanceState.SCRIPT, self.crab_guard.command(
-            t, cmd.speed_mps, rad(cmd.crab_deg), rad(cmd.yaw_rate_dps), yaw
+            t, cmd.speed_mps, rad(cmd.crab_deg), rad(cmd.yaw_rate_dps), yaw, self._step_end
         )
 
     def _follow(
@@ -346,7 +367,7 @@ class Guidance:
             return self._final_turn(t, yaw)
         course = course_command(self._errors, self._gains)
         crab, yaw_rate, error = walk_command(course, yaw, self._yaw_hold, self._gains, self._turn)
-        self._turning = self._turn.in_place_next(self._turning, error, crab)
+        self._turning = self._turn.in_place_next(self._turning, error, crab, self._step_end)
         speed = self._gains.cruise_speed_mps
         if self._track == len(self._dest) - 1:
             speed = approach_speed(self._errors.length - self._errors.in_track, self._gains)

@@ -14,7 +14,7 @@ from collections.abc import Collection
 
 import numpy as np
 
-from services.guidance.core import Guidance
+from services.guidance.core import Guidance, step_ends
 from services.guidance.cover import covered_crab
 from shared.geometry import neutral_feet
 from shared.lifecycle import HARDWARE_CLOCK, OperatorAction, following, too_old
@@ -60,6 +60,8 @@ def build(node: Node, args: argparse.Namespace) -> Service:
     imu = node.subscribe("sensors/imu", Timing.THIS_TICK, max_age_s=cfg.timing.max_age_imu_s)
     lps = node.subscribe("sensors/lps", Timing.THIS_TICK, max_age_s=cfg.timing.max_age_lps_s)
     mission = node.subscribe("mission")
+    # The planner's step phase: a turn in place ends (the walk begins) at a step's end.
+    feet = node.subscribe("control/feet", Timing.PREVIOUS_TICK, max_age_s=cfg.timing.max_age_feet_s)
     operator = node.subscribe("operator/command", actuating=True)
     # Legs' life cycle: a walk or a mission only for a robot that stands ready (not one
     # disarmed or e-stopped: it would walk off the moment it is armed again).
@@ -146,7 +148,9 @@ def build(node: Node, args: argparse.Namespace) -> Service:
             refuse_scenario()  # before this tick's command: not one scripted tick on hardware
         core = guidance.current
         before = core.crab_guard.turns
-        motion, progress, track = core.update(tick.clock.stamp, tick[lps], tick[imu])
+        # control/feet of the tick before, and the planner takes this command a tick later
+        step_end = step_ends(tick[feet], 2.0 * cfg.control_period_s)
+        motion, progress, track = core.update(tick.clock.stamp, tick[lps], tick[imu], step_end)
         node.state = progress.state
         if core.crab_guard.turns > before:
             count_crab_turn(motion)
