@@ -16,7 +16,9 @@ from services.guidance.core import (
     AT_WAYPOINT_M,
     Guidance,
     GuidanceState,
+    InPlaceTurn,
     PositionFilter,
+    StepEnds,
     TrackErrors,
     Turning,
     approach_speed,
@@ -24,7 +26,6 @@ from services.guidance.core import (
     course_command,
     fix_xy,
     mission_tracks,
-    step_ends,
     track_errors,
     walk_command,
 )
@@ -42,13 +43,15 @@ MAX_YAW_RATE = math.radians(CFG.gait.max_yaw_rate_dps)
 MAX_GAP = CFG.timing.max_age_lps_s
 DT = CFG.control_period_s
 COVERED = covered_crab(neutral_feet(CFG), CFG.gait.step_size_m, CFG.camera)
-TURN = Turning.of(GAINS, MAX_YAW_RATE, COVERED)
+TURN = Turning.of(CFG)
 TOLERANCE = math.radians(GAINS.heading_tolerance_deg)
 XY = np.array
 
 
 def guidance(gains=UNFILTERED, script=None) -> Guidance:
-    return Guidance(gains, MAX_YAW_RATE, MAX_GAP, script, covered_crab=COVERED)
+    return Guidance(
+        gains, MAX_GAP, script, turn=dataclasses.replace(TURN, k_heading=gains.k_heading)
+    )
 
 
 def mission(*waypoints, gains=UNFILTERED) -> Guidance:
@@ -300,27 +303,49 @@ def test_guidance_turns_in_place_onto_a_track_then_walks(walk_mode: str) -> None
     assert outs[-1][1].state == DONE and math.dist(pos, (1.0, 1.0)) < 0.05
 
 
-def test_guidance_in_place_rule_starts_beyond_its_angle_and_ends_within_tolerance() -> None:
+def test_guidance_in_place_turn_starts_beyond_its_angle_and_ends_within_tolerance() -> None:
     small = math.radians(GAINS.turn_in_place_deg) * 0.9
-    assert not TURN.in_place_next(False, small, small, True)  # walking: a small error walks on
-    assert TURN.in_place_next(False, 1.1 * TURN.in_place, 0.0, True)  # beyond its angle
-    assert TURN.in_place_next(False, 0.0, 1.1 * COVERED, True)  # a crab beyond the cover
-    assert TURN.in_place_next(True, small, small, True)  # turning: on until within tolerance
-    assert TURN.in_place_next(True, 0.9 * TOLERANCE, 0.0, False)  # and at a step's end
-    assert not TURN.in_place_next(True, 0.9 * TOLERANCE, 0.0, True)
+    assert InPlaceTurn(TURN).update(small, small, True) is None  # a small error: walk on
+    assert InPlaceTurn(TURN).update(1.1 * TURN.in_place, 0.0, False) is not None  # beyond it
+    half = 0.5 * TURN.in_place
+    beyond = InPlaceTurn(TURN).update(half, 1.1 * COVERED, False)  # a crab beyond the cover
+    assert beyond == TURN.step_rate(half)
+    turn = InPlaceTurn(TURN)
+    first = turn.update(2 * TURN.step_turn, 0.0, False)
+    assert first == TURN.max_yaw_rate  # a full step's turn at the fastest rate
+    assert turn.update(small, small, False) == first  # held through the step
+    assert turn.update(small, small, True) == pytest.approx(2 * TURN.min_frequency * small)
+    assert turn.update(0.9 * TOLERANCE, 0.0, False) is not None  # ends only at a step's end
+    assert turn.update(0.9 * TOLERANCE, 0.0, True) is None
 
 
-def test_guidance_a_step_ends_within_the_time_left_of_its_phase() -> None:
-    def feet(phase: float, f: float, state: str = "walking") -> FootTargets:
+def test_guidance_in_place_step_rate_turns_the_rest_in_one_step() -> None:
+    # eq. 1 for the farthest foot: a step at the fastest rate turns S_s / R, a smaller rest is
+    # turned in one step at f_min (it lasts 1 / (2 f_min))
+    radius = float(np.max(np.hypot(*neutral_feet(CFG)[:, :2].T)))
+    assert TURN.step_turn == pytest.approx(CFG.gait.step_size_m / radius)
+    rest = 0.5 * TURN.step_turn
+    rate = TURN.step_rate(-rest)
+    assert abs(rate) * radius / (2 * CFG.gait.step_size_m) < TURN.min_frequency  # f_min step
+    assert rate / (2 * TURN.min_frequency) == pytest.approx(-rest)
+    assert TURN.step_rate(-1.5 * TURN.step_turn) == -TURN.max_yaw_rate
+
+
+def test_guidance_a_step_end_is_said_once_per_step() -> None:
+    def feet(phase: float, f: float, index: int = 1, state: str = "walking") -> FootTargets:
         return FootTargets(
             stamp=0.0, tick=0, feet=np.zeros((6, 3)), swing=np.zeros(6, bool),
-            body_pose=np.zeros(4), phase=phase, step_frequency_hz=f, step_index=1, state=state,
+            body_pose=np.zeros(4), phase=phase, step_frequency_hz=f, step_index=index,
+            state=state,
         )  # fmt: skip
 
-    assert step_ends(None, DT) and step_ends(feet(0.2, 0.0, "standing"), DT)
+    ends = StepEnds(0.021)
+    assert ends.update(None) and ends.update(feet(0.2, 0.0, state="standing"))
     # 0.5 Hz: a step lasts 1 s; at phase 0.49 (step progress 0.98) 0.02 s are left
-    assert step_ends(feet(0.49, 0.5), 0.021) and not step_ends(feet(0.49, 0.5), 0.019)
-    assert step_ends(feet(0.99, 0.5), 0.021) and not step_ends(feet(0.7, 0.5), 0.5)
+    assert not ends.update(feet(0.47, 0.5))
+    assert ends.update(feet(0.49, 0.5)) and not ends.update(feet(0.495, 0.5))  # once
+    assert not ends.update(feet(0.7, 0.5, 2)) and ends.update(feet(0.995, 0.5, 2))
+    assert not StepEnds(0.019).update(feet(0.49, 0.5))
 
 
 @pytest.mark.parametrize("final", [math.pi / 2, -2.5])

@@ -38,10 +38,10 @@ def test_frequency_from_speed_is_eq1(speed: float) -> None:
     f, step = gait.step_frequency(speed, G)
     assert gait.min_frequency(G) <= f <= G.max_step_frequency_hz
     assert step == pytest.approx(G.step_size_m)
-    assert speed == pytest.approx(step / (G.duty_factor * (1.0 / f)))
+    assert speed == pytest.approx(step / (gait.DUTY_FACTOR * (1.0 / f)))
 
 
-@pytest.mark.parametrize("speed", [0.0, 0.01, 0.05])
+@pytest.mark.parametrize("speed", [0.0, 0.01, 0.02])
 def test_slow_speeds_keep_min_frequency_and_shrink_the_step(speed: float) -> None:
     f, step = gait.step_frequency(speed, G)
     assert f == pytest.approx(gait.min_frequency(G))

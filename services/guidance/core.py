@@ -14,8 +14,9 @@ from enum import Enum
 
 import numpy as np
 
-from shared.config import GuidanceGains
-from shared.geometry import wrap_angle
+from services.guidance.cover import covered_crab
+from shared.config import GuidanceGains, RobotConfig
+from shared.geometry import neutral_feet, wrap_angle
 from shared.messages import FootTargets, GuidanceProgress, Imu, LpsFix, Mission, MotionCommand
 from shared.scenario import Scenario
 
@@ -89,15 +90,21 @@ class Turning:
     covered: float  # rad, the widest crab angle whose footholds the camera sees (cover.py)
     in_place: float  # rad, a heading error beyond this: stop and turn in place
     tolerance: float  # rad, turning in place ends within this of the heading wanted
+    step_turn: float  # rad, S_s / R: one full step of a turn in place (R: the farthest foot)
+    min_frequency: float  # Hz, gait.min_step_frequency_hz: the slowest stride
 
     @classmethod
-    def of(cls, gains: GuidanceGains, max_yaw_rate: float, covered: float) -> Turning:
+    def of(cls, cfg: RobotConfig) -> Turning:
+        neutral = neutral_feet(cfg)
+        farthest = float(np.max(np.hypot(neutral[:, 0], neutral[:, 1])))
         return cls(
-            gains.k_heading,
-            max_yaw_rate,
-            covered,
-            math.radians(gains.turn_in_place_deg),
-            math.radians(gains.heading_tolerance_deg),
+            k_heading=cfg.guidance.k_heading,
+            max_yaw_rate=math.radians(cfg.gait.max_yaw_rate_dps),
+            covered=covered_crab(neutral, cfg.gait.step_size_m, cfg.camera),
+            in_place=math.radians(cfg.guidance.turn_in_place_deg),
+            tolerance=math.radians(cfg.guidance.heading_tolerance_deg),
+            step_turn=cfg.gait.step_size_m / farthest,
+            min_frequency=cfg.gait.min_step_frequency_hz,
         )
 
     @property
@@ -111,14 +118,47 @@ class Turning:
         rate = feedforward + self.k_heading * float(wrap_angle(target - yaw))
         return float(np.clip(rate, -self.max_yaw_rate, self.max_yaw_rate))
 
-    def in_place_next(self, turning: bool, error: float, crab: float, step_end: bool) -> bool:
-        """Turn in place (zero speed) this tick: from a heading error (rad, to the yaw wanted)
-        beyond `in_place`, or a crab angle (rad) beyond the cover, until the error is within
-        `tolerance` at a `step_end` (the planner's step ends this tick, or none is going on:
-        the planner plans a step for the command at its start, so the walk begins with one)."""
-        if abs(error) > self.in_place or abs(crab) > self.covered:
-            return True
-        return turning and (abs(error) > self.tolerance or not step_end)
+    def step_rate(self, error: float) -> float:
+        """Yaw rate (rad/s) of one planner step of a turn in place by `error` (rad). Eq. 1 for
+        the farthest foot (radius R): at a rate w with f = w R / (2 S_s) within the clamp a step
+        lasts 1 / (2 f) and turns S_s / R whatever w; so the fastest rate while the error is
+        that large, else one step at f_min that turns exactly the rest: w = 2 f_min error."""
+        if abs(error) >= self.step_turn:
+            return math.copysign(self.max_yaw_rate, error)
+        return 2.0 * self.min_frequency * error
+
+
+class InPlaceTurn:
+    """Turning in place, one planner step at a time: the planner plans each step for the
+    command at its start, so the yaw rate is chosen at a step's end (`Turning.step_rate`) and
+    held through the step, and the walk resumes at a step's end too, with a step planned for
+    it. Starts at a heading error beyond `in_place` or a crab angle beyond the cover; ends
+    at a step's end within `tolerance`."""
+
+    def __init__(self, turn: Turning) -> None:
+        self._turn = turn
+        self._rate: float | None = None  # rad/s, held for this step; None: not turning
+
+    @property
+    def active(self) -> bool:
+        return self._rate is not None
+
+    def start(self, error: float) -> None:
+        """Turn in place by `error` (rad) from now, whatever the error."""
+        self._rate = self._turn.step_rate(error)
+
+    def update(self, error: float, crab: float, step_end: bool) -> float | None:
+        """The yaw rate (rad/s) to turn in place at this tick, or None (walk), for the heading
+        error (rad, the yaw wanted less the yaw), the crab angle (rad) and whether the
+        planner's step ends this tick (`StepEnds`)."""
+        t = self._turn
+        if self._rate is None:
+            if abs(error) <= t.in_place and abs(crab) <= t.covered:
+                return None
+        elif not step_end:
+            return self._rate
+        self._rate = None if abs(error) <= t.tolerance else t.step_rate(error)
+        return self._rate
 
 
 class CrabGuard:
@@ -130,10 +170,10 @@ class CrabGuard:
 
     def __init__(self, turn: Turning) -> None:
         self._turn = turn
+        self._in_place = InPlaceTurn(turn)
         self._command: tuple[float, float, float] | None = None  # (m/s, rad, rad/s)
         self._course: float | None = None  # rad, world direction of travel of the command
         self._stamp = 0.0  # s, when `_course` was last carried on
-        self._turning = False
         self.turns = 0  # commands turned toward: the counter `crab_turns`
 
     def command(
@@ -147,41 +187,51 @@ class CrabGuard:
     ) -> MotionCommand:
         """The MotionCommand of the command (`speed` m/s, `crab` rad, `yaw_rate` rad/s) at bus
         time `t` (s) and IMU `yaw` (rad; None: stale, then a beyond-cover command stands);
-        `step_end`: as `Turning.in_place_next`."""
+        `step_end`: as `InPlaceTurn.update`."""
         if speed < 0.0:  # backwards is forwards at crab + pi
             speed, crab = -speed, crab + math.pi
         crab = float(wrap_angle(crab))
         if (speed, crab, yaw_rate) != self._command:
-            self._command, self._course, self._turning = (speed, crab, yaw_rate), None, False
+            self._command, self._course = (speed, crab, yaw_rate), None
+            self._in_place = InPlaceTurn(self._turn)
         if speed == 0.0 or abs(crab) <= self._turn.covered:
             return MotionCommand(stamp=t, speed=speed, crab=crab, yaw_rate=yaw_rate)
         if yaw is None:
             return still(t)
         if self._course is None:
-            self._course, self._stamp, self._turning = yaw + crab, t, True
+            self._course, self._stamp = yaw + crab, t
             self.turns += 1
         self._course += yaw_rate * (t - self._stamp)
         self._stamp = t
         target = self._course - float(np.clip(crab, -self._turn.aim, self._turn.aim))
         error = float(wrap_angle(target - yaw))
         along = float(wrap_angle(self._course - yaw))
-        self._turning = self._turn.in_place_next(self._turning, error, along, step_end)
+        in_place = self._in_place.update(error, along, step_end)
+        if in_place is not None:
+            return MotionCommand(stamp=t, speed=0.0, crab=along, yaw_rate=yaw_rate + in_place)
         return MotionCommand(
-            stamp=t,
-            speed=0.0 if self._turning else speed,
-            crab=along,
-            yaw_rate=self._turn.rate(target, yaw, yaw_rate),
+            stamp=t, speed=speed, crab=along, yaw_rate=self._turn.rate(target, yaw, yaw_rate)
         )
 
 
-def step_ends(feet: FootTargets | None, dt: float) -> bool:
-    """The planner's step (of the latest control/feet, None: none) ends within the next
-    `dt` s, or no step is going on (not walking): its phase runs two steps per stride at
-    step_frequency_hz."""
-    if feet is None or feet.state != "walking" or feet.step_frequency_hz <= 0.0:
-        return True
-    progress = (2.0 * feet.phase) % 1.0  # of the step: two per stride
-    return (1.0 - progress) / (2.0 * feet.step_frequency_hz) <= dt
+class StepEnds:
+    """Whether the planner's step ends within the next `dt` s (from the latest control/feet:
+    its phase runs two steps per stride at step_frequency_hz), said once per step; always
+    when no step is going on (not walking)."""
+
+    def __init__(self, dt: float) -> None:
+        self._dt = dt
+        self._said: int | None = None  # step_index of the step whose end was said
+
+    def update(self, feet: FootTargets | None) -> bool:
+        if feet is None or feet.state != "walking" or feet.step_frequency_hz <= 0.0:
+            self._said = None
+            return True
+        progress = (2.0 * feet.phase) % 1.0  # of the step
+        if (1.0 - progress) / (2.0 * feet.step_frequency_hz) > self._dt:
+            return False
+        said, self._said = self._said, feet.step_index
+        return said != feet.step_index
 
 
 def mission_tracks(start: np.ndarray, waypoints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -253,19 +303,17 @@ class Guidance:
     def __init__(
         self,
         gains: GuidanceGains,
-        max_yaw_rate: float,
         max_fix_gap_s: float,
         script: Scenario | None = None,
         *,
-        covered_crab: float,
+        turn: Turning,
     ) -> None:
         """`script`: a scenario; its `commands` drive script mode, its `waypoints` (and final
-        heading) are the first mission. `max_yaw_rate` rad/s; `max_fix_gap_s`: LPS older than
-        this is stale; `covered_crab` (rad): the widest crab angle whose footholds the camera
-        sees (`cover.covered_crab`)."""
+        heading) are the first mission; `max_fix_gap_s` (s): LPS older than
+        this is stale; `turn`: how to turn (`Turning.of` the config)."""
         self._gains = gains
-        self._turn = Turning.of(gains, max_yaw_rate, covered_crab)
-        self.crab_guard = CrabGuard(self._turn)
+        self._turn = turn
+        self.crab_guard = CrabGuard(turn)
         self._filter = PositionFilter(gains.lps_filter_tau_s, max_fix_gap_s)
         self._script = script if script is not None and script.commands else None
         self._jog: tuple[float, float, float] | None = None  # (m/s, rad, rad/s)
@@ -291,7 +339,7 @@ class Guidance:
         self._waypoints = np.asarray(waypoints, dtype=float) if len(waypoints) else None
         self._final_heading = final_heading
         self._aligned = final_heading is None  # the final heading is reached (or none)
-        self._turning = False  # turning in place (TURNING)
+        self._in_place = InPlaceTurn(self._turn)
         if self._waypoints is not None:
             self._jog = None
         self._points: np.ndarray | None = None  # track points, set at mission start
@@ -311,7 +359,7 @@ class Guidance:
     ) -> tuple[MotionCommand, GuidanceProgress, Mission | None]:
         """One tick at bus time `t` (s) with this tick's fresh LPS fix and IMU sample (None:
         stale; an invalid fix is none); `step_end`: the planner's step ends within this tick
-        or none is going on (`step_ends`). Returns control/motion, guidance/progress and, on
+        or none is going on (`StepEnds`). Returns control/motion, guidance/progress and, on
         the tick a mission starts, its ground track (guidance/mission: the track points)."""
         self._step_end = step_end
         started = self._points is not None
@@ -354,8 +402,8 @@ class Guidance:
         self, t: float, position: np.ndarray, yaw: float
     ) -> tuple[GuidanceState, MotionCommand]:
         """Switch tracks while the in-track distance reaches the track length less the filter's
-        lag tau v (README.md), then steer; turn in place where `Turning.in_place_next` says,
-        and at the last waypoint to the final heading."""
+        lag tau v (README.md), then steer; turn in place where `InPlaceTurn` says, and at
+        the last waypoint to the final heading."""
         lag = self._gains.lps_filter_tau_s * self._speed
         while self._track < len(self._dest):
             a, b = self._points[self._track], self._points[self._track + 1]
@@ -367,22 +415,28 @@ class Guidance:
             return self._final_turn(t, yaw)
         course = course_command(self._errors, self._gains)
         crab, yaw_rate, error = walk_command(course, yaw, self._yaw_hold, self._gains, self._turn)
-        self._turning = self._turn.in_place_next(self._turning, error, crab, self._step_end)
+        in_place = self._in_place.update(error, crab, self._step_end)
+        if in_place is not None:
+            turning = MotionCommand(stamp=t, speed=0.0, crab=crab, yaw_rate=in_place)
+            return GuidanceState.TURNING, turning
         speed = self._gains.cruise_speed_mps
         if self._track == len(self._dest) - 1:
             speed = approach_speed(self._errors.length - self._errors.in_track, self._gains)
-        state = GuidanceState.TURNING if self._turning else GuidanceState.TRACKING
-        return state, MotionCommand(
-            stamp=t, speed=0.0 if self._turning else speed, crab=crab, yaw_rate=yaw_rate
+        return GuidanceState.TRACKING, MotionCommand(
+            stamp=t, speed=speed, crab=crab, yaw_rate=yaw_rate
         )
 
     def _final_turn(self, t: float, yaw: float) -> tuple[GuidanceState, MotionCommand]:
         """At the last waypoint: turn in place to the final heading, DONE within tolerance."""
-        if self._final_heading is not None:
-            self._aligned = abs(wrap_angle(self._final_heading - yaw)) <= self._turn.tolerance
-        if self._aligned:
+        if self._final_heading is None:
             return GuidanceState.DONE, still(t)
-        rate = self._turn.rate(self._final_heading, yaw)
+        error = float(wrap_angle(self._final_heading - yaw))
+        if not self._in_place.active and abs(error) > self._turn.tolerance:
+            self._in_place.start(error)  # at the waypoint: any error beyond the tolerance
+        rate = self._in_place.update(error, 0.0, self._step_end)
+        if rate is None:
+            self._aligned = True
+            return GuidanceState.DONE, still(t)
         return GuidanceState.TURNING, MotionCommand(stamp=t, speed=0.0, crab=0.0, yaw_rate=rate)
 
     def _progress(self, t: float, state: GuidanceState) -> GuidanceProgress:

@@ -14,9 +14,7 @@ from collections.abc import Collection
 
 import numpy as np
 
-from services.guidance.core import Guidance, step_ends
-from services.guidance.cover import covered_crab
-from shared.geometry import neutral_feet
+from services.guidance.core import Guidance, StepEnds, Turning
 from shared.lifecycle import HARDWARE_CLOCK, OperatorAction, following, too_old
 from shared.messages import Message, Mission, MotionCommand, OperatorCommand
 from shared.runtime import Node, Service, Tick, Timing, service_main
@@ -71,16 +69,17 @@ def build(node: Node, args: argparse.Namespace) -> Service:
     scenario: list[Scenario] = [] if args.scenario is None else [args.scenario]  # [] refused
     # The widest crab angle whose footholds the camera sees (cover.py): beyond it guidance
     # turns the body toward the walking direction ("look where you walk").
-    covered = covered_crab(neutral_feet(cfg), cfg.gait.step_size_m, cfg.camera)
-    node.details["crab_covered_deg"] = round(math.degrees(covered), 1)
+    turn = Turning.of(cfg)
+    node.details["crab_covered_deg"] = round(math.degrees(turn.covered), 1)
+    # control/feet of the tick before, and the planner takes this command a tick later
+    step_ends = StepEnds(2.0 * cfg.control_period_s)
 
     def new_guidance() -> Guidance:
         core = Guidance(
             cfg.guidance,
-            max_yaw_rate=math.radians(cfg.gait.max_yaw_rate_dps),
             max_fix_gap_s=cfg.timing.max_age_lps_s,
             script=scenario[0] if scenario else None,
-            covered_crab=covered,
+            turn=turn,
         )
         if missions:
             core.set_mission(*missions[-1])
@@ -128,7 +127,7 @@ def build(node: Node, args: argparse.Namespace) -> Service:
         node.log.info(
             "crab angle beyond the camera's %.0f deg: turning the body toward the walking "
             "direction (kept in the world) before walking on; now %.0f deg",
-            math.degrees(covered),
+            math.degrees(turn.covered),
             math.degrees(motion.crab),
         )
 
@@ -148,8 +147,7 @@ def build(node: Node, args: argparse.Namespace) -> Service:
             refuse_scenario()  # before this tick's command: not one scripted tick on hardware
         core = guidance.current
         before = core.crab_guard.turns
-        # control/feet of the tick before, and the planner takes this command a tick later
-        step_end = step_ends(tick[feet], 2.0 * cfg.control_period_s)
+        step_end = step_ends.update(tick[feet])
         motion, progress, track = core.update(tick.clock.stamp, tick[lps], tick[imu], step_end)
         node.state = progress.state
         if core.crab_guard.turns > before:

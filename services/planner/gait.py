@@ -12,6 +12,8 @@ import numpy as np
 from shared.config import Gait
 from shared.geometry import TRIPOD_A, TRIPOD_B
 
+DUTY_FACTOR = 0.5  # 1, beta = T_support / T_stride of the tripod gait (eq. 1): not a config key
+
 
 def swing_tripod(step_index: int) -> tuple[int, ...]:
     """Legs that swing in step `step_index` (counted from 1): tripod A on odd steps."""
@@ -48,10 +50,11 @@ def reachable_twist(twist: np.ndarray, feet_xy: np.ndarray, gait: Gait) -> np.nd
 
 def step_frequency(fastest_foot_speed: float, gait: Gait) -> tuple[float, float]:
     """(stride frequency f in Hz, step size in m) for the fastest support foot's speed (m/s):
-    eq. 1, f = u / (2 S_s), clamped to [f_min, f_max]; the step is u / (2 f)."""
+    eq. 1, f = beta u / S_s (u / (2 S_s)), clamped to [f_min, f_max]; the step is beta u / f."""
     f_max = gait.max_step_frequency_hz
-    f = float(np.clip(fastest_foot_speed / (2.0 * gait.step_size_m), min_frequency(gait), f_max))
-    return f, fastest_foot_speed / (2.0 * f)
+    u = DUTY_FACTOR * fastest_foot_speed  # exact: beta is a power of two
+    f = float(np.clip(u / gait.step_size_m, min_frequency(gait), f_max))
+    return f, u / f
 
 
 def min_frequency(gait: Gait) -> float:
