@@ -1,6 +1,6 @@
 name: course
-description: Waypoints past two obstacles (60 mm, 30 mm), up onto a 50 mm platform, down off it, then over a 100 mm ramp (10 deg up and down); the robot faces its track (turn mode) so the camera sees the terrain ahead.
-duration_s: 78
+description: Waypoints past two obstacles (60 mm, 30 mm), up onto a 50 mm platform, down off it, then over a 100 mm ramp (10 deg up and down); the robot faces its track (turn mode, the default) so the camera sees the terrain ahead.
+duration_s: 90
 start: {x_m: 0.0, y_m: 0.0, yaw_deg: 0.0}
 config: {guidance.walk_mode: turn}
 terrain:

@@ -307,9 +307,9 @@ def test_guidance_in_place_turn_starts_beyond_its_angle_and_ends_within_toleranc
     small = math.radians(GAINS.turn_in_place_deg) * 0.9
     assert InPlaceTurn(TURN).update(small, small, True) is None  # a small error: walk on
     assert InPlaceTurn(TURN).update(1.1 * TURN.in_place, 0.0, False) is not None  # beyond it
-    half = 0.5 * TURN.in_place
-    beyond = InPlaceTurn(TURN).update(half, 1.1 * COVERED, False)  # a crab beyond the cover
-    assert beyond == TURN.step_rate(half)
+    off = 0.75 * TURN.in_place  # beyond the tolerance
+    beyond = InPlaceTurn(TURN).update(off, 1.1 * COVERED, False)  # a crab beyond the cover
+    assert beyond == TURN.step_rate(off)
     turn = InPlaceTurn(TURN)
     first = turn.update(2 * TURN.step_turn, 0.0, False)
     assert first == TURN.max_yaw_rate  # a full step's turn at the fastest rate

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +16,7 @@ from shared import keys
 from shared.config import (
     DEFAULT_CONFIG_PATH,
     ConfigError,
+    GuidanceGains,
     RobotConfig,
     as_dict,
     config_from_text,
@@ -177,6 +179,7 @@ def test_run_config_reads_back_equal_and_is_not_resolved_twice(tmp_path: Path) -
 
 def test_a_robot_file_given_by_hand_takes_the_scenarios_overrides(tmp_path: Path) -> None:
     path = tmp_path / "robot.yaml"
-    path.write_text(yaml.safe_dump(as_dict(RobotConfig(name="other"))))
+    crab = dataclasses.replace(GuidanceGains(), walk_mode="crab")  # the course turns
+    path.write_text(yaml.safe_dump(as_dict(RobotConfig(name="other", guidance=crab))))
     cfg = resolve_run_config(path, load_scenario("course"))
     assert (cfg.name, cfg.guidance.walk_mode) == ("other", "turn")
