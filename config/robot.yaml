@@ -37,7 +37,7 @@ gait:  # Tripod gait of the foot trajectory planner (paper eqs. 1-5).
   body_height_m: 0.1  # m [0.03, 0.4]: H, body centre above the support plane
   foot_reach_m: 0.13  # m [0.05, 0.6]: horizontal distance from hip to the neutral foot position
   max_step_frequency_hz: 0.6  # Hz [0.1, 5.0]: stride frequency limit (what the servos can follow: config --check)
-  min_step_frequency_hz: 0.15  # Hz [0.05, 5.0]: slowest stride: below 2 f S_s the step shrinks instead
+  min_step_frequency_hz: 0.5  # Hz [0.05, 5.0]: slowest stride: below 2 f S_s the step shrinks instead
   max_speed_mps: 0.12  # m/s [0.01, 2.0]: commanded speed limit (<= 2 f_max S_s)
   max_yaw_rate_dps: 25.0  # deg/s [1.0, 180.0]: commanded yaw rate limit
   accel_mps2: 0.2  # m/s^2 [0.01, 5.0]: speed ramp for a smooth start

@@ -154,10 +154,10 @@ class Gait:
     max_step_frequency_hz: float = _f(
         0.6, "Hz", 0.1, 5.0, "stride frequency limit (what the servos can follow: config --check)"
     )
-    # guidance.min_speed_mps / (2 S_s) = 0.15 Hz: the slowest approach still walks full steps
-    # (eq. 1); slower than that the step shrinks.
+    # Above guidance.min_speed_mps / (2 S_s) = 0.15 Hz on purpose: the approach to the last
+    # waypoint walks shorter steps (30 mm at 0.03 m/s) rather than 3.3 s ones (decisions D7).
     min_step_frequency_hz: float = _f(
-        0.15, "Hz", 0.05, 5.0, "slowest stride: below 2 f S_s the step shrinks instead"
+        0.5, "Hz", 0.05, 5.0, "slowest stride: below 2 f S_s the step shrinks instead"
     )
     max_speed_mps: float = _f(0.12, "m/s", 0.01, 2.0, "commanded speed limit (<= 2 f_max S_s)")
     max_yaw_rate_dps: float = _f(25.0, "deg/s", 1.0, 180.0, "commanded yaw rate limit")

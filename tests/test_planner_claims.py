@@ -86,12 +86,13 @@ def test_the_ceiling_is_the_tibia_fold_near_the_hip_and_the_femur_lift_mid_strid
     assert np.all(ceiling_rise(near, femur_max_deg=110.0) == 0.0)
 
 
-def test_default_clamp_f_min_keeps_the_full_step_down_to_the_approach_speed() -> None:
-    approach = CFG.guidance.min_speed_mps  # guidance's slowest speed near a waypoint
-    assert gait.min_frequency(G) == pytest.approx(0.15)
+def test_default_clamp_f_min_is_half_a_hertz_the_full_step_from_a_tenth_m_per_s() -> None:
+    assert gait.min_frequency(G) == pytest.approx(0.5)
     assert gait.step_frequency(0.1, G) == pytest.approx((0.5, G.step_size_m))
-    assert gait.step_frequency(approach, G) == pytest.approx((0.15, G.step_size_m))
-    assert gait.step_frequency(0.9 * approach, G)[1] < G.step_size_m
+    assert gait.step_frequency(0.09, G)[1] < G.step_size_m
+    # the deviation of D7: guidance's slowest approach walks 30 mm steps, not S_s
+    approach = CFG.guidance.min_speed_mps
+    assert gait.step_frequency(approach, G) == pytest.approx((0.5, 0.03))
 
 
 def test_one_tick_at_a_tenth_m_per_s_is_2_mm() -> None:

@@ -41,7 +41,7 @@ def test_frequency_from_speed_is_eq1(speed: float) -> None:
     assert speed == pytest.approx(step / (gait.DUTY_FACTOR * (1.0 / f)))
 
 
-@pytest.mark.parametrize("speed", [0.0, 0.01, 0.02])
+@pytest.mark.parametrize("speed", [0.0, 0.01, 0.05])
 def test_slow_speeds_keep_min_frequency_and_shrink_the_step(speed: float) -> None:
     f, step = gait.step_frequency(speed, G)
     assert f == pytest.approx(gait.min_frequency(G))
