@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +15,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from services.sim.terrain import build_terrain
-from shared.scenario import SCENARIO_DIR, ScenarioError, load_scenario, parse, scenario_from_text
+from shared.scenario import (
+    SCENARIO_DIR,
+    ScenarioError,
+    load_mission,
+    load_scenario,
+    parse,
+    scenario_from_text,
+)
 
 GOOD: dict[str, Any] = {
     "name": "t",
@@ -171,3 +179,41 @@ def test_any_scenario_text_is_a_scenario_error_at_most(text: str) -> None:
         scenario_from_text(text, "fuzz")
     except ScenarioError as exc:
         assert "\n" not in str(exc)
+
+
+def test_a_final_heading_goes_with_waypoints_only() -> None:
+    base = {"name": "t", "duration_s": 5}
+    mission = parse({**base, "waypoints": [[1, 0]], "final_heading_deg": 90})
+    assert mission.final_heading_deg == 90.0
+    assert parse({**base, "waypoints": [[1, 0]]}).final_heading_deg is None
+    with pytest.raises(ScenarioError, match=r"final_heading_deg.*without waypoints"):
+        parse({**base, "commands": [{"t_s": 0}], "final_heading_deg": 90})
+    with pytest.raises(ScenarioError, match=r"final_heading_deg.*out of range"):
+        parse({**base, "waypoints": [[1, 0]], "final_heading_deg": 400})
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("waypoints: [[1, 0], [1, 1]]\n", ([[1.0, 0.0], [1.0, 1.0]], None)),
+        ("waypoints: [[1, 0]]\nfinal_heading_deg: -45\n", ([[1.0, 0.0]], -45.0)),
+    ],
+)
+def test_mission_file_with_an_optional_final_heading(
+    tmp_path: Path, text: str, expected: tuple[list[list[float]], float | None]
+) -> None:
+    path = tmp_path / "m.yaml"
+    path.write_text(text)
+    assert load_mission(path) == expected
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["final_heading_deg: 10\n", "waypoints: [[1, 0]]\nfinal_heading_deg: nan\n",
+     "waypoints: [[1, 0]]\nspeed: 1\n", "waypoints: []\n"],
+)  # fmt: skip
+def test_bad_mission_file_is_one_scenario_error(tmp_path: Path, text: str) -> None:
+    path = tmp_path / "m.yaml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=re.escape(f"mission {path}")):
+        load_mission(path)
