@@ -63,6 +63,8 @@ def _core(log: RunLog, cfg: RobotConfig) -> dict[str, Any]:
         "cpu_percent": _cpu_percent(log),
         "undecodable_in_log": log.undecodable,
     }
+    if "guidance" in log.status:  # commands turned toward: the camera's cover (guidance/cover.py)
+        out["crab_turns"] = log.status["guidance"].counters.get("crab_turns", 0)
     return out
 
 

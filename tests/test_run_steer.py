@@ -11,6 +11,7 @@ from test_run_scenarios import ROOT, near_deg, run_scenario
 
 from hexapod.recording import Recording
 from hexapod.runlog import read_log
+from services.guidance.cover import RING_SIZE
 
 pytestmark = pytest.mark.integration
 
@@ -22,16 +23,18 @@ CONFIGS = [
 
 
 def blind_once_walking(record: Path) -> list[tuple[int, int]]:
-    """(step, leg) of each foothold the camera never measured, of the steps requested once
-    the robot walks (the first command with a speed): the steps before, from standing and
-    turning in place at the start, are the start-up's (BLIND's part)."""
+    """(step, leg) of each foothold the camera never measured, after the start-up: the steps
+    before the robot walks (standing up, turning in place) and its first RING_SIZE steps of
+    walking, in which the rear legs land where no kept snapshot looked yet (the height ring
+    fills one snapshot per step; the start-up is BLIND's part)."""
     log = read_log(Recording(record))
     walks = next(c.stamp for c in log.get("control/motion") if c.speed > 0.0)
+    walking = [r for r in log.get("height/reply") if r.stamp > walks]
     blind = []
-    for r in log.get("height/reply"):
-        if r.stamp > walks:
-            pairs = zip(r.legs, r.valid, strict=True)
-            blind += [(r.step_index, int(leg)) for leg, ok in pairs if not ok]
+    for r in walking[RING_SIZE:]:
+        blind += [
+            (r.step_index, int(leg)) for leg, ok in zip(r.legs, r.valid, strict=True) if not ok
+        ]
     return blind
 
 
@@ -46,6 +49,7 @@ def test_crab_onto_a_step_looks_where_it_walks(
     assert not s["fell"] and s["missed_ticks"] == 0
     assert near_deg(s["travel_direction_deg"], crab) < 3.0, s["travel_direction_deg"]
     assert s["yaw_change_deg"] > 5.0  # the body turned toward the walking direction
+    assert s["crab_turns"] == 1
     feet = s["foothold_error_mm"]
     assert feet["rms"] < 5.0 and feet["max"] < 15.0, feet
     assert s["swing_collisions"] == 0
