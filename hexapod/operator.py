@@ -200,8 +200,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = add("walk", cmd_walk, "jog: walk at a speed, crab angle and yaw rate until `hexapod stop`")
     p.add_argument("--speed", type=_bounded(-2.0, 2.0), default=0.05, help="m/s (default 0.05)")
     p.add_argument("--crab", type=_bounded(-180.0, 180.0), default=0.0,
-                   help="deg from the body's +x, counter-clockwise (default 0)")  # fmt: skip
+                   help="deg from the body's +x, counter-clockwise (default 0); beyond what "
+                   "the camera covers guidance first turns the body toward it")  # fmt: skip
     p.add_argument("--yaw-rate", type=_bounded(-180.0, 180.0), default=0.0,
                    help="deg/s, counter-clockwise (default 0)")  # fmt: skip
     p = add("mission", cmd_mission, "send a mission: waypoints the robot walks to, in order")
-    p.add_argument("file", help="YAML file: waypoints: [[x, y], ...] (world m)")
+    p.add_argument(
+        "file",
+        help="YAML file: waypoints: [[x, y], ...] (world m), optionally final_heading_deg: "
+        "the world yaw to turn to in place at the last waypoint (deg, CCW from east)",
+    )
