@@ -45,6 +45,7 @@ DT = CFG.control_period_s
 COVERED = covered_crab(neutral_feet(CFG), CFG.gait.step_size_m, CFG.camera)
 TURN = Turning.of(CFG)
 TOLERANCE = math.radians(GAINS.heading_tolerance_deg)
+STOP = GAINS.cruise_speed_mps**2 / (2 * CFG.gait.accel_mps2)  # m, stopping to turn in place
 XY = np.array
 
 
@@ -211,8 +212,9 @@ def test_guidance_switches_waypoints_and_stops_at_the_last(walk_mode: str) -> No
 def test_guidance_switches_when_in_track_reaches_the_track_length() -> None:
     g = mission((0.0, 0.0), (1.0, 0.0), (1.0, 1.0))
     assert tick(g, 0.0, XY([0.0, 0.0]), 0.0)[1].leg_index == 1
-    _, before = tick(g, 0.1, XY([0.999, 0.3]), 0.0)
-    assert before.leg_index == 1 and before.in_track_m == pytest.approx(0.999)
+    near = 1.0 - STOP - 0.001  # short of the switch: walking on to turn in place, it stops
+    _, before = tick(g, 0.1, XY([near, 0.3]), 0.0)
+    assert before.leg_index == 1 and before.in_track_m == pytest.approx(near)
     _, after = tick(g, 0.2, XY([1.0, 0.3]), 0.0)  # in-track = length, well off the point
     assert after.leg_index == 2 and after.waypoints_reached == 2
     assert after.in_track_m == pytest.approx(0.3) and after.cross_track_m == pytest.approx(0.0)
@@ -231,7 +233,7 @@ def test_guidance_switches_when_the_robot_not_its_filtered_fix_reaches_the_waypo
         pos = pos + c.speed * DT * XY([math.cos(c.crab), math.sin(c.crab)])
     lag = GAINS.cruise_speed_mps * GAINS.lps_filter_tau_s
     assert lag > 0.02  # what the switch would be late by, without the allowance
-    assert abs(pos[0] - 2.0) < 0.1 * lag
+    assert abs(pos[0] + STOP - 2.0) < 0.1 * lag  # and stops there to turn in place
 
 
 # (remaining along the last track m, expected speed m/s)

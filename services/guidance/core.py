@@ -92,6 +92,7 @@ class Turning:
     tolerance: float  # rad, turning in place ends within this of the heading wanted
     step_turn: float  # rad, S_s / R: one full step of a turn in place (R: the farthest foot)
     min_frequency: float  # Hz, gait.min_step_frequency_hz: the slowest stride
+    accel: float  # m/s^2, gait.accel_mps2: the planner's speed ramp (a stop to turn, too)
 
     @classmethod
     def of(cls, cfg: RobotConfig) -> Turning:
@@ -105,6 +106,7 @@ class Turning:
             tolerance=math.radians(cfg.guidance.heading_tolerance_deg),
             step_turn=cfg.gait.step_size_m / farthest,
             min_frequency=cfg.gait.min_step_frequency_hz,
+            accel=cfg.gait.accel_mps2,
         )
 
     @property
@@ -402,13 +404,15 @@ class Guidance:
         self, t: float, position: np.ndarray, yaw: float
     ) -> tuple[GuidanceState, MotionCommand]:
         """Switch tracks while the in-track distance reaches the track length less the filter's
-        lag tau v (README.md), then steer; turn in place where `InPlaceTurn` says, and at
+        lag tau v (README.md) and, where the robot stops to turn in place onto the next track,
+        its stopping distance; then steer; turn in place where `InPlaceTurn` says, and at
         the last waypoint to the final heading."""
         lag = self._gains.lps_filter_tau_s * self._speed
         while self._track < len(self._dest):
             a, b = self._points[self._track], self._points[self._track + 1]
             self._errors = track_errors(a, b, position)
-            if self._errors.in_track < self._errors.length - lag:
+            early = lag + self._stopping_distance(self._track)
+            if self._errors.in_track < self._errors.length - early:
                 break
             self._track += 1
         if self._track == len(self._dest):
@@ -425,6 +429,17 @@ class Guidance:
         return GuidanceState.TRACKING, MotionCommand(
             stamp=t, speed=speed, crab=crab, yaw_rate=yaw_rate
         )
+
+    def _stopping_distance(self, track: int) -> float:
+        """m the robot walks on while it stops (v^2 / (2 accel), the planner's speed ramp)
+        after switching from `track`, if the next one turns it in place; else 0."""
+        if track + 2 >= len(self._points):
+            return 0.0
+        a, b, c = self._points[track : track + 3]
+        turn = wrap_angle(math.atan2(*(c - b)[::-1]) - math.atan2(*(b - a)[::-1]))
+        if abs(turn) <= self._turn.in_place:
+            return 0.0
+        return self._speed**2 / (2.0 * self._turn.accel)
 
     def _final_turn(self, t: float, yaw: float) -> tuple[GuidanceState, MotionCommand]:
         """At the last waypoint: turn in place to the final heading, DONE within tolerance."""
