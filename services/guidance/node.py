@@ -73,6 +73,7 @@ def build(node: Node, args: argparse.Namespace) -> Service:
     node.details["crab_covered_deg"] = round(math.degrees(turn.covered), 1)
     # control/feet of the tick before, and the planner takes this command a tick later
     step_ends = StepEnds(2.0 * cfg.control_period_s)
+    cores: list[Guidance | None] = [None]  # the core of the last tick
 
     def new_guidance() -> Guidance:
         core = Guidance(
@@ -146,8 +147,11 @@ def build(node: Node, args: argparse.Namespace) -> Service:
         if scenario and script_refused(node.alive, args.script_on_hardware):
             refuse_scenario()  # before this tick's command: not one scripted tick on hardware
         core = guidance.current
+        # Not on a core's first tick (an epoch's first): the planner's control/feet of the tick
+        # before waits for this node's control/motion of that tick, which there is none of.
+        first, cores[:] = core is not cores[0], [core]
         before = core.crab_guard.turns
-        step_end = step_ends.update(tick[feet])
+        step_end = True if first else step_ends.update(tick[feet])
         motion, progress, track = core.update(tick.clock.stamp, tick[lps], tick[imu], step_end)
         node.state = progress.state
         if core.crab_guard.turns > before:
