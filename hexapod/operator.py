@@ -149,13 +149,15 @@ def cmd_walk(args: argparse.Namespace) -> int:
 
 
 def cmd_mission(args: argparse.Namespace) -> int:
-    waypoints = load_mission(args.file)  # a bad file: one line, exit 2 (cli)
+    waypoints, final_deg = load_mission(args.file)  # a bad file: one line, exit 2 (cli)
+    final = None if final_deg is None else math.radians(final_deg)
 
     def act(link: OperatorLink, stamp: float) -> int:
         if _not_ready(link, "mission"):
             return 1
-        taken = _guidance_does(link, ("tracking", "stale_stop", "done"), len(waypoints))
-        if not confirmed(link, lambda: link.mission(stamp, waypoints), taken):
+        states = ("tracking", "turning", "stale_stop", "done")
+        taken = _guidance_does(link, states, len(waypoints))
+        if not confirmed(link, lambda: link.mission(stamp, waypoints, final), taken):
             return _unconfirmed("mission")
         print(f"robot {link.robot}: mission of {len(waypoints)} waypoints taken")
         return 0
@@ -198,8 +200,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = add("walk", cmd_walk, "jog: walk at a speed, crab angle and yaw rate until `hexapod stop`")
     p.add_argument("--speed", type=_bounded(-2.0, 2.0), default=0.05, help="m/s (default 0.05)")
     p.add_argument("--crab", type=_bounded(-180.0, 180.0), default=0.0,
-                   help="deg from the body's +x, counter-clockwise (default 0)")  # fmt: skip
+                   help="deg from the body's +x, counter-clockwise (default 0); beyond what "
+                   "the camera covers guidance first turns the body toward it")  # fmt: skip
     p.add_argument("--yaw-rate", type=_bounded(-180.0, 180.0), default=0.0,
                    help="deg/s, counter-clockwise (default 0)")  # fmt: skip
     p = add("mission", cmd_mission, "send a mission: waypoints the robot walks to, in order")
-    p.add_argument("file", help="YAML file: waypoints: [[x, y], ...] (world m)")
+    p.add_argument(
+        "file",
+        help="YAML file: waypoints: [[x, y], ...] (world m), optionally final_heading_deg: "
+        "the world yaw to turn to in place at the last waypoint (deg, CCW from east)",
+    )

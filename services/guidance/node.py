@@ -14,9 +14,9 @@ from collections.abc import Collection
 
 import numpy as np
 
-from services.guidance.core import Guidance
+from services.guidance.core import Guidance, StepEnds, Turning
 from shared.lifecycle import HARDWARE_CLOCK, OperatorAction, following, too_old
-from shared.messages import Message, Mission, OperatorCommand
+from shared.messages import Message, Mission, MotionCommand, OperatorCommand
 from shared.runtime import Node, Service, Tick, Timing, service_main
 from shared.scenario import Scenario, ScenarioError, load_scenario
 
@@ -58,22 +58,32 @@ def build(node: Node, args: argparse.Namespace) -> Service:
     imu = node.subscribe("sensors/imu", Timing.THIS_TICK, max_age_s=cfg.timing.max_age_imu_s)
     lps = node.subscribe("sensors/lps", Timing.THIS_TICK, max_age_s=cfg.timing.max_age_lps_s)
     mission = node.subscribe("mission")
+    # The planner's step phase: a turn in place ends (the walk begins) at a step's end.
+    feet = node.subscribe("control/feet", Timing.PREVIOUS_TICK, max_age_s=cfg.timing.max_age_feet_s)
     operator = node.subscribe("operator/command", actuating=True)
     # Legs' life cycle: a walk or a mission only for a robot that stands ready (not one
     # disarmed or e-stopped: it would walk off the moment it is armed again).
     mode = node.subscribe("control/mode", max_age_s=cfg.timing.max_age_command_s)
-    missions: list[np.ndarray] = []  # the latest Mission's waypoints, kept over clock epochs
+    # the latest Mission's (waypoints, final heading), kept over clock epochs
+    missions: list[tuple[np.ndarray, float | None]] = []
     scenario: list[Scenario] = [] if args.scenario is None else [args.scenario]  # [] refused
+    # The widest crab angle whose footholds the camera sees (cover.py): beyond it guidance
+    # turns the body toward the walking direction ("look where you walk").
+    turn = Turning.of(cfg)
+    node.details["crab_covered_deg"] = round(math.degrees(turn.covered), 1)
+    # control/feet of the tick before, and the planner takes this command a tick later
+    step_ends = StepEnds(2.0 * cfg.control_period_s)
+    cores: list[Guidance | None] = [None]  # the core of the last tick
 
     def new_guidance() -> Guidance:
         core = Guidance(
             cfg.guidance,
-            max_yaw_rate=math.radians(cfg.gait.max_yaw_rate_dps),
             max_fix_gap_s=cfg.timing.max_age_lps_s,
             script=scenario[0] if scenario else None,
+            turn=turn,
         )
         if missions:
-            core.set_mission(missions[-1])
+            core.set_mission(*missions[-1])
         return core
 
     guidance = node.per_epoch(new_guidance)
@@ -88,8 +98,9 @@ def build(node: Node, args: argparse.Namespace) -> Service:
     def on_mission(msg: Mission, _tick: Tick) -> None:
         if not_ready("mission"):
             return
-        missions[:] = [msg.waypoints]
-        guidance.current.set_mission(msg.waypoints)
+        final = float(msg.final_heading[0]) if len(msg.final_heading) else None
+        missions[:] = [(msg.waypoints, final)]
+        guidance.current.set_mission(msg.waypoints, final)
 
     def on_operator(msg: OperatorCommand, _tick: Tick) -> None:
         """stop, disarm and estop end the script, mission or jog (the robot halts in place);
@@ -112,6 +123,15 @@ def build(node: Node, args: argparse.Namespace) -> Service:
             guidance.current.stop()
         node.counters.add(f"operator:{action.value}")
 
+    def count_crab_turn(motion: MotionCommand) -> None:
+        node.counters.add("crab_turns")
+        node.log.info(
+            "crab angle beyond the camera's %.0f deg: turning the body toward the walking "
+            "direction (kept in the world) before walking on; now %.0f deg",
+            math.degrees(turn.covered),
+            math.degrees(motion.crab),
+        )
+
     def refuse_scenario() -> None:
         """Drop the scenario for good; a `mission` message's mission restarts from here."""
         scenario.clear()
@@ -126,8 +146,16 @@ def build(node: Node, args: argparse.Namespace) -> Service:
     def on_tick(tick: Tick) -> list[Message]:
         if scenario and script_refused(node.alive, args.script_on_hardware):
             refuse_scenario()  # before this tick's command: not one scripted tick on hardware
-        motion, progress, track = guidance.current.update(tick.clock.stamp, tick[lps], tick[imu])
+        core = guidance.current
+        # Not on a core's first tick (an epoch's first): the planner's control/feet of the tick
+        # before waits for this node's control/motion of that tick, which there is none of.
+        first, cores[:] = core is not cores[0], [core]
+        before = core.crab_guard.turns
+        step_end = True if first else step_ends.update(tick[feet])
+        motion, progress, track = core.update(tick.clock.stamp, tick[lps], tick[imu], step_end)
         node.state = progress.state
+        if core.crab_guard.turns > before:
+            count_crab_turn(motion)
         # the ground track of a mission, once at its start
         return [motion, progress] if track is None else [motion, progress, track]
 
