@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from hexapod.recording import recording_summary
-from hexapod.runlog import RunLog, landing_error_mm, landings, read_log
+from hexapod.runlog import RunLog, footings, landing_error_mm, landings, read_log
 from services.planner.heights import body_height_target
 from services.planner.reach import ReachCeiling
 from shared import messages as m
@@ -139,6 +139,20 @@ def _footholds(log: RunLog, cfg: RobotConfig) -> dict[str, Any]:
     }
 
 
+def _footing(log: RunLog) -> dict[str, Any]:
+    """The planner's account of its landings from control/feet (`runlog.footings`): by footing
+    (measured, declared flat, blind), `blind_landings` apart so that one shows at a glance,
+    and `blind_holds`, the steps it did not take for a blind foothold."""
+    if not log.get("control/feet"):
+        return {}
+    account = footings(log)
+    return {
+        "landings": account.counts,
+        "blind_landings": account.counts["blind"],
+        "blind_holds": account.holds,
+    }
+
+
 def _cross_track(points: np.ndarray, waypoints: np.ndarray) -> np.ndarray:
     """Distance of each point to the nearest segment of the polyline (m)."""
     best = np.full(len(points), np.inf)
@@ -240,5 +254,6 @@ def summarize_log(log: RunLog, cfg: RobotConfig, duration_s: float | None = None
     out.update(recording_summary(log.recording, clocks, runs, duration_s, log.file_metadata))
     out.update(_truth(log, cfg))
     out.update(_footholds(log, cfg))
+    out.update(_footing(log))
     out.update(_guidance(log, cfg))
     return out

@@ -1,9 +1,12 @@
 """The run log: the decoded messages of one recording set, as the summary (`hexapod.metrics`)
 and the figures (`hexapod report`) read it, and the matcher of each predicted foothold to the
-landing of its swing (`landings`), which both use."""
+landing of its swing (`landings`), which both use; `footings`, the planner's own account of
+every landing (measured, declared flat or blind) and of every step it held, from control/feet
+alone (so the same on the robot as in the sim)."""
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import sys
@@ -79,6 +82,40 @@ class Landing:
     predicted: np.ndarray  # (2,) m, world xy (control/footholds, eqs. 6-10)
     touchdown: m.TruthTouchdown  # the leg's landing of that swing
     tip: np.ndarray  # (3,) m, world foot tip at the touchdown
+    footing: str  # m.FOOTINGS name of that landing (`footings`), "" if control/feet has none
+
+
+@dataclass
+class Footings:
+    """The planner's landings (swing leg id -> FOOTINGS name, by step index; a step tried
+    again after a hold keeps its index: the landing is the last) and its held steps."""
+
+    landed: dict[tuple[int, int], str] = field(default_factory=dict)  # (step, leg) -> name
+    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(m.FOOTINGS, 0))
+    holds: int = 0  # steps not taken for a blind foothold
+
+
+HOLDING = "holding"  # FootTargets.state of a held step (services.planner.planner.PlannerState)
+
+
+def footings(log: RunLog) -> Footings:
+    """Every landing as the planner published it: a leg in swing at one control/feet and not
+    at the next is a landing of the step of the first, of the footing the second gives the
+    leg (its stance now); a swing ended by a hold (the second in state "holding") is none.
+    A hold begins where the state turns "holding", or where a step tried again from a hold
+    (its request stamped at that tick) is held again."""
+    out = Footings()
+    feet: list[m.FootTargets] = log.get("control/feet")
+    asked = {fh.stamp for fh in log.get("control/footholds")}
+    for a, b in itertools.pairwise(feet):
+        if b.state == HOLDING:
+            out.holds += a.state != HOLDING or b.stamp in asked
+            continue
+        for i in np.flatnonzero(a.swing & ~b.swing):
+            name = m.FOOTINGS[int(b.footing[i])]
+            out.landed[(a.step_index, int(i) + 1)] = name
+            out.counts[name] += 1
+    return out
 
 
 def landings(log: RunLog, cfg: RobotConfig) -> tuple[list[Landing], int]:
@@ -99,6 +136,7 @@ def landings(log: RunLog, cfg: RobotConfig) -> tuple[list[Landing], int]:
     touchdowns: list[m.TruthTouchdown] = log.get("truth/touchdown")
     states = {s.stamp: s for s in log.get("truth/state")}
     joints = {j.stamp: j for j in log.get("sensors/joints")}
+    landed = footings(log).landed
     out, missed = [], 0
     for leg, swings in by_leg.items():
         ends = [t for t, _, _ in swings[1:]] + [math.inf]
@@ -111,7 +149,8 @@ def landings(log: RunLog, cfg: RobotConfig) -> tuple[list[Landing], int]:
             if state is None or js is None:
                 continue
             tips = body_to_world(state.position, state.rpy, body_fk(cfg, js.position))
-            out.append(Landing(fh.step_index, leg, fh.world_xy[i], td, tips[leg - 1]))
+            name = landed.get((fh.step_index, leg), "")
+            out.append(Landing(fh.step_index, leg, fh.world_xy[i], td, tips[leg - 1], name))
     out.sort(key=lambda x: (x.touchdown.stamp, x.leg))
     return out, missed
 

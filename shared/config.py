@@ -172,6 +172,12 @@ class Gait:
         "a halt holds the feet where they are (tripod stance) this long, then settles on six",
     )
     max_step_up_m: float = _f(0.08, "m", 0.0, 0.3, "highest terrain step the planner accepts")
+    # The camera never saw the ground under and around the standing robot; the first steps land
+    # there (services/planner/README.md, "Never step blind"). 0.4 m: the neutral feet (<= 0.29
+    # m out) and half a step beyond, for both robots.
+    flat_start_radius_m: float = _f(
+        0.4, "m", 0.0, 5.0, "declared flat: unmeasured ground this near the start pose (0 = none)"
+    )
     # The planner's heights are in the frame the legs tilt against (services.planner.heights);
     # taking the tilt command over into them brings that frame back to level, so tilt is left
     # with what the planner does not know. Body tilt error while it does: ~ rate x command /
@@ -203,6 +209,7 @@ class Camera:
     median_filter_px: int = _f(
         0, "px", 0, 7, "height service's median kernel on every depth image (odd, 0 = off)"
     )
+    snapshots: int = _f(6, "1", 1, 24, "height service: depth snapshots kept (the paper's 6)")
     fill_holes: bool = field(
         default=False,
         metadata={

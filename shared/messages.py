@@ -497,6 +497,15 @@ class FootTargets(Message):
     step_frequency_hz: float = num(0.0, 100.0, "Hz")
     step_index: int = integer(0)
     state: str = text()
+    footing: np.ndarray = arr(
+        "|u1", (6,), "per leg, FOOTINGS code of its landing (swing) or stance (support)", 0, 2
+    )
+
+
+# FootTargets.footing codes: the terrain height a foot lands (or stands) on was measured (a
+# depth snapshot's), declared flat (gait.flat_start_radius_m) or neither (blind).
+FOOTINGS = ("measured", "flat", "blind")
+MEASURED, FLAT, BLIND = range(len(FOOTINGS))
 
 
 @dataclass(frozen=True)

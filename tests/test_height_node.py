@@ -145,6 +145,7 @@ def feet(t: float, initialising: bool = False) -> m.FootTargets:
         step_frequency_hz=0.0 if initialising else 1.0,
         step_index=0,
         state="initialising" if initialising else "walking",
+        footing=np.zeros(6, np.uint8),
     )
 
 

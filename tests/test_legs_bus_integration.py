@@ -119,6 +119,7 @@ class Bench:
                 step_frequency_hz=1.0,
                 step_index=0,
                 state="walking",
+                footing=np.zeros(6, np.uint8),
             )
         )
 

@@ -20,7 +20,8 @@ def log_of(feet: list[np.ndarray], joints: list[np.ndarray], roll: float = 0.0) 
         t = 0.02 * k
         log.by_key["control/feet"].append(
             m.FootTargets(stamp=t, tick=k, feet=f, swing=np.zeros(6, bool), body_pose=np.zeros(4),
-                          phase=0.0, step_frequency_hz=0.5, step_index=0, state="walking")
+                          phase=0.0, step_frequency_hz=0.5, step_index=0, state="walking",
+                          footing=np.zeros(6, np.uint8))
         )  # fmt: skip
         log.by_key["cmd/joints"].append(m.JointCommand(stamp=t, tick=k, position=q))
         log.by_key["control/tilt"].append(m.TiltCommand(stamp=t, roll=roll, pitch=0.0, state=""))

@@ -51,7 +51,8 @@ def walk(path: Path, truth: bool) -> None:
         put(f, "control/feet", m.FootTargets(
             stamp=t, tick=k, feet=feet_world - body, swing=swing,
             body_pose=np.array([*body, 0.0]), phase=phase, step_frequency_hz=0.5,
-            step_index=k // HALF, state="walking"), k)  # fmt: skip
+            step_index=k // HALF, state="walking",
+            footing=np.zeros(6, np.uint8)), k)  # fmt: skip
         put(f, "guidance/progress", m.GuidanceProgress(
             stamp=t, leg_index=0, waypoints_total=2, waypoints_reached=0,
             cross_track_m=0.01 * np.sin(t), in_track_m=0.1 * t, done=False,

@@ -70,6 +70,7 @@ def feet(stamp: float) -> m.FootTargets:
         step_frequency_hz=0.0,
         step_index=0,
         state="walking",
+        footing=np.zeros(6, np.uint8),
     )
 
 

@@ -104,6 +104,7 @@ def feet_msg(pose: list[float]) -> m.FootTargets:
         step_frequency_hz=0.0,
         step_index=0,
         state="standing",
+        footing=np.zeros(6, np.uint8),
     )
 
 

@@ -34,10 +34,15 @@ from services.height.depth import prepare_depth
 from services.height.frames import CameraMount
 from services.height.ring import LEVEL, PoseHistory, SnapshotRing
 from services.height.search import Heights, Sweep, terrain_heights
+from shared.geometry import wrap_angle
 from shared.messages import DepthImage, Footholds, FootTargets, HeightReply, Imu
 from shared.runtime import Node, Service, Tick, Timing, service_main
 
 PLANNER_INITIALISING = "initialising"  # FootTargets.state while the planner has no pose
+SAME_VIEW_M = 0.01  # m, and
+SAME_VIEW_RAD = np.radians(1.0)  # rad: a snapshot this near the newest one's pose sees the same
+#   ground; it is not kept, so a robot standing still (a held step tried again) keeps the older
+#   views of the ground under it. Walking moves the body S_s / 2 (50 mm) between touchdowns.
 
 
 class Latency:
@@ -68,7 +73,7 @@ class HeightNode:
         self.node = node
         self.mount = CameraMount.from_config(cfg.camera)
         self.candidates = sweep.heights()
-        self.ring = SnapshotRing()
+        self.ring = SnapshotRing(cfg.camera.snapshots)
         self.poses = PoseHistory()
         self.attitudes = PoseHistory(angles=(0, 1))  # roll, pitch
         self.pose_tolerance_s = cfg.timing.max_age_feet_s
@@ -162,12 +167,21 @@ class HeightNode:
         if pose is None:
             counters.add("snapshot_no_pose")
             return
+        if len(self.ring) and same_view(self.ring.view().pose[-1], pose):
+            counters.add("snapshot_same_view")
+            return
         depth = prepare_depth(
             image.depth, self.node.cfg.camera.median_filter_px, self.node.cfg.camera.fill_holes
         )
         intrinsics = np.array([image.fx, image.fy, image.cx, image.cy])
         self.ring.push(depth, image.depth_scale_m, intrinsics, pose, image.stamp, attitude)
         counters.add("snapshots_taken")
+
+
+def same_view(a: np.ndarray, b: np.ndarray) -> bool:
+    """Two world body poses (x, y, z m, yaw rad) within SAME_VIEW_M and SAME_VIEW_RAD."""
+    moved = float(np.linalg.norm(b[:3] - a[:3]))
+    return moved < SAME_VIEW_M and abs(float(wrap_angle(b[3] - a[3]))) < SAME_VIEW_RAD
 
 
 def _positive(text: str) -> float:

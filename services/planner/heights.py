@@ -15,6 +15,7 @@ import numpy as np
 from services.planner.plane import to_body
 from services.planner.swing import smooth_step
 from shared.config import Gait
+from shared.messages import BLIND, FLAT, MEASURED
 
 RISE_BY_S = 0.5  # step progress (1) by which a rising body reaches its new height
 
@@ -60,6 +61,21 @@ def step_heights(lift_z: float, end_z: float | None, gait: Gait) -> StepHeights:
     end = end_z if known else lift_z
     start = max(lift_z, end)
     return StepHeights(lift_z, start, start + gait.step_height_m, end, known)
+
+
+def declared_flat(world_xy: np.ndarray, start_xy: np.ndarray, radius_m: float) -> np.ndarray:
+    """(k,) True for the footholds `world_xy` (k, 2) m within `radius_m` (m,
+    gait.flat_start_radius_m) of the start position `start_xy` (m): ground the operator
+    declared flat, never seen by the camera (the robot stood on it)."""
+    return np.hypot(*(np.asarray(world_xy) - start_xy).T) <= radius_m
+
+
+def footing(h: StepHeights, flat: bool) -> int:
+    """The FOOTINGS code of a swing's landing: MEASURED on a terrain height known and accepted
+    (`h.known`), else FLAT on declared-flat ground (`flat`), else BLIND."""
+    if h.known:
+        return MEASURED
+    return FLAT if flat else BLIND
 
 
 def body_height_target(support_z: np.ndarray, gait: Gait, apex_room: float) -> float:

@@ -90,7 +90,9 @@ from services.planner.heights import (
     BodyHeight,
     StepHeights,
     body_height_target,
+    declared_flat,
     foot_height_from_terrain,
+    footing,
     plan_z_row,
     step_heights,
 )
@@ -101,6 +103,9 @@ from services.planner.swing import SwingPath, plan_swing
 from shared.config import Gait, RobotConfig
 from shared.geometry import N_LEGS, clamp_tilt, neutral_feet
 from shared.messages import (
+    BLIND,
+    FLAT,
+    FOOTINGS,
     Footholds,
     FootTargets,
     HeightReply,
@@ -117,6 +122,10 @@ FINAL_STEPS = 2  # after the last swing of a stop: one step per tripod back to n
 LATE_REPLY_S = 0.25  # a height reply later in the swing is dropped: too little swing is left
 #                      to change its heights smoothly (the leg keeps its last support height)
 STAMP_EPS = 1e-6  # s, stamps closer than this are the same instant
+HOLD_BY_S = 0.1  # step progress (1) up to which a blind step is still not taken: the swing
+#                  feet have barely left their lift-off points (a tick past it at the fastest
+#                  step, s = 0.13: 4 mm up, h(s) S_h, and 2 mm along, g(s) S_s)
+HOLD_RETRY_S = 1.0  # s, a held step is tried again after this, if the command has changed
 
 
 class PlannerState(enum.Enum):
@@ -135,6 +144,11 @@ class PlannerState(enum.Enum):
     #                    gait.halt_hold_s of zero command STOPPING
     STOPPING = "stopping"  # the swing in progress ends, then each tripod makes one more step
     #                        to neutral (at zero speed), then STANDING
+    HOLDING = "holding"  # a swing foothold of the step was blind (neither measured nor declared
+    #                      flat, `heights.footing`): the step was not taken, all six feet stand
+    #                      where they are and the body stopped at once; a command that differs
+    #                      from the held one tries the step again (at most every HOLD_RETRY_S),
+    #                      a zero one is STANDING
 
 
 @dataclass(frozen=True)
@@ -190,7 +204,8 @@ class Mode:
 
     state: PlannerState = PlannerState.INITIALISING
     final_steps: int | None = None  # STOPPING: steps still to make after the one in progress
-    halted_at: float | None = None  # s, bus time at which the gait froze
+    halted_at: float | None = None  # s, bus time at which the gait froze (or held)
+    held: bytes | None = None  # HOLDING: the target twist (its bytes) whose step was blind
 
     def after_step(self) -> Mode:
         """The mode once a step has ended: a stop counts its final steps down to STANDING."""
@@ -206,6 +221,7 @@ class Request:
     """A swing's foothold request and what reading its height reply takes."""
 
     footholds: Footholds  # the control/footholds message
+    flat: np.ndarray  # (k,) bool per foothold: on declared-flat ground (`heights.declared_flat`)
     body_z: float  # plan-frame body z at the request (to read the reply's world heights)
     plan_z: np.ndarray  # (3,) level-frame offset -> plan z at the request (`plan_z_row`)
     replied: bool = False  # its reply was taken (applied or too late): a repeat is ignored
@@ -220,6 +236,7 @@ class Step:
     paths: Mapping[int, SwingPath] = field(default_factory=dict)  # swing leg id -> path, in
     #                                 the step's ground frame; empty: all six feet down
     heights: Mapping[int, StepHeights] = field(default_factory=dict)  # swing leg id -> heights
+    footing: Mapping[int, int] = field(default_factory=dict)  # swing leg id -> FOOTINGS code
     body: BodyHeight = BodyHeight(0.0, 0.0)  # the body z over the step progress
     request: Request | None = None  # None between steps
 
@@ -243,6 +260,8 @@ class TickState:
     ground_ref: np.ndarray = field(default_factory=GROUND_REF.copy)  # the step's ground frame
     swing_shift: np.ndarray = field(default_factory=lambda: np.zeros(N_LEGS))  # m, tilt taken
     #                                                   over by a swinging foot (`_take_over_tilt`)
+    footing: np.ndarray = field(default_factory=lambda: np.full(N_LEGS, FLAT, np.uint8))  # per
+    #                     leg, FOOTINGS code of the ground it stands on (the start: declared flat)
 
     def support(self, dt: float, swing: np.ndarray) -> None:
         """Carry the support feet (not `swing`) and the ground frame along for `dt` (s)."""
@@ -345,6 +364,8 @@ def next_mode(mode: Mode, stamp: float, target: np.ndarray, twist: np.ndarray, g
     command's `target` twist and the ramped `twist`."""
     if _moving(target):
         return Mode(PlannerState.WALKING)
+    if mode.state is PlannerState.HOLDING:
+        return Mode(PlannerState.STANDING)
     if mode.state is PlannerState.WALKING:
         mode = replace(mode, state=PlannerState.HALTING)
     if mode.state is PlannerState.HALTING and not np.any(twist):
@@ -352,6 +373,14 @@ def next_mode(mode: Mode, stamp: float, target: np.ndarray, twist: np.ndarray, g
     if mode.state is PlannerState.HALTED and stamp - mode.halted_at >= gait.halt_hold_s - STAMP_EPS:
         mode = replace(mode, state=PlannerState.STOPPING, final_steps=FINAL_STEPS)
     return mode
+
+
+def holding(mode: Mode, stamp: float, target: np.ndarray) -> bool:
+    """The hold goes on at bus time `stamp` (s) with the command's `target` twist: it is the
+    held one, or the hold is younger than HOLD_RETRY_S (a zero command ends it: `next_mode`)."""
+    if mode.state is not PlannerState.HOLDING or not _moving(target):
+        return False
+    return target.tobytes() == mode.held or stamp - mode.halted_at < HOLD_RETRY_S - STAMP_EPS
 
 
 def swing_mask(paths: Mapping[int, SwingPath]) -> np.ndarray:
@@ -424,7 +453,10 @@ class FootPlanner:
         self.mode = Mode()
         self.step = Step()
         self.now = TickState(self.params.neutral_xy.copy(), self.params.neutral[:, 2].copy())
-        self.unknown_heights = 0  # swings that landed without a known terrain height
+        self.landings = dict.fromkeys(FOOTINGS, 0)  # swings landed, by FOOTINGS name
+        self.blind_holds = 0  # steps not taken: a swing foothold was blind
+        self._start_xy = np.zeros(2)  # m, world xy of the first pose (declared-flat centre)
+        self.now.footing[:] = FLAT if cfg.gait.flat_start_radius_m > 0 else BLIND
         self.late_replies = 0
         self._published_at = -np.inf  # s, stamp of the last foot targets (`targets`)
         self._feet = feet_body(self.now, self.step)  # of `now` and `step` between calls:
@@ -458,15 +490,23 @@ class FootPlanner:
         bits = command_bits(command)
         if bits != self._target[0]:
             self._target = (bits, target_twist(command, self.params))
-        inputs = TickInputs(stamp, clamp_dt(cfg, dt), self._target[1], (roll, pitch))
+        held = holding(self.mode, stamp, self._target[1])
+        target = np.zeros(3) if held else self._target[1]
+        inputs = TickInputs(stamp, clamp_dt(cfg, dt), target, (roll, pitch))
         now = self.now
         now.twist, now.frequency = self._twist_tick.next(now.twist, inputs, self.params)
-        self.mode = next_mode(self.mode, stamp, inputs.target, now.twist, self.params.gait)
+        if not held:
+            self.mode = next_mode(self.mode, stamp, inputs.target, now.twist, self.params.gait)
         request = None
-        if self.mode.state not in (PlannerState.STANDING, PlannerState.HALTED):
+        if self.mode.state not in (
+            PlannerState.STANDING,
+            PlannerState.HALTED,
+            PlannerState.HOLDING,
+        ):
             if not self.step.paths:
                 request = self._begin_step(inputs, inputs.dt)
             request = self._advance_gait(inputs) or request
+            self._hold_unanswered(stamp)
         points = swing_points(now, self.step)  # the tilt take-over moves no swing path
         self._take_over_tilt(inputs, feet_body(now, self.step, points))
         self._feet = feet_body(now, self.step, points)
@@ -491,7 +531,8 @@ class FootPlanner:
             self.step = replace(step, request=replace(req, replied=True))
             self.late_replies += 1
             return False
-        self.step = self._with_heights(step, valid_heights(reply), started)
+        step = self._with_heights(step, valid_heights(reply), started)
+        self.step = self._held(step, req.footholds.stamp) if self._must_hold(step) else step
         self._feet = feet_body(self.now, self.step)
         return True
 
@@ -511,6 +552,7 @@ class FootPlanner:
             step_frequency_hz=self.now.frequency if walking else 0.0,
             step_index=step.index,
             state=state.value,
+            footing=self._footing(step),
         )
 
     def details(self) -> dict[str, object]:
@@ -519,7 +561,10 @@ class FootPlanner:
             "gait_state": self.mode.state.value,
             "step_index": self.step.index,
             "step_frequency_hz": round(self.now.frequency, 3),
-            "unknown_heights": self.unknown_heights,
+            "measured_landings": self.landings["measured"],
+            "flat_landings": self.landings["flat"],
+            "blind_landings": self.landings["blind"],
+            "blind_holds": self.blind_holds,
             "late_height_replies": self.late_replies,
         }
 
@@ -535,6 +580,7 @@ class FootPlanner:
         self.now.ground = z - self.params.gait.body_height_m + np.zeros(N_LEGS)
         self.now.feet_xy = self.params.neutral_xy.copy()
         self.estimator.initialise(np.array([x, y, imu.yaw]), self.now.feet_xy)
+        self._start_xy = np.array([x, y])
         self._last_fix = fix.stamp
         self.mode = Mode(PlannerState.STANDING)
         return True
@@ -579,7 +625,7 @@ class FootPlanner:
             for k, leg in enumerate(swing)
         }
         body = self.step.body.retargeted(0.0, body_target(now.ground, heights, p))
-        step = Step(index, paths, heights, body)
+        step = Step(index, paths, heights, body=body)
         feet = feet_body(now, step)
         pose = self._pose(step, feet)
         origin, axis = frame_feet(support)
@@ -597,14 +643,18 @@ class FootPlanner:
             support_body=feet[pi],
             body_pose=pose,
         )
-        self.step = replace(step, request=Request(footholds, body.at(0.0), plan_z_row(inputs.tilt)))
+        flat = declared_flat(footholds.world_xy, self._start_xy, p.gait.flat_start_radius_m)
+        codes = {leg: footing(heights[leg], f) for leg, f in zip(swing, flat, strict=True)}
+        step = replace(step, footing=codes)
+        request = Request(footholds, flat, body.at(0.0), plan_z_row(inputs.tilt))
+        self.step = replace(step, request=request)
         return footholds
 
     def _with_heights(self, step: Step, terrain: dict[int, float], started: bool) -> Step:
         """The step with the reply's terrain heights (leg id -> world z): swings planned anew,
         or if `started` (targets of it went out) the rest of them re-solved."""
         req, now, gait = step.request, self.now, self.params.gait
-        heights, paths = dict(step.heights), dict(step.paths)
+        heights, paths, feet = dict(step.heights), dict(step.paths), dict(step.footing)
         fh = req.footholds
         for k, leg in enumerate(int(x) for x in fh.legs):
             z = (
@@ -616,6 +666,7 @@ class FootPlanner:
             )
             h = step_heights(heights[leg].lift_z, z, gait)
             heights[leg] = h
+            feet[leg] = footing(h, bool(req.flat[k]))
             paths[leg] = (
                 paths[leg].resolved(now.s, h.end_z, h.apex_z)
                 if started
@@ -624,8 +675,49 @@ class FootPlanner:
         target = body_target(now.ground, heights, self.params)
         body = step.body.retargeted(now.s, target) if started else step.body.replanned(target)
         return replace(
-            step, paths=paths, heights=heights, body=body, request=replace(req, replied=True)
+            step,
+            paths=paths,
+            heights=heights,
+            footing=feet,
+            body=body,
+            request=replace(req, replied=True),
         )
+
+    def _must_hold(self, step: Step) -> bool:
+        """A swing foothold of `step` is blind and its feet are still (nearly) where they lifted
+        off (HOLD_BY_S): the step is not to be taken."""
+        return BLIND in step.footing.values() and self.now.s <= HOLD_BY_S
+
+    def _held(self, step: Step, stamp: float) -> Step:
+        """Not taking `step` (its swing feet back down on their lift-off points, the body
+        stopped) from bus time `stamp` (s): HOLDING, counted; the step that stands instead."""
+        now = self.now
+        frame = frame_pose(now.ground_ref)
+        for leg in step.paths:
+            i = leg - 1
+            now.feet_xy[i] = to_world(frame, now.feet_xy[i])  # ground frame -> body frame
+            now.ground[i] += now.swing_shift[i]
+            now.swing_shift[i] = 0.0
+        now.s, now.twist, now.frequency = 0.0, np.zeros(3), 0.0
+        self.blind_holds += 1
+        self.mode = Mode(PlannerState.HOLDING, halted_at=stamp, held=self._target[1].tobytes())
+        z = step.body.at(now.s)
+        return Step(step.index - 1, body=BodyHeight(z, z))
+
+    def _hold_unanswered(self, stamp: float) -> None:
+        """Hold a step whose height reply has not come by HOLD_BY_S while a swing foothold is
+        blind without it (the height service silent: never walk on unmeasured ground)."""
+        req = self.step.request
+        unanswered = req is not None and not req.replied and self.now.s >= HOLD_BY_S
+        if unanswered and BLIND in self.step.footing.values():
+            self.step = self._held(self.step, stamp)
+
+    def _footing(self, step: Step) -> np.ndarray:
+        """(6,) FOOTINGS code per leg: a swing leg's landing, a support leg's stance."""
+        out = self.now.footing.copy()
+        for leg, code in step.footing.items():
+            out[leg - 1] = code
+        return out
 
     def _end_step(self) -> None:
         """Touchdown: the swing feet become support feet where they landed; their world
@@ -639,7 +731,9 @@ class FootPlanner:
             now.feet_xy[leg - 1] = to_world(frame, end[:2])
             now.ground[leg - 1] = end[2] + now.swing_shift[leg - 1]
         now.swing_shift[:] = 0.0
-        self.unknown_heights += sum(not h.known for h in step.heights.values())
+        for leg, code in step.footing.items():
+            now.footing[leg - 1] = code
+            self.landings[FOOTINGS[code]] += 1
         self.step = Step(step.index, body=step.body.settled())
         self.estimator.place(legs, feet_body(now, self.step), pose)
         now.s = 0.0
