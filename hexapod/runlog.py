@@ -101,15 +101,16 @@ HOLDING = "holding"  # FootTargets.state of a held step (services.planner.planne
 def footings(log: RunLog) -> Footings:
     """Every landing as the planner published it: a leg in swing at one control/feet and not
     at the next is a landing of the step of the first, of the footing the second gives the
-    leg (its stance now); a swing ended by a hold (the second in state "holding") is none.
-    A hold begins where the state turns "holding", or where a step tried again from a hold
-    (its request stamped at that tick) is held again."""
+    leg (its stance now), unless the second's step index is lower (a hold put the swing back
+    down before it went anywhere). A hold begins where the state turns "holding", or where a
+    step tried again from a hold (its request stamped at that tick) is held again."""
     out = Footings()
     feet: list[m.FootTargets] = log.get("control/feet")
     asked = {fh.stamp for fh in log.get("control/footholds")}
     for a, b in itertools.pairwise(feet):
         if b.state == HOLDING:
             out.holds += a.state != HOLDING or b.stamp in asked
+        if b.step_index < a.step_index:
             continue
         for i in np.flatnonzero(a.swing & ~b.swing):
             name = m.FOOTINGS[int(b.footing[i])]

@@ -9,7 +9,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from services.height.ring import RING_SIZE, PoseHistory, SnapshotRing
+from services.height.ring import RING_SIZE, PoseHistory, SnapshotRing, same_view
 
 
 def push(ring: SnapshotRing, i: int, shape: tuple[int, int] = (4, 5)) -> int:
@@ -114,3 +114,12 @@ def test_pose_history_is_exact_on_linear_motion(
     want = velocity * (t - t0)
     np.testing.assert_allclose(got[:3], want[:3], atol=1e-9)
     assert abs(math.remainder(got[3] - want[3], 2 * math.pi)) < 1e-7
+
+
+def test_a_snapshot_from_where_the_newest_was_taken_is_the_same_view() -> None:
+    pose = np.array([1.0, 2.0, 0.1, 3.1])
+    assert same_view(pose, pose + np.array([0.005, -0.005, 0.002, 0.0]))
+    assert same_view(pose, pose + np.array([0.0, 0.0, 0.0, 0.017 - 2 * np.pi]))  # wrapped, < 1 deg
+    assert not same_view(pose, pose + np.array([0.011, 0.0, 0.0, 0.0]))
+    assert not same_view(pose, pose + np.array([0.0, 0.0, 0.0, 0.018]))  # > 1 deg
+    assert not same_view(pose, pose + np.array([0.05, 0.0, 0.0, 0.0]))  # half a step

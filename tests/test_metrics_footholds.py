@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hexapod.metrics import _footholds
-from hexapod.runlog import RunLog, landings
+from hexapod.runlog import RunLog, footings, landings
 from shared import messages as m
 from shared.config import RobotConfig
 from shared.geometry import body_ik, body_to_world, neutral_feet
@@ -101,3 +101,64 @@ def test_errors_are_measured_at_the_tip_and_unknown_heights_counted() -> None:
     assert out["terrain_height_error_mm"] == {"rms": 2.0, "max": 2.0, "n": 1}
     assert out["unknown_heights"] == 1  # step 5's reply was not valid
     assert out["swings_without_touchdown"] == 0
+
+
+def feet_at(k: int, swing: list[int], step: int, footing: list[int], state: str) -> m.FootTargets:
+    mask = np.zeros(6, bool)
+    mask[np.array(swing, int) - 1] = True
+    return m.FootTargets(
+        stamp=k * DT,
+        tick=k,
+        feet=FEET,
+        swing=mask,
+        body_pose=np.zeros(4),
+        phase=0.0,
+        step_frequency_hz=0.5,
+        step_index=step,
+        state=state,
+        footing=np.array(footing, np.uint8),
+    )
+
+
+def test_landings_are_classified_from_the_planner_s_foot_targets_alone() -> None:
+    """No truth: tripod A lands (1 measured, 3 flat, 5 blind), B lands measured in the tick a
+    hold begins, a step tried again from the hold is held again (its request at that tick),
+    and one held after its swing went out (off lockstep) is no landing."""
+    a, b, none = [1, 3, 5], [2, 4, 6], []
+    log = RunLog()
+    for k, args in enumerate(
+        [
+            (a, 1, [0, 1, 1, 1, 2, 1], "walking"),
+            (b, 2, [0, 0, 1, 0, 2, 0], "walking"),  # A landed as it said; B swings
+            (none, 2, [0, 0, 1, 0, 2, 0], "holding"),  # B landed; step 3 held at once
+            (none, 2, [0, 0, 1, 0, 2, 0], "holding"),  # still held: no new hold
+            (none, 2, [0, 0, 1, 0, 2, 0], "holding"),  # tried again (request) and held
+            (none, 2, [0, 0, 1, 0, 2, 0], "standing"),
+            (a, 3, [0, 0, 1, 0, 2, 0], "walking"),
+            (none, 2, [0, 0, 1, 0, 2, 0], "holding"),  # held after it went out: put back down
+        ]
+    ):
+        log.by_key["control/feet"].append(feet_at(k, *args))
+    log.by_key["control/footholds"].append(
+        m.Footholds(
+            stamp=4 * DT,
+            step_index=3,
+            legs=np.array(a),
+            world_xy=np.zeros((3, 2)),
+            support_legs=np.array(b),
+            support_world=np.zeros((3, 3)),
+            support_body=np.zeros((3, 3)),
+            body_pose=np.zeros(4),
+        )
+    )
+    out = footings(log)
+    assert out.landed == {
+        (1, 1): "measured",
+        (1, 3): "flat",
+        (1, 5): "blind",
+        (2, 2): "measured",
+        (2, 4): "measured",
+        (2, 6): "measured",
+    }
+    assert out.counts == {"measured": 4, "flat": 1, "blind": 1}
+    assert out.holds == 3

@@ -75,6 +75,8 @@ class Bench:
         height.serve(Service(on={height.subscribe("control/footholds"): self.answer}))
         self.status: list[m.ServiceStatus] = []
         self.position = np.array([0.0, 0.0, 0.1])  # m, what the LPS fixes say
+        self.known = True  # False: every height unknown (a camera that saw nothing)
+        self.fixes = True  # False: no LPS (the pose is the planner's legged odometry)
         self._status_sub = sim.session.declare_subscriber(
             status_key("planner", sim.robot),
             lambda s: self.status.append(m.decode(m.ServiceStatus, s.payload.to_bytes())),
@@ -88,8 +90,8 @@ class Bench:
                 stamp=req.stamp,
                 step_index=req.step_index,
                 legs=req.legs,
-                height=np.full(n, TERRAIN_Z),
-                valid=np.ones(n, bool),
+                height=np.full(n, TERRAIN_Z if self.known else 0.0),
+                valid=np.full(n, self.known),
                 snapshot=np.zeros(n, np.int64),
                 snapshot_age_s=np.zeros(n),
             )
@@ -101,9 +103,10 @@ class Bench:
         self.imu.put(
             m.Imu(stamp=stamp, roll=0.0, pitch=0.0, yaw=0.0, gyro=np.zeros(3), accel=np.zeros(3))
         )
-        self.lps.put(m.LpsFix(stamp=stamp, position=self.position, valid=True))
+        if self.fixes:
+            self.lps.put(m.LpsFix(stamp=stamp, position=self.position, valid=True))
         # Like the sim: the clock lists the sensor samples of its tick.
-        self.clock.put(clock(k, DT, ("sensors/imu", "sensors/lps")))
+        self.clock.put(clock(k, DT, ("sensors/imu", "sensors/lps")[: 1 + self.fixes]))
         if speed is not None:  # guidance answers the clock; the planner reads it next tick
             time.sleep(0.002)
             self.motion.put(m.MotionCommand(stamp=stamp, speed=speed, crab=0.0, yaw_rate=0.0))
@@ -157,11 +160,42 @@ def test_planner_walks_in_lockstep_and_uses_the_height_replies(planner, bus) -> 
     assert wait_until(lambda: side.status and side.status[-1].bus_time >= k * DT - 1e-9, 3.0)
     status = side.status[-1]
     assert status.state == "walking"
-    assert status.details["unknown_heights"] == 0
+    assert status.details["measured_landings"] == 3  # tripod A's
+    assert status.details["blind_landings"] == status.details["flat_landings"] == 0
     assert status.counters.get("sync_timeouts", 0) == 0
     assert planner.poll() is None
     planner.terminate()
     assert planner.wait(10) == 0  # clean shutdown on SIGTERM
+
+
+def test_a_blind_foothold_is_never_silent(planner, bus) -> None:
+    """No height known: the planner steps on the declared-flat start ground (counted flat),
+    then holds rather than step blind, and says so: control/feet in state "holding" with all
+    six feet down, blind_holds in its status, no blind landing."""
+    side = Bench(bus)
+    side.known = False
+    assert wait_until(lambda: "planner" in bus["sim"].alive, 20.0), "planner did not start"
+    warm = side.warm_up(0.0)
+    side.fixes = False  # the bench's fixes never move: the walk is the planner's own estimate
+    held = None
+    for k in range(warm + 1, warm + 400):
+        out = side.tick(k, 0.1)
+        assert out is not None and out.tick == k, f"tick {k} not answered"
+        assert not np.any(out.footing[out.swing] == m.BLIND)  # never a swing toward one
+        if out.state == "holding":
+            held = out
+            break
+    assert held is not None, "the planner never held"
+    assert not held.swing.any() and held.step_frequency_hz == 0.0
+    radius = CFG.gait.flat_start_radius_m
+    last = side.requests[-1]  # the held step's: a foothold beyond the declared-flat ground
+    assert np.max(np.hypot(*last.world_xy.T)) > radius
+    for j in range(k + 1, k + 5):  # the same command: it stays held
+        assert side.tick(j, 0.1).state == "holding"
+    assert wait_until(lambda: side.status and side.status[-1].bus_time >= j * DT - 1e-9, 3.0)
+    details = side.status[-1].details
+    assert details["blind_holds"] == 1 and details["blind_landings"] == 0
+    assert details["flat_landings"] > 0 and details["measured_landings"] == 0
 
 
 def test_planner_has_a_help_text() -> None:

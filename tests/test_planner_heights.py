@@ -11,12 +11,15 @@ from services.legs.core import tilt_feet
 from services.planner.heights import (
     BodyHeight,
     body_height_target,
+    declared_flat,
     foot_height_from_terrain,
+    footing,
     plan_z_row,
     step_heights,
 )
 from services.planner.plane import to_world
 from shared.config import RobotConfig
+from shared.messages import BLIND, FLAT, FOOTINGS, MEASURED
 
 G = RobotConfig().gait
 S_H, MAX_UP = G.step_height_m, G.max_step_up_m
@@ -50,6 +53,32 @@ def test_height_rules(case: str, lift: float, terrain: float | None, rule: str) 
     # the step height is raised by the observed rise: S_h above the higher end
     assert h.apex_z == pytest.approx(max(lift, h.end_z) + S_H)
     assert h.apex_z - lift == pytest.approx(S_H + max(0.0, h.end_z - lift))
+
+
+# Never step blind, as data: (case, terrain at the foothold or None, on declared-flat ground,
+# footing). Only a height the rules accept is measured; a rejected rise is no better than none.
+FOOTING_RULES = [
+    ("measured", 0.01, False, MEASURED),
+    ("measured on declared-flat ground", 0.01, True, MEASURED),
+    ("unknown on declared-flat ground", None, True, FLAT),
+    ("unknown elsewhere", None, False, BLIND),
+    ("too high elsewhere", MAX_UP + 0.005, False, BLIND),
+    ("too high on declared-flat ground", MAX_UP + 0.005, True, FLAT),
+]
+
+
+@pytest.mark.parametrize(
+    ("case", "terrain", "flat", "code"), FOOTING_RULES, ids=[r[0] for r in FOOTING_RULES]
+)
+def test_footing_of_a_landing(case: str, terrain: float | None, flat: bool, code: int) -> None:
+    assert FOOTINGS[footing(step_heights(0.0, terrain, G), flat)] == FOOTINGS[code]
+
+
+def test_declared_flat_ground_is_a_disc_around_the_start() -> None:
+    start, r = np.array([1.0, -2.0]), 0.4
+    xy = start + np.array([[0.0, 0.0], [0.4, 0.0], [0.0, -0.39], [0.3, 0.3], [0.0, 0.41]])
+    assert declared_flat(xy, start, r).tolist() == [True, True, True, False, False]
+    assert not declared_flat(xy, start, 0.0)[1:].any()  # 0: nothing declared (but the centre)
 
 
 def test_terrain_height_goes_through_the_body_frame() -> None:

@@ -20,6 +20,7 @@ from services.planner.reach import ReachCeiling
 from shared.config import RobotConfig
 from shared.geometry import neutral_feet
 from shared.messages import (
+    BLIND,
     Footholds,
     FootTargets,
     HeightReply,
@@ -98,6 +99,11 @@ class IdealBody:
 Terrain = Callable[[np.ndarray], np.ndarray]  # (n, 2) world xy -> (n,) height
 
 
+def floor(xy: np.ndarray) -> np.ndarray:
+    """A flat floor at world z = 0, measured everywhere."""
+    return np.zeros(len(xy))
+
+
 @dataclass
 class Trace:
     t: list[float] = field(default_factory=list)
@@ -115,6 +121,7 @@ class Trace:
 
 
 def reply_for(req: Footholds, terrain: Terrain | None) -> HeightReply:
+    """The height reply over `terrain`; None: every height unknown."""
     n = len(req.legs)
     heights = terrain(req.world_xy) if terrain else np.zeros(n)
     return HeightReply(
@@ -131,14 +138,15 @@ def reply_for(req: Footholds, terrain: Terrain | None) -> HeightReply:
 def simulate(
     command: Callable[[float], MotionCommand | None],
     seconds: float,
-    terrain: Terrain | None = None,
+    terrain: Terrain | None = floor,
     reply_delay_ticks: int = 0,
     start: tuple[float, float, float] = (0.3, -0.2, 0.0),
     sensors: bool = True,
+    cfg: RobotConfig = CFG,
 ) -> tuple[Trace, FootPlanner]:
-    """Run the core for `seconds`; `sensors` False: LPS and IMU only to initialise (pure
-    legged odometry after that)."""
-    core, body, trace = FootPlanner(CFG), IdealBody(*start), Trace()
+    """Run the core for `seconds` over `terrain` (None: no height known); `sensors` False: LPS
+    and IMU only to initialise (pure legged odometry after that)."""
+    core, body, trace = FootPlanner(cfg), IdealBody(*start), Trace()
     pending: list[tuple[int, HeightReply]] = []
     for k in range(round(seconds / DT)):
         t = k * DT
@@ -355,7 +363,7 @@ def test_steps_onto_a_platform(delay: int, sensors: bool, tol: float) -> None:
     trace, core = simulate(
         constant(0.1, 0.0, until=7.0), 11.0, terrain, reply_delay_ticks=delay, sensors=sensors
     )
-    assert core.unknown_heights == 0
+    assert core.landings["flat"] == core.landings["blind"] == core.blind_holds == 0
     if not sensors:  # the planner's own belief, exact: each support height is the terrain
         under = terrain(core.estimator.world_xy)  # at that foot's world position
         assert core.now.ground == pytest.approx(under, abs=1e-12)
@@ -382,20 +390,60 @@ def test_steps_onto_a_platform(delay: int, sensors: bool, tol: float) -> None:
             assert np.all(swing[:, 2] >= terrain(swing[:, :2]) - tol)  # never into the step
 
 
-def test_unknown_heights_keep_the_last_support_height() -> None:
+def with_flat_start(radius_m: float) -> RobotConfig:
+    return dataclasses.replace(
+        CFG, gait=dataclasses.replace(CFG.gait, flat_start_radius_m=radius_m)
+    )
+
+
+def test_declared_flat_ground_keeps_the_last_support_height_and_is_counted() -> None:
     seconds = 3.0 + CFG.gait.halt_hold_s + 4.0  # the halt, then stand: every swing landed
-    trace, core = simulate(constant(0.1, 0.0, until=3.0), seconds, terrain=None)
+    cfg = with_flat_start(5.0)  # all the walk: 0.3 m
+    trace, core = simulate(constant(0.1, 0.0, until=3.0), seconds, terrain=None, cfg=cfg)
     assert trace.states()[-1] is PlannerState.STANDING
     swings = 3 * trace.out[-1].step_index
-    assert core.unknown_heights == swings
+    assert core.landings == {"measured": 0, "flat": swings, "blind": 0}
+    assert core.blind_holds == 0
     for _, _, world in trace.landings:
         assert world[2] == pytest.approx(0.0, abs=1e-9)  # the floor they stood on
 
 
-def test_too_high_a_step_is_rejected() -> None:
+@pytest.mark.parametrize("delay", [0, 2, 1000])  # lockstep, a late reply, none at all
+def test_a_blind_foothold_is_never_stepped_on_the_step_is_held(delay: int) -> None:
+    """Beyond the declared-flat start the height service knows nothing: the robot steps while
+    its footholds are within the radius, then holds (all six feet down, the body stopped) and
+    says so; it never lands outside the radius."""
+    radius, start = CFG.gait.flat_start_radius_m, np.array([0.3, -0.2])
+    trace, core = simulate(
+        constant(0.1, 0.0), 6.0, terrain=None, reply_delay_ticks=delay, start=(*start, 0)
+    )
+    assert core.landings["blind"] == 0 and core.landings["flat"] > 0
+    assert core.blind_holds == 1  # the same command: never tried again
+    assert trace.states()[-1] is PlannerState.HOLDING
+    held = trace.out[-1]
+    assert not held.swing.any() and held.step_frequency_hz == 0.0
+    for _, _, world in trace.landings:
+        assert np.hypot(*(world[:2] - start)) <= radius + 0.02  # (the model's landing error)
+    p = trace.poses()
+    assert np.allclose(p[-20:], p[-1])  # stands still
+    assert np.all(held.footing != BLIND)
+
+
+def test_a_held_step_is_tried_again_when_the_command_changes() -> None:
+    turn = constant(0.0, 0.0, yaw_dps=20.0)  # on the spot: the feet stay on the start ground
+    trace, core = simulate(lambda t: constant(0.1, 0.0)(t) if t < 4.0 else turn(t), 9.0,
+                           terrain=None)  # fmt: skip
+    states = trace.states()
+    first = states.index(PlannerState.HOLDING)
+    assert trace.t[first] < 4.0 and PlannerState.WALKING in states[first:]
+    assert core.blind_holds == 1 and core.landings["blind"] == 0
+    assert trace.poses()[-1, 2] > 0.5  # it turned, rad
+
+
+def test_too_high_a_step_is_rejected_and_held() -> None:
     terrain = platform(0.5, CFG.gait.max_step_up_m + 0.02)
     trace, core = simulate(constant(0.1, 0.0, until=4.0), 8.0, terrain)
-    assert core.unknown_heights > 0
+    assert core.blind_holds == 1 and core.landings["blind"] == 0
     assert all(world[2] == pytest.approx(0.0, abs=1e-9) for _, _, world in trace.landings)
 
 

@@ -32,17 +32,12 @@ import numpy as np
 
 from services.height.depth import prepare_depth
 from services.height.frames import CameraMount
-from services.height.ring import LEVEL, PoseHistory, SnapshotRing
+from services.height.ring import LEVEL, PoseHistory, SnapshotRing, same_view
 from services.height.search import Heights, Sweep, terrain_heights
-from shared.geometry import wrap_angle
 from shared.messages import DepthImage, Footholds, FootTargets, HeightReply, Imu
 from shared.runtime import Node, Service, Tick, Timing, service_main
 
 PLANNER_INITIALISING = "initialising"  # FootTargets.state while the planner has no pose
-SAME_VIEW_M = 0.01  # m, and
-SAME_VIEW_RAD = np.radians(1.0)  # rad: a snapshot this near the newest one's pose sees the same
-#   ground; it is not kept, so a robot standing still (a held step tried again) keeps the older
-#   views of the ground under it. Walking moves the body S_s / 2 (50 mm) between touchdowns.
 
 
 class Latency:
@@ -176,12 +171,6 @@ class HeightNode:
         intrinsics = np.array([image.fx, image.fy, image.cx, image.cy])
         self.ring.push(depth, image.depth_scale_m, intrinsics, pose, image.stamp, attitude)
         counters.add("snapshots_taken")
-
-
-def same_view(a: np.ndarray, b: np.ndarray) -> bool:
-    """Two world body poses (x, y, z m, yaw rad) within SAME_VIEW_M and SAME_VIEW_RAD."""
-    moved = float(np.linalg.norm(b[:3] - a[:3]))
-    return moved < SAME_VIEW_M and abs(float(wrap_angle(b[3] - a[3]))) < SAME_VIEW_RAD
 
 
 def _positive(text: str) -> float:

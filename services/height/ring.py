@@ -15,6 +15,10 @@ from shared.geometry import wrap_angle
 RING_SIZE = 6  # snapshots (paper): where the rear legs land three gait cycles later
 LEVEL = (0.0, 0.0)  # rad, roll and pitch of a level body
 _STAMP_EPS = 1e-9  # s; bus stamps are tick * period: 1.1 - 1.0 must count as 0.1
+SAME_VIEW_M = 0.01  # m, and
+SAME_VIEW_RAD = np.radians(1.0)  # rad: a snapshot this near the newest one's pose sees the same
+#   ground; it is not kept, so a robot standing still (a held step tried again) keeps the older
+#   views of the ground under it. Walking moves the body S_s / 2 (50 mm) between touchdowns.
 
 
 @dataclass(frozen=True)
@@ -97,6 +101,12 @@ class SnapshotRing:
             self._stamp[k:],
             self._seq[k:],
         )
+
+
+def same_view(a: np.ndarray, b: np.ndarray) -> bool:
+    """Two world body poses (x, y, z m, yaw rad) within SAME_VIEW_M and SAME_VIEW_RAD."""
+    moved = float(np.linalg.norm(b[:3] - a[:3]))
+    return moved < SAME_VIEW_M and abs(float(wrap_angle(b[3] - a[3]))) < SAME_VIEW_RAD
 
 
 class PoseHistory:
