@@ -129,7 +129,9 @@ def landings(log: RunLog, cfg: RobotConfig) -> tuple[list[Landing], int]:
     foot position from forward kinematics and the body pose", Fig. 9-10): FK of that tick's
     measured joints with the true body pose. truth/touchdown's own position is the foot
     sphere's centre, which sits up to r cos(tibia angle) = 4 mm behind the tip, towards the
-    hip; its terrain_height is taken there, under the point of contact."""
+    hip; its terrain_height is taken there, under the point of contact. A held step (the
+    planner did not take it: `footings`) is no swing: its request is skipped, as is one
+    tried again under the same step index."""
     by_leg: dict[int, list[tuple[float, m.Footholds, int]]] = defaultdict(list)
     for fh in log.get("control/footholds"):
         for i, leg in enumerate(fh.legs):
@@ -138,10 +140,14 @@ def landings(log: RunLog, cfg: RobotConfig) -> tuple[list[Landing], int]:
     states = {s.stamp: s for s in log.get("truth/state")}
     joints = {j.stamp: j for j in log.get("sensors/joints")}
     landed = footings(log).landed
+    account = bool(log.get("control/feet"))  # the planner's: which requests were swung
     out, missed = [], 0
     for leg, swings in by_leg.items():
         ends = [t for t, _, _ in swings[1:]] + [math.inf]
-        for (t0, fh, i), t1 in zip(swings, ends, strict=True):
+        nexts = [fh.step_index for _, fh, _ in swings[1:]] + [None]
+        for (t0, fh, i), t1, step in zip(swings, ends, nexts, strict=True):
+            if step == fh.step_index or (account and (fh.step_index, leg) not in landed):
+                continue  # held
             td = next((x for x in reversed(touchdowns) if x.leg == leg and t0 < x.stamp < t1), None)
             if td is None:
                 missed += t1 < math.inf  # the run may end during the last swing

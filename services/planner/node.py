@@ -10,8 +10,9 @@ control/footholds out, height/reply back within the tick in lockstep (while the 
 is alive), and the swing is planned with it. Off lockstep, or when the reply comes late, the
 reply is applied when it arrives by re-solving the rest of the swing.
 
-Status: state = gait state; details = step index and frequency, `unknown_heights` (swings
-that landed without a known terrain height), `late_height_replies`.
+Status: state = gait state; details = step index and frequency, the swings landed by footing
+(`measured_landings`, `flat_landings`, `blind_landings`: README.md, "Never step blind"),
+`blind_holds` (steps not taken for a blind foothold), `late_height_replies`.
 
 control/motion is actuating: a replayed command must not make the robot walk.
 """
