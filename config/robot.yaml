@@ -45,7 +45,7 @@ gait:  # Tripod gait of the foot trajectory planner (paper eqs. 1-5).
   halt_decel_mps2: 2.0  # m/s^2 [0.01, 10.0]: speed ramp down on a zero or stale command (a quick halt)
   halt_hold_s: 5.0  # s [0.0, 600.0]: a halt holds the feet where they are (tripod stance) this long, then settles on six
   max_step_up_m: 0.08  # m [0.0, 0.3]: highest terrain step the planner accepts
-  flat_start_radius_m: 0.4  # m [0.0, 5.0]: declared flat: unmeasured ground this near the start pose (0 = none)
+  flat_start_radius_m: 0.7  # m [0.0, 5.0]: declared flat: unmeasured ground this near the start pose (0 = none)
   tilt_takeover_per_s: 0.25  # 1/s [0.0, 5.0]: rate at which the foot heights take over the tilt command
 camera:  # Depth camera mount and model (paper eq. 12, Fig. 6).
   height_m: 0.06  # m [0.0, 1.0]: H_cam: camera optical centre above the body origin

@@ -173,10 +173,11 @@ class Gait:
     )
     max_step_up_m: float = _f(0.08, "m", 0.0, 0.3, "highest terrain step the planner accepts")
     # The camera never saw the ground under and around the standing robot; the first steps land
-    # there (services/planner/README.md, "Never step blind"). 0.4 m: the neutral feet (<= 0.29
-    # m out) and half a step beyond, for both robots.
+    # there (services/planner/README.md, "Never step blind"). 0.7 m: the neutral feet (<= 0.29
+    # m out), and the first two footholds of a front leg straight ahead of the camera, which its
+    # own leg hides (the hexagonal robot's leg 1: 0.41 and 0.60 m out).
     flat_start_radius_m: float = _f(
-        0.4, "m", 0.0, 5.0, "declared flat: unmeasured ground this near the start pose (0 = none)"
+        0.7, "m", 0.0, 5.0, "declared flat: unmeasured ground this near the start pose (0 = none)"
     )
     # The planner's heights are in the frame the legs tilt against (services.planner.heights);
     # taking the tilt command over into them brings that frame back to level, so tilt is left
