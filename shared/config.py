@@ -179,6 +179,15 @@ class Gait:
     flat_start_radius_m: float = _f(
         0.7, "m", 0.0, 5.0, "declared flat: unmeasured ground this near the start pose (0 = none)"
     )
+    blind_footholds: str = field(
+        default="hold",
+        metadata={
+            "unit": "-",
+            "choices": ("hold", "step"),
+            "doc": "a foothold neither measured nor declared flat: hold (do not take the step) "
+            "or step (onto the last support height, counted blind)",
+        },
+    )
     # The planner's heights are in the frame the legs tilt against (services.planner.heights);
     # taking the tilt command over into them brings that frame back to level, so tilt is left
     # with what the planner does not know. Body tilt error while it does: ~ rate x command /

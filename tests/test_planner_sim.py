@@ -429,6 +429,16 @@ def test_a_blind_foothold_is_never_stepped_on_the_step_is_held(delay: int) -> No
     assert np.all(held.footing != BLIND)
 
 
+def test_stepping_blind_when_the_operator_says_so_is_counted() -> None:
+    cfg = dataclasses.replace(CFG, gait=dataclasses.replace(CFG.gait, blind_footholds="step"))
+    trace, core = simulate(constant(0.1, 0.0), 6.0, terrain=None, cfg=cfg)
+    assert core.blind_holds == 0 and core.landings["blind"] > 0
+    assert PlannerState.HOLDING not in trace.states()
+    assert trace.poses()[-1, 0] > 0.8  # walked on (from x = 0.3)
+    swinging_blind = [o.footing[o.swing] for o in trace.out if o.swing.any()]
+    assert any(np.any(f == BLIND) for f in swinging_blind)  # and said so
+
+
 def test_a_held_step_is_tried_again_when_the_command_changes() -> None:
     turn = constant(0.0, 0.0, yaw_dps=20.0)  # on the spot: the feet stay on the start ground
     trace, core = simulate(lambda t: constant(0.1, 0.0)(t) if t < 4.0 else turn(t), 9.0,

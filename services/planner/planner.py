@@ -683,10 +683,14 @@ class FootPlanner:
             request=replace(req, replied=True),
         )
 
+    def _blind(self, step: Step) -> bool:
+        """A swing foothold of `step` is blind and blind steps are held (gait.blind_footholds)."""
+        return self.params.gait.blind_footholds == "hold" and BLIND in step.footing.values()
+
     def _must_hold(self, step: Step) -> bool:
-        """A swing foothold of `step` is blind and its feet are still (nearly) where they lifted
-        off (HOLD_BY_S): the step is not to be taken."""
-        return BLIND in step.footing.values() and self.now.s <= HOLD_BY_S
+        """`_blind`, and the swing feet are still (nearly) where they lifted off (HOLD_BY_S):
+        the step is not to be taken."""
+        return self._blind(step) and self.now.s <= HOLD_BY_S
 
     def _held(self, step: Step, stamp: float) -> Step:
         """Not taking `step` (its swing feet back down on their lift-off points, the body
@@ -709,7 +713,7 @@ class FootPlanner:
         blind without it (the height service silent: never walk on unmeasured ground)."""
         req = self.step.request
         unanswered = req is not None and not req.replied and self.now.s >= HOLD_BY_S
-        if unanswered and BLIND in self.step.footing.values():
+        if unanswered and self._blind(self.step):
             self.step = self._held(self.step, stamp)
 
     def _footing(self, step: Step) -> np.ndarray:
