@@ -93,6 +93,9 @@ def test_flat_walks(
 ) -> None:
     s = scenario_runs(scenario)
     check_walk(s, crab)
+    assert s["blind_landings"] == 0  # measured or declared flat, or the step was held
+    if crab == 0.0:  # the camera sees the way: nothing held
+        assert s["blind_holds"] == 0 and s["landings"]["measured"] > 0
     if distance is not None:
         assert abs(s["distance_m"] - distance) < 0.25 * distance, s["distance_m"]
         assert s["body_height_error_mm"] < 10.0, s["body_height_error_mm"]
