@@ -1,9 +1,12 @@
 """The run log: the decoded messages of one recording set, as the summary (`hexapod.metrics`)
 and the figures (`hexapod report`) read it, and the matcher of each predicted foothold to the
-landing of its swing (`landings`), which both use."""
+landing of its swing (`landings`), which both use; `footings`, the planner's own account of
+every landing (measured, declared flat or blind) and of every step it held, from control/feet
+alone (so the same on the robot as in the sim)."""
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import sys
@@ -79,6 +82,41 @@ class Landing:
     predicted: np.ndarray  # (2,) m, world xy (control/footholds, eqs. 6-10)
     touchdown: m.TruthTouchdown  # the leg's landing of that swing
     tip: np.ndarray  # (3,) m, world foot tip at the touchdown
+    footing: str  # m.FOOTINGS name of that landing (`footings`), "" if control/feet has none
+
+
+@dataclass
+class Footings:
+    """The planner's landings (swing leg id -> FOOTINGS name, by step index; a step tried
+    again after a hold keeps its index: the landing is the last) and its held steps."""
+
+    landed: dict[tuple[int, int], str] = field(default_factory=dict)  # (step, leg) -> name
+    counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(m.FOOTINGS, 0))
+    holds: int = 0  # steps not taken for a blind foothold
+
+
+HOLDING = "holding"  # FootTargets.state of a held step (services.planner.planner.PlannerState)
+
+
+def footings(log: RunLog) -> Footings:
+    """Every landing as the planner published it: a leg in swing at one control/feet and not
+    at the next is a landing of the step of the first, of the footing the second gives the
+    leg (its stance now), unless the second's step index is lower (a hold put the swing back
+    down before it went anywhere). A hold begins where the state turns "holding", or where a
+    step tried again from a hold (its request stamped at that tick) is held again."""
+    out = Footings()
+    feet: list[m.FootTargets] = log.get("control/feet")
+    asked = {fh.stamp for fh in log.get("control/footholds")}
+    for a, b in itertools.pairwise(feet):
+        if b.state == HOLDING:
+            out.holds += a.state != HOLDING or b.stamp in asked
+        if b.step_index < a.step_index:
+            continue
+        for i in np.flatnonzero(a.swing & ~b.swing):
+            name = m.FOOTINGS[int(b.footing[i])]
+            out.landed[(a.step_index, int(i) + 1)] = name
+            out.counts[name] += 1
+    return out
 
 
 def landings(log: RunLog, cfg: RobotConfig) -> tuple[list[Landing], int]:
@@ -91,7 +129,9 @@ def landings(log: RunLog, cfg: RobotConfig) -> tuple[list[Landing], int]:
     foot position from forward kinematics and the body pose", Fig. 9-10): FK of that tick's
     measured joints with the true body pose. truth/touchdown's own position is the foot
     sphere's centre, which sits up to r cos(tibia angle) = 4 mm behind the tip, towards the
-    hip; its terrain_height is taken there, under the point of contact."""
+    hip; its terrain_height is taken there, under the point of contact. A held step (the
+    planner did not take it: `footings`) is no swing: its request is skipped, as is one
+    tried again under the same step index."""
     by_leg: dict[int, list[tuple[float, m.Footholds, int]]] = defaultdict(list)
     for fh in log.get("control/footholds"):
         for i, leg in enumerate(fh.legs):
@@ -99,10 +139,15 @@ def landings(log: RunLog, cfg: RobotConfig) -> tuple[list[Landing], int]:
     touchdowns: list[m.TruthTouchdown] = log.get("truth/touchdown")
     states = {s.stamp: s for s in log.get("truth/state")}
     joints = {j.stamp: j for j in log.get("sensors/joints")}
+    landed = footings(log).landed
+    account = bool(log.get("control/feet"))  # the planner's: which requests were swung
     out, missed = [], 0
     for leg, swings in by_leg.items():
         ends = [t for t, _, _ in swings[1:]] + [math.inf]
-        for (t0, fh, i), t1 in zip(swings, ends, strict=True):
+        nexts = [fh.step_index for _, fh, _ in swings[1:]] + [None]
+        for (t0, fh, i), t1, step in zip(swings, ends, nexts, strict=True):
+            if step == fh.step_index or (account and (fh.step_index, leg) not in landed):
+                continue  # held
             td = next((x for x in reversed(touchdowns) if x.leg == leg and t0 < x.stamp < t1), None)
             if td is None:
                 missed += t1 < math.inf  # the run may end during the last swing
@@ -111,7 +156,8 @@ def landings(log: RunLog, cfg: RobotConfig) -> tuple[list[Landing], int]:
             if state is None or js is None:
                 continue
             tips = body_to_world(state.position, state.rpy, body_fk(cfg, js.position))
-            out.append(Landing(fh.step_index, leg, fh.world_xy[i], td, tips[leg - 1]))
+            name = landed.get((fh.step_index, leg), "")
+            out.append(Landing(fh.step_index, leg, fh.world_xy[i], td, tips[leg - 1], name))
     out.sort(key=lambda x: (x.touchdown.stamp, x.leg))
     return out, missed
 

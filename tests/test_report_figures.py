@@ -108,7 +108,8 @@ def walk(
         put(f, "control/feet", m.FootTargets(
             stamp=t, tick=k, feet=feet_world - body, swing=swing,
             body_pose=np.array([*body, 0.0]) * posed, phase=phase, step_frequency_hz=0.5,
-            step_index=k // HALF, state="walking" if posed else "initialising"), k)  # fmt: skip
+            step_index=k // HALF, state="walking" if posed else "initialising",
+            footing=np.zeros(6, np.uint8)), k)  # fmt: skip
         put(f, "guidance/progress", m.GuidanceProgress(
             stamp=t, leg_index=0, waypoints_total=2, waypoints_reached=0,
             cross_track_m=0.01 * np.sin(t), in_track_m=0.1 * t, done=False,

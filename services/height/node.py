@@ -32,7 +32,7 @@ import numpy as np
 
 from services.height.depth import prepare_depth
 from services.height.frames import CameraMount
-from services.height.ring import LEVEL, PoseHistory, SnapshotRing
+from services.height.ring import LEVEL, PoseHistory, SnapshotRing, same_view
 from services.height.search import Heights, Sweep, terrain_heights
 from shared.messages import DepthImage, Footholds, FootTargets, HeightReply, Imu
 from shared.runtime import Node, Service, Tick, Timing, service_main
@@ -68,7 +68,7 @@ class HeightNode:
         self.node = node
         self.mount = CameraMount.from_config(cfg.camera)
         self.candidates = sweep.heights()
-        self.ring = SnapshotRing()
+        self.ring = SnapshotRing(cfg.camera.snapshots)
         self.poses = PoseHistory()
         self.attitudes = PoseHistory(angles=(0, 1))  # roll, pitch
         self.pose_tolerance_s = cfg.timing.max_age_feet_s
@@ -161,6 +161,9 @@ class HeightNode:
             attitude = LEVEL
         if pose is None:
             counters.add("snapshot_no_pose")
+            return
+        if len(self.ring) and same_view(self.ring.view().pose[-1], pose):
+            counters.add("snapshot_same_view")
             return
         depth = prepare_depth(
             image.depth, self.node.cfg.camera.median_filter_px, self.node.cfg.camera.fill_holes
