@@ -47,6 +47,8 @@ gait:  # Tripod gait of the foot trajectory planner (paper eqs. 1-5).
   halt_decel_mps2: 2.0  # m/s^2 [0.01, 10.0]: speed ramp down on a zero or stale command (a quick halt)
   halt_hold_s: 5.0  # s [0.0, 600.0]: a halt holds the feet where they are (tripod stance) this long, then settles on six
   max_step_up_m: 0.08  # m [0.0, 0.3]: highest terrain step the planner accepts
+  flat_start_radius_m: 0.7  # m [0.0, 5.0]: declared flat: unmeasured ground this near the start pose (0 = none)
+  blind_footholds: hold  # -: a foothold neither measured nor declared flat: hold (do not take the step) or step (onto the last support height, counted blind)
   tilt_takeover_per_s: 0.25  # 1/s [0.0, 5.0]: rate at which the foot heights take over the tilt command
 camera:  # Depth camera mount and model (paper eq. 12, Fig. 6).
   height_m: 0.06  # m [0.0, 1.0]: H_cam: camera optical centre above the body origin
@@ -65,6 +67,7 @@ camera:  # Depth camera mount and model (paper eq. 12, Fig. 6).
   baseline_m: 0.05  # m [0.01, 0.3]: stereo baseline B for the noise model
   noise_subpixel: 0.0  # px [0.0, 1.0]: disparity RMS; 0.08 like a D435, 0 = off
   median_filter_px: 0  # px [0, 7]: height service's median kernel on every depth image (odd, 0 = off)
+  snapshots: 6  # 1 [1, 24]: height service: depth snapshots kept (the paper's 6)
   fill_holes: false  # -: height service: each 0 pixel takes its farthest neighbour, every depth image
 timing:  # Rates and maximum input ages (design point 7).
   control_rate_hz: 50.0  # Hz [10.0, 500.0]: control tick rate (the clock)
