@@ -18,7 +18,7 @@ from services.legs.core import tilt_feet
 from services.planner.heights import RISE_BY_S
 from services.planner.planner import LATE_REPLY_S, FootPlanner, PlannerState
 from services.planner.reach import ReachCeiling
-from shared.config import load_config
+from shared.config import RobotConfig, load_config
 from shared.geometry import neutral_feet
 from shared.messages import (
     BLIND,

@@ -4,10 +4,10 @@ docs/architecture.md). Pure numpy, from the config's camera mount and the neutra
 
 Steady walking at crab angle psi (direction d = (cos psi, sin psi), body frame) with the full
 step S_s: the body moves S_s per step, snapshots are taken at every touchdown and the newest
-`RING_SIZE` are kept (paper sec. 3.1.3). A swing requested at touchdown lands at N + S_s/2 d
-in the body frame of its own touchdown, S_s further on: N + 1.5 S_s d from the body now, and
-N + (1.5 + k) S_s d from the body of the snapshot k steps old. A foothold is covered when one
-of those points is in the camera's view of the ground.
+`camera.snapshots` are kept (the paper's six). A swing requested at touchdown lands at
+N + S_s/2 d in the body frame of its own touchdown, S_s further on: N + 1.5 S_s d from the
+body now, and N + (1.5 + k) S_s d from the body of the snapshot k steps old. A foothold is
+covered when one of those points is in the camera's view of the ground.
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ import numpy as np
 
 from shared.config import Camera
 
-RING_SIZE = 6  # snapshots the height service keeps (paper sec. 3.1.3; services/height/ring.py)
 ANGLE_STEP_DEG = 1.0  # deg: resolution of the covered crab angle
 
 
@@ -42,9 +41,9 @@ def footholds_seen(neutral: np.ndarray, crab: float, step_m: float, cam: Camera)
     """(6,) bool: walking steadily at `crab` (rad) with steps of `step_m` (m), each leg's
     next foothold from its `neutral` (6, 3) body-frame foot (m) is seen by a kept snapshot."""
     d = np.array([math.cos(crab), math.sin(crab), 0.0])
-    ahead = (1.5 + np.arange(RING_SIZE)) * step_m  # m, the foothold from each snapshot's body
+    ahead = (1.5 + np.arange(cam.snapshots)) * step_m  # m, the foothold from each snapshot's body
     points = neutral[:, None, :] + ahead[None, :, None] * d
-    return ground_in_view(points.reshape(-1, 3), cam).reshape(len(neutral), RING_SIZE).any(1)
+    return ground_in_view(points.reshape(-1, 3), cam).reshape(len(neutral), cam.snapshots).any(1)
 
 
 def covered_crab(neutral: np.ndarray, step_m: float, cam: Camera) -> float:
