@@ -285,7 +285,7 @@ def test_guidance_crab_mode_holds_the_yaw_only_within_the_cameras_cone() -> None
     _, rate, error = walk_command(math.pi / 2, 0.0, 0.0, crab_gains, TURN)
     assert error == pytest.approx(math.pi / 2 - TURN.aim) and rate > 0
     assert cone_yaw(math.pi / 2, 0.0, TURN.aim) == pytest.approx(math.pi / 2 - TURN.aim)
-    assert cone_yaw(0.1, 0.0, TURN.aim) == 0.0  # within the cone: the yaw wanted as it is
+    assert cone_yaw(TURN.aim / 2, 0.0, TURN.aim) == 0.0  # within the cone: the yaw as wanted
     assert cone_yaw(math.pi, -math.pi + 0.01, 0.0) == pytest.approx(math.pi)  # wrapped
 
 
@@ -338,7 +338,7 @@ def test_guidance_a_step_end_is_said_once_per_step() -> None:
         return FootTargets(
             stamp=0.0, tick=0, feet=np.zeros((6, 3)), swing=np.zeros(6, bool),
             body_pose=np.zeros(4), phase=phase, step_frequency_hz=f, step_index=index,
-            state=state,
+            state=state, footing=np.zeros(6, np.uint8),
         )  # fmt: skip
 
     ends = StepEnds(0.021)

@@ -10,15 +10,17 @@ from collections.abc import Iterator
 import numpy as np
 import pybullet as p
 import pytest
+from conftest import ROOT
 
 from services.height.frames import CameraMount
 from services.height.ring import SnapshotRing
 from services.height.search import Sweep, terrain_heights
 from services.height.synthetic import Intrinsics, box_on_floor, render_depth
-from shared.config import RobotConfig
+from shared.config import load_config
 from shared.geometry import rot_z
 
-CFG = RobotConfig()
+# POSE and the test points are laid out for this robot's camera mount and body height
+CFG = load_config(ROOT / "config" / "phantomx.yaml")
 CAM = CFG.camera
 MOUNT = CameraMount.from_config(CAM)
 W, H = CAM.width_px, CAM.height_px

@@ -210,7 +210,8 @@ def test_footholds_figure_matches_as_the_summary(tmp_path: Path) -> None:
     walk(path, truth=True)
     log = read_log(path)
     landed, _ = landings(log, CFG)
-    assert len(landed) == 3 * (TICKS // HALF)
+    # the last step lands on the last tick: no control/feet after it says it was swung
+    assert len(landed) == 3 * (TICKS // HALF - 1)
     assert all(round(x.touchdown.stamp / 0.02) % HALF == HALF - 1 for x in landed)
     odd = [landing_error_mm(x) for x in landed if x.leg in TRIPOD_A]
     assert len(odd) == 3 * (TICKS // HALF) // 2
