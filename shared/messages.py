@@ -47,6 +47,7 @@ WORLD_M = 1.0e5  # m: world coordinates (100 km around the origin)
 BODY_M = 10.0  # m: body-frame coordinates (the legs reach a fraction of this)
 LEG_IDS = (1, 6)  # leg ids, legs 1..6
 MAX_LEGS = 6  # entries of a per-leg list
+MAX_PATH_POINTS = 96  # points along the swing paths of one step (planner: 3 legs x 9)
 MAX_WAYPOINTS = 10_000  # points of a mission
 MAX_DEPTH_PX = 4096  # rows or columns of a depth frame
 MIN_DEPTH_PX = 16  # rows or columns of a depth frame (camera.width_px, height_px: >= 16)
@@ -99,11 +100,16 @@ def arr(
     hi: float | None = None,
     max_len: int = MAX_WAYPOINTS,
     min_len: int = 0,
+    empty: bool = False,
 ) -> Any:
     """An ndarray field with a fixed dtype and shape (-1 = any length from `min_len` to
     `max_len` on that axis) and, for numbers, every element within [lo, hi] (floats are
-    always finite)."""
+    always finite). `empty`: the constructor's default is a zero-length array (a field added
+    later; the wire format still carries it)."""
+    rest = tuple(0 if n < 0 else n for n in shape[1:])
+    default = (lambda: np.zeros((0, *rest), dtype)) if empty else dataclasses.MISSING
     return field(
+        default_factory=default,
         metadata={
             "dtype": np.dtype(dtype).str,
             "shape": shape,
@@ -111,7 +117,7 @@ def arr(
             "max_len": max_len,
             "min_len": min_len,
             "doc": doc,
-        }
+        },
     )
 
 
@@ -504,7 +510,11 @@ class Footholds(Message):
     """Predicted world footholds of the next swing (eqs. 6-10); also the height request."""
 
     NAME: ClassVar[str] = "Footholds"
-    SAME_LENGTH = (("legs", "world_xy"), ("support_legs", "support_world", "support_body"))
+    SAME_LENGTH = (
+        ("legs", "world_xy"),
+        ("support_legs", "support_world", "support_body"),
+        ("path_legs", "path_xy"),
+    )
     step_index: int = integer(0)
     legs: np.ndarray = arr("<i8", (-1,), "leg ids 1..6 of the swing feet", *LEG_IDS, MAX_LEGS)
     world_xy: np.ndarray = arr(
@@ -520,6 +530,20 @@ class Footholds(Message):
     body_pose: np.ndarray = arr(
         "<f8", (4,), "world body pose estimate x y z (m), yaw (rad)", -WORLD_M, WORLD_M
     )
+    # Points along the swing paths whose terrain heights the planner checks its paths against
+    # (paper sec. 3.1.1, "any number of intermediate points").
+    path_legs: np.ndarray = arr(
+        "<i8", (-1,), "leg id of each swing path point", *LEG_IDS, MAX_PATH_POINTS, empty=True
+    )
+    path_xy: np.ndarray = arr(
+        "<f8",
+        (-1, 2),
+        "m, world x y of each swing path point",
+        -WORLD_M,
+        WORLD_M,
+        MAX_PATH_POINTS,
+        empty=True,
+    )
 
 
 @dataclass(frozen=True)
@@ -527,7 +551,10 @@ class HeightReply(Message):
     """Terrain heights at requested footholds (eqs. 11-14); `valid` false = unknown."""
 
     NAME: ClassVar[str] = "HeightReply"
-    SAME_LENGTH = (("legs", "height", "valid", "snapshot", "snapshot_age_s"),)
+    SAME_LENGTH = (
+        ("legs", "height", "valid", "snapshot", "snapshot_age_s"),
+        ("path_height", "path_valid"),
+    )
     step_index: int = integer(0)
     legs: np.ndarray = arr("<i8", (-1,), "leg ids", *LEG_IDS, MAX_LEGS)
     height: np.ndarray = arr("<f8", (-1,), "m, world z (0 where unknown)", -1e3, 1e3, MAX_LEGS)
@@ -537,6 +564,19 @@ class HeightReply(Message):
     )
     snapshot_age_s: np.ndarray = arr(
         "<f8", (-1,), "s, age of that snapshot", -MAX_STAMP_S, MAX_STAMP_S, MAX_LEGS
+    )
+    # The terrain at the request's swing path points (Footholds.path_xy), in their order.
+    path_height: np.ndarray = arr(
+        "<f8",
+        (-1,),
+        "m, world z at each path point (0 where unknown)",
+        -1e3,
+        1e3,
+        MAX_PATH_POINTS,
+        empty=True,
+    )
+    path_valid: np.ndarray = arr(
+        "|b1", (-1,), "false = unknown", max_len=MAX_PATH_POINTS, empty=True
     )
 
 

@@ -8,7 +8,8 @@ timing.max_age_depth_s old); control/feet (the planner's per-tick world body pos
 and sensors/imu (the body's roll and pitch), both kept as short histories, complete up to the
 previous tick's feet and this tick's IMU sample (the depth frame is older than both). Each
 request (1) stores a snapshot of its tick's depth frame, (2) computes the heights of the
-requested footholds, (3) publishes height/reply stamped with the request's stamp, which the
+requested footholds and of the points along their swing paths (`Footholds.path_xy`, in
+the same pass), (3) publishes height/reply stamped with the request's stamp, which the
 planner waits for.
 
 The snapshot's pose is the planner's estimate interpolated at the depth frame's own stamp
@@ -118,14 +119,17 @@ class HeightNode:
         image = self.frame_of(req, tick)
         if image is not None:
             self.take_snapshot(image)
-        if len(req.world_xy) == len(req.legs):
+        n_feet, n_path = len(req.legs), len(req.path_legs)
+        if len(req.world_xy) == n_feet and len(req.path_xy) == n_path:
             t1 = time.perf_counter()
-            heights = terrain_heights(req.world_xy, self.ring.view(), self.mount, self.candidates)
+            points = np.concatenate([req.world_xy, req.path_xy])  # one pass for both
+            both = terrain_heights(points, self.ring.view(), self.mount, self.candidates)
             self.query.add(time.perf_counter() - t1)
+            heights, path = both.split(n_feet)
         else:
             node.counters.add("bad_requests")
             node.log_limited("bad_request", f"footholds step {req.step_index}: legs != world_xy")
-            heights = Heights.unknown(len(req.legs))
+            heights, path = Heights.unknown(n_feet), Heights.unknown(n_path)
         reply = HeightReply(
             stamp=req.stamp,
             step_index=req.step_index,
@@ -134,9 +138,12 @@ class HeightNode:
             valid=heights.valid,
             snapshot=heights.seq,
             snapshot_age_s=np.where(heights.valid, req.stamp - heights.stamp, 0.0),
+            path_height=path.height,
+            path_valid=path.valid,
         )
         node.counters.add("footholds_valid", int(heights.valid.sum()))
         node.counters.add("footholds_unknown", int((~heights.valid).sum()))
+        node.counters.add("path_points_unknown", int((~path.valid).sum()))
         self.reply.add(time.perf_counter() - t0)
         node.details.update(
             height_query_ms=self.query.summary(),

@@ -66,6 +66,11 @@ class Heights:
     def unknown(cls, n: int) -> Heights:
         return cls(np.zeros(n), np.zeros(n, bool), np.full(n, -1, np.int64), np.zeros(n))
 
+    def split(self, n: int) -> tuple[Heights, Heights]:
+        """The first `n` points and the rest."""
+        head = Heights(self.height[:n], self.valid[:n], self.seq[:n], self.stamp[:n])
+        return head, Heights(self.height[n:], self.valid[n:], self.seq[n:], self.stamp[n:])
+
 
 def terrain_heights(
     world_xy: np.ndarray, snaps: Snapshots, mount: CameraMount, candidates: np.ndarray

@@ -28,6 +28,8 @@ class StepHeights:
     apex_z: float  # eq. 3's mid height
     end_z: float  # eq. 4's end height: where the foot lands
     known: bool  # false: the terrain height at the foothold was unknown or rejected
+    over_z: float  # where the travel ends over the touchdown before it drops onto end_z
+    short: int = 0  # points along the path it could not clear (`clearance.clear_swing`)
 
 
 def plan_z_row(tilt: tuple[float, float]) -> np.ndarray:
@@ -55,11 +57,12 @@ def foot_height_from_terrain(
 def step_heights(lift_z: float, end_z: float | None, gait: Gait) -> StepHeights:
     """The sec. 3.1.3 rules for one swing from `lift_z` (m) onto terrain `end_z` (m, None =
     unknown): an unknown end or a rise above max_step_up_m keeps lift_z; start_z = max(lift_z,
-    end_z); apex_z = start_z + step_height_m."""
+    end_z); apex_z = start_z + step_height_m; the travel ends at over_z = start_z (a step
+    down drops last)."""
     known = end_z is not None and end_z - lift_z <= gait.max_step_up_m
     end = end_z if known else lift_z
     start = max(lift_z, end)
-    return StepHeights(lift_z, start, start + gait.step_height_m, end, known)
+    return StepHeights(lift_z, start, start + gait.step_height_m, end, known, start)
 
 
 def body_height_target(support_z: np.ndarray, gait: Gait, apex_room: float) -> float:

@@ -69,6 +69,13 @@ from functools import cached_property
 
 import numpy as np
 
+from services.planner.clearance import (
+    TerrainMemory,
+    clear_swing,
+    path_points,
+    raised_by,
+    uncleared,
+)
 from services.planner.estimator import (
     LPS_Z_TAU_S,
     PoseEstimator,
@@ -149,11 +156,13 @@ class Params:
     k_lps_z: float  # estimator gain of one LPS fix, z
     k_imu: float  # estimator gain of one IMU yaw (one per tick)
     apex_room: float  # m, least body height over the highest support foot (body_height_target)
+    ceiling: ReachCeiling  # how high each foot can be lifted (a raised swing stays under it)
 
     @classmethod
     def of(cls, cfg: RobotConfig) -> Params:
         neutral = neutral_feet(cfg)
         gait, tau = cfg.gait, cfg.guidance.lps_filter_tau_s
+        ceiling = ReachCeiling.of(cfg)
         return cls(
             cfg=cfg,
             neutral=neutral,
@@ -162,7 +171,8 @@ class Params:
             k_lps=filter_gain(1.0 / cfg.timing.lps_rate_hz, tau),
             k_lps_z=filter_gain(1.0 / cfg.timing.lps_rate_hz, LPS_Z_TAU_S),
             k_imu=filter_gain(cfg.control_period_s, tau),
-            apex_room=ReachCeiling.of(cfg).apex_room(neutral, gait.step_height_m),
+            apex_room=ceiling.apex_room(neutral, gait.step_height_m),
+            ceiling=ceiling,
         )
 
     @property
@@ -208,6 +218,8 @@ class Request:
     footholds: Footholds  # the control/footholds message
     body_z: float  # plan-frame body z at the request (to read the reply's world heights)
     plan_z: np.ndarray  # (3,) level-frame offset -> plan z at the request (`plan_z_row`)
+    ground_end: np.ndarray  # (3,) pose (x, y, yaw) of the step's ground frame in the body
+    #                         frame at the forecast touchdown (the reach check of a raise)
     replied: bool = False  # its reply was taken (applied or too late): a repeat is ignored
 
 
@@ -258,6 +270,16 @@ def valid_heights(reply: HeightReply) -> dict[int, float]:
     if len({len(r) for r in rows}) != 1:
         return {}
     return {int(leg): float(h) for leg, h, ok in zip(*rows, strict=True) if ok}
+
+
+def path_terrain(reply: HeightReply, legs: np.ndarray) -> dict[int, np.ndarray]:
+    """Leg id -> terrain world z (m, nan = unknown) at its swing path points, in the order
+    the request (path_legs `legs`) listed them; a reply that does not match says nothing."""
+    rows = (reply.path_height, reply.path_valid)
+    if len(rows[0]) != len(legs) or len(rows[1]) != len(legs):
+        return {}
+    z = np.where(reply.path_valid, reply.path_height, np.nan)
+    return {int(leg): z[legs == leg] for leg in np.unique(legs)}
 
 
 def frame_pose(ref: np.ndarray) -> np.ndarray:
@@ -386,7 +408,25 @@ def plan(lift_off_xy: np.ndarray, touchdown_xy: np.ndarray, h: StepHeights) -> S
         start_z=h.start_z,
         apex_z=h.apex_z,
         end_z=h.end_z,
+        over_z=h.over_z,
     )
+
+
+REACH_SAMPLES = 17  # step progress values at which a raised swing is checked against the reach
+REACH_HALVINGS = 6  # bisection of a raise cut back to the reach: to 1/64 of it
+
+
+def in_reach(
+    leg: int, path: SwingPath, ground_end: np.ndarray, body: BodyHeight, p: Params
+) -> bool:
+    """Whether leg `leg`'s swing `path` (ground frame) stays under its reach ceiling, the ground
+    frame moving from the body frame at lift-off to `ground_end` (pose, at touchdown) in
+    proportion to the step progress, the body along `body`."""
+    feet = np.empty((REACH_SAMPLES, 3))
+    for i, s in enumerate(np.linspace(0.0, 1.0, REACH_SAMPLES)):
+        q = path.at(s)
+        feet[i] = (*to_world(s * ground_end, q[None, :2])[0], q[2] - body.at(s))
+    return bool(np.all(p.ceiling.headroom(leg, feet) >= 0.0))
 
 
 def swing_points(now: TickState, step: Step) -> dict[int, np.ndarray]:
@@ -425,6 +465,9 @@ class FootPlanner:
         self.step = Step()
         self.now = TickState(self.params.neutral_xy.copy(), self.params.neutral[:, 2].copy())
         self.unknown_heights = 0  # swings that landed without a known terrain height
+        self.raised_swings = 0  # swings raised over terrain under their path (`_cleared`)
+        self.clearance_short = 0  # swings left short of clearance at some path point
+        self.terrain = TerrainMemory()  # measured terrain of earlier replies (`_cleared`)
         self.late_replies = 0
         self._published_at = -np.inf  # s, stamp of the last foot targets (`targets`)
         self._feet = feet_body(self.now, self.step)  # of `now` and `step` between calls:
@@ -491,7 +534,9 @@ class FootPlanner:
             self.step = replace(step, request=replace(req, replied=True))
             self.late_replies += 1
             return False
-        self.step = self._with_heights(step, valid_heights(reply), started)
+        path = path_terrain(reply, req.footholds.path_legs)
+        self._remember(req.footholds, reply)
+        self.step = self._with_heights(step, valid_heights(reply), path, started)
         self._feet = feet_body(self.now, self.step)
         return True
 
@@ -520,6 +565,8 @@ class FootPlanner:
             "step_index": self.step.index,
             "step_frequency_hz": round(self.now.frequency, 3),
             "unknown_heights": self.unknown_heights,
+            "raised_swings": self.raised_swings,
+            "swing_clearance_short": self.clearance_short,
             "late_height_replies": self.late_replies,
         }
 
@@ -585,24 +632,41 @@ class FootPlanner:
         origin, axis = frame_feet(support)
         o, a = support.index(origin), support.index(axis)
         world = self.estimator.world_xy
+        predicted = predict_footholds(
+            end_support[o], end_support[a], world[origin - 1], world[axis - 1], touchdown
+        )
+        path_xy = np.vstack(
+            [path_points(world[leg - 1], predicted[k]) for k, leg in enumerate(swing)]
+        )
         footholds = Footholds(
             stamp=inputs.stamp,
             step_index=index,
             legs=np.array(swing, dtype="<i8"),
-            world_xy=predict_footholds(
-                end_support[o], end_support[a], world[origin - 1], world[axis - 1], touchdown
-            ),
+            world_xy=predicted,
             support_legs=np.array(support, dtype="<i8"),
             support_world=np.column_stack([world[pi], now.ground[pi] + self.estimator.z_offset]),
             support_body=feet[pi],
             body_pose=pose,
+            path_legs=np.repeat(np.array(swing, dtype="<i8"), len(path_xy) // len(swing)),
+            path_xy=path_xy,
         )
-        self.step = replace(step, request=Request(footholds, body.at(0.0), plan_z_row(inputs.tilt)))
+        request = Request(
+            footholds, body.at(0.0), plan_z_row(inputs.tilt), frame_pose(ground_at_touchdown)
+        )
+        self.step = replace(step, request=request)
         return footholds
 
-    def _with_heights(self, step: Step, terrain: dict[int, float], started: bool) -> Step:
-        """The step with the reply's terrain heights (leg id -> world z): swings planned anew,
-        or if `started` (targets of it went out) the rest of them re-solved."""
+    def _with_heights(
+        self,
+        step: Step,
+        terrain: dict[int, float],
+        path: dict[int, np.ndarray],
+        started: bool,
+    ) -> Step:
+        """The step with the reply's terrain heights (leg id -> world z) and the terrain along
+        the swing paths (leg id -> world z at its path points, nan = unknown): swings raised
+        over what stands under them (`_cleared`) and planned anew, or if `started` (targets
+        of it went out) the rest of them re-solved (with the raised apex only)."""
         req, now, gait = step.request, self.now, self.params.gait
         heights, paths = dict(step.heights), dict(step.paths)
         fh = req.footholds
@@ -614,18 +678,71 @@ class FootPlanner:
                 if leg in terrain
                 else None
             )
-            h = step_heights(heights[leg].lift_z, z, gait)
-            heights[leg] = h
+            heights[leg] = step_heights(heights[leg].lift_z, z, gait)
+        target = body_target(now.ground, heights, self.params)
+        body = step.body.retargeted(now.s, target) if started else step.body.replanned(target)
+        for leg in heights:
+            lift_off, touchdown = now.feet_xy[leg - 1], paths[leg].at(1.0)[:2]
+            if leg in path and not started:
+                cleared = self._cleared(leg, heights[leg], path[leg], req, body, touchdown)
+                self.raised_swings += cleared != heights[leg]
+                heights[leg] = cleared
+            h = heights[leg]
             paths[leg] = (
                 paths[leg].resolved(now.s, h.end_z, h.apex_z)
                 if started
-                else plan(now.feet_xy[leg - 1], paths[leg].at(1.0)[:2], h)
+                else plan(lift_off, touchdown, h)
             )
-        target = body_target(now.ground, heights, self.params)
-        body = step.body.retargeted(now.s, target) if started else step.body.replanned(target)
         return replace(
             step, paths=paths, heights=heights, body=body, request=replace(req, replied=True)
         )
+
+    def _remember(self, fh: Footholds, reply: HeightReply) -> None:
+        """Keep the reply's measured footholds and path points (`TerrainMemory`)."""
+        path = np.where(reply.path_valid, reply.path_height, np.nan)
+        if len(path) == len(fh.path_xy) and len(reply.height) == len(fh.world_xy):
+            feet = np.where(reply.valid, reply.height, np.nan)
+            self.terrain.add(np.vstack([fh.world_xy, fh.path_xy]), np.concatenate([feet, path]))
+
+    def _cleared(
+        self,
+        leg: int,
+        h: StepHeights,
+        world_z: np.ndarray,
+        req: Request,
+        body: BodyHeight,
+        touchdown: np.ndarray,
+    ) -> StepHeights:
+        """Leg `leg`'s heights `h` raised over the terrain along its path (`world_z` at the
+        request's path points, nan = unknown; `clearance.clear_swing`), a raise out of the
+        leg's reach cut back to the largest share of it in reach (bisection; `short` then
+        counts what it leaves uncleared)."""
+        fh, p = req.footholds, self.params
+        xy = fh.path_xy[fh.path_legs == leg]
+        world_z = self.terrain.filled(xy, world_z)
+        plan_z = np.array(
+            [
+                foot_height_from_terrain(z, q, fh.body_pose, req.body_z, req.plan_z)
+                if np.isfinite(z)
+                else np.nan
+                for z, q in zip(world_z, xy, strict=True)
+            ]
+        )
+        raised = clear_swing(h, plan_z)
+        lift_off = self.now.feet_xy[leg - 1]
+
+        def fits(t: float) -> bool:
+            path = plan(lift_off, touchdown, raised_by(h, raised, t))
+            return in_reach(leg, path, req.ground_end, body, p)
+
+        if raised == h or fits(1.0):
+            return raised
+        lo, hi = 0.0, 1.0
+        for _ in range(REACH_HALVINGS):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if fits(mid) else (lo, mid)
+        cut = raised_by(h, raised, lo)
+        return replace(cut, short=max(1, uncleared(cut, plan_z)))
 
     def _end_step(self) -> None:
         """Touchdown: the swing feet become support feet where they landed; their world
@@ -640,6 +757,7 @@ class FootPlanner:
             now.ground[leg - 1] = end[2] + now.swing_shift[leg - 1]
         now.swing_shift[:] = 0.0
         self.unknown_heights += sum(not h.known for h in step.heights.values())
+        self.clearance_short += sum(h.short > 0 for h in step.heights.values())
         self.step = Step(step.index, body=step.body.settled())
         self.estimator.place(legs, feet_body(now, self.step), pose)
         now.s = 0.0

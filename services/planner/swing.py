@@ -133,27 +133,32 @@ def plan_swing(
     start_z: float,
     apex_z: float,
     end_z: float,
+    over_z: float | None = None,
 ) -> SwingPath:
     """The swing (eq. 5) from `lift_off_xy` to `touchdown_xy` (body frame, m) with the heights
     of sec. 3.1.3 (`heights.StepHeights`, plan frame, m). Mid point: the ends' average in x, y
-    (eq. 3's neutral point in steady walking), apex_z in z. A step up rises straight to start_z
-    first, a step down travels at start_z and then drops straight onto end_z; the pieces share
-    the swing in proportion to their lengths (README.md, "Swing path")."""
+    (eq. 3's neutral point in steady walking), apex_z in z. The foot rises straight from
+    lift_z to start_z, travels (eq. 5) to over_z above the touchdown (None: start_z) and
+    drops straight onto end_z; a piece of no height is left out. So a step up rises first and
+    a step down drops last, and it never cuts the edge it steps off; the pieces share the
+    swing in proportion to their lengths (README.md, "Swing path")."""
+    over_z = start_z if over_z is None else over_z
     lo = np.append(lift_off_xy, lift_z)
     start = np.append(lift_off_xy, start_z)
+    above = np.append(touchdown_xy, over_z)
     end = np.append(touchdown_xy, end_z)
     mid = np.append(0.5 * (lift_off_xy + touchdown_xy), apex_z)
-    rise, drop = start_z - lift_z, start_z - end_z
-    travel = float(np.linalg.norm(touchdown_xy - lift_off_xy)) + 2.0 * (apex_z - start_z)
-    if rise > FLAT_M:
-        f = rise / (rise + travel)
-        lift = Segment(0.0, f, swing_coefficients(lo, 0.5 * (lo + start), start))
-        move = Segment(f, 1.0, swing_coefficients(start, mid, end))
-        return SwingPath((lift, move), 0.5 * (1.0 + f))
-    if drop > FLAT_M:
-        above = np.append(touchdown_xy, start_z)
-        f = travel / (travel + drop)
-        move = Segment(0.0, f, swing_coefficients(lo, mid, above))
-        down = Segment(f, 1.0, swing_coefficients(above, 0.5 * (above + end), end))
-        return SwingPath((move, down), 0.5 * f)
-    return SwingPath((Segment(0.0, 1.0, swing_coefficients(lo, mid, end)),), 0.5)
+    rise, drop = start_z - lift_z > FLAT_M, over_z - end_z > FLAT_M
+    up, down = (start_z - lift_z) * rise, (over_z - end_z) * drop  # m, vertical pieces
+    travel = float(np.linalg.norm(touchdown_xy - lift_off_xy)) + (apex_z - start_z)
+    travel += apex_z - over_z
+    total = up + travel + down
+    s0, s1 = (up / total, (up + travel) / total)
+    a, b = (start if rise else lo), (above if drop else end)
+    move = Segment(s0 if rise else 0.0, s1 if drop else 1.0, swing_coefficients(a, mid, b))
+    pieces = [move]
+    if rise:
+        pieces.insert(0, Segment(0.0, s0, swing_coefficients(lo, 0.5 * (lo + start), start)))
+    if drop:
+        pieces.append(Segment(s1, 1.0, swing_coefficients(above, 0.5 * (above + end), end)))
+    return SwingPath(tuple(pieces), 0.5 * (move.s0 + move.s1))
