@@ -129,12 +129,16 @@ def _footholds(log: RunLog, cfg: RobotConfig) -> dict[str, Any]:
     query = {}
     if "height" in log.status:
         query = log.status["height"].details.get("height_query_ms", {})
+    planner = log.status["planner"].details if "planner" in log.status else {}
     return {
         "foothold_error_mm": _stats(errors),
         "swings_without_touchdown": missed,
         "terrain_height_error_mm": _stats(h_err),
         "unknown_heights": unknown,
         "swing_collisions": len(log.get("truth/collision")),
+        # swings raised over terrain under their path, and those left short of it (reach)
+        "raised_swings": planner.get("raised_swings", 0),
+        "swing_clearance_short": planner.get("swing_clearance_short", 0),
         "height_query_ms": query,
     }
 

@@ -232,9 +232,9 @@ def run_failures(summary: dict[str, Any], recorder: Child | None, log_dir: Path)
 HEADLINE = ("scenario", "sim_time_s", "real_time_factor", "control_rate_hz", "missed_ticks",
             "distance_m", "travel_direction_deg", "max_abs_roll_deg", "max_abs_pitch_deg",
             "body_height_error_mm", "fell", "foothold_error_mm", "terrain_height_error_mm",
-            "unknown_heights", "swing_collisions", "waypoints_reached", "waypoints_total",
-            "cross_track_error_m", "stopped_on_stale_s", "dropped_messages", "restarts",
-            "recording", "record")  # fmt: skip
+            "unknown_heights", "swing_collisions", "swing_clearance_short", "waypoints_reached",
+            "waypoints_total", "cross_track_error_m", "stopped_on_stale_s", "dropped_messages",
+            "restarts", "recording", "record")  # fmt: skip
 
 
 def _short(value: Any) -> str:

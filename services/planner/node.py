@@ -11,7 +11,9 @@ is alive), and the swing is planned with it. Off lockstep, or when the reply com
 reply is applied when it arrives by re-solving the rest of the swing.
 
 Status: state = gait state; details = step index and frequency, `unknown_heights` (swings
-that landed without a known terrain height), `late_height_replies`.
+that landed without a known terrain height), `late_height_replies`, `raised_swings` (swings
+raised over terrain standing under their path) and `swing_clearance_short` (swings left
+short of clearance at some point of their path: out of the leg's reach).
 
 control/motion is actuating: a replayed command must not make the robot walk.
 """
