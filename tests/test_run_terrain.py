@@ -21,6 +21,7 @@ from shared.scenario import load_scenario
 pytestmark = pytest.mark.integration
 
 FLOOR, PLATFORM, LOW_BOX, HIGH_BOX = 0.0, 0.05, 0.03, 0.06  # m, the scenarios' surfaces
+STAIRS = (0.0, 0.04, 0.08, 0.12)  # m, the floor and the three steps of `stairs`
 
 
 @dataclass(frozen=True)
@@ -140,10 +141,33 @@ def test_step_down(tmp_path: Path) -> None:
 
 
 def test_rubble(tmp_path: Path) -> None:
-    """Random boxes 10-40 mm high (seeded): no fall, the terrain heights within 8 mm rms."""
+    """Random boxes 10-40 mm high (seeded): no fall, swings raised over the boxes under their
+    paths (all within reach), the feet land where predicted, the terrain heights within 8 mm
+    rms."""
     s = run_scenario(tmp_path, "rubble")
     assert not s["fell"]
     assert s["missed_ticks"] == 0
+    assert s["raised_swings"] > 0 and s["swing_clearance_short"] == 0
+    f = s["foothold_error_mm"]
+    assert f["n"] >= 50 and f["rms"] < 8.0 and f["max"] < 30.0, f
     h = s["terrain_height_error_mm"]
     assert h["n"] >= 40 and h["rms"] < 8.0, h
     assert any(x.terrain_m > FLOOR for x in steps(s["_record"], "rubble"))  # it is rubble
+
+
+def test_stairs(tmp_path: Path) -> None:
+    """Three 40 mm steps up: every foot climbs them one by one, never back down, and ends on
+    the top; the feet land where predicted; the body stays level."""
+    s = run_scenario(tmp_path, "stairs")
+    assert not s["fell"]
+    assert s["missed_ticks"] == 0
+    assert s["max_abs_roll_deg"] < 3.0 and s["max_abs_pitch_deg"] < 3.0
+    f = s["foothold_error_mm"]
+    assert f["n"] >= 60 and f["rms"] < 5.0 and f["max"] < 15.0, f
+    h = s["terrain_height_error_mm"]
+    assert h["n"] >= 40 and h["rms"] < 5.0, h
+    all_steps = steps(s["_record"], "stairs")
+    for leg in range(1, 7):
+        on = surfaces(all_steps, leg)
+        assert on == sorted(on) and on[-1] == STAIRS[-1], (leg, on)
+        assert set(on) == set(STAIRS), (leg, on)
