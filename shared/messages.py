@@ -291,6 +291,20 @@ class Message:
 
 
 _SCHEMAS: dict[type, tuple[frozenset[str], tuple[tuple[str, str, Check], ...]]] = {}
+_LATER: dict[type, dict[str, Callable[[], Any]]] = {}  # fields added later: their defaults
+
+
+def _later_fields(cls: type) -> dict[str, Callable[[], Any]]:
+    """Name -> default factory of the fields of `cls` added later (`arr(..., empty=True)`):
+    a payload of an older publisher or recording without them decodes with their defaults."""
+    later = _LATER.get(cls)
+    if later is None:
+        later = _LATER[cls] = {
+            f.name: f.default_factory
+            for f in dataclasses.fields(cls)
+            if f.default_factory is not dataclasses.MISSING
+        }
+    return later
 
 
 def _schema(cls: type) -> tuple[frozenset[str], tuple[tuple[str, str, Check], ...]]:
@@ -348,7 +362,10 @@ def decode(cls: type[M], payload: bytes | bytearray | memoryview) -> M:
         extra, missing = set(raw) - names, names - set(raw)
         if extra:
             raise DecodeError(f"{cls.NAME}: unknown field {sorted(map(str, extra))[0][:MAX_TEXT]}")
-        raise DecodeError(f"{cls.NAME}: missing field {sorted(missing)[0]}")
+        later = _later_fields(cls)
+        if not missing <= later.keys():
+            raise DecodeError(f"{cls.NAME}: missing field {sorted(missing - later.keys())[0]}")
+        raw.update((name, _encode_array(later[name]())) for name in missing)
     values = {name: check(where, raw[name]) for name, where, check in schema}
     for group in cls.SAME_LENGTH:
         if len({len(values[name]) for name in group}) > 1:

@@ -237,3 +237,24 @@ def test_key_table_is_documented_and_typed() -> None:
         s for k, spec in keys.KEYS.items() if k.startswith("truth/") for s in spec.subscribers
     }
     assert truth_readers.isdisjoint({"guidance", "tilt", "planner", "height", "legs"})
+
+
+def test_a_payload_without_the_fields_added_later_decodes_with_their_defaults() -> None:
+    """An older publisher or recording (before the swing path points) still decodes; a missing
+    field that has no default is still an error."""
+    full = m.HeightReply(
+        stamp=1.0,
+        step_index=2,
+        legs=np.array([1], "<i8"),
+        height=np.zeros(1),
+        valid=np.ones(1, bool),
+        snapshot=np.zeros(1, "<i8"),
+        snapshot_age_s=np.zeros(1),
+    )
+    raw = msgpack.unpackb(full.encode())
+    old = {k: v for k, v in raw.items() if not k.startswith("path_")}
+    back = m.decode(m.HeightReply, msgpack.packb(old, use_bin_type=True))
+    assert back.path_height.shape == (0,) and back.path_valid.dtype == bool
+    del old["valid"]
+    with pytest.raises(m.DecodeError, match="missing field valid"):
+        m.decode(m.HeightReply, msgpack.packb(old, use_bin_type=True))
