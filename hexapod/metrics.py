@@ -139,8 +139,17 @@ def _footholds(log: RunLog, cfg: RobotConfig) -> dict[str, Any]:
         # swings raised over terrain under their path, and those left short of it (reach)
         "raised_swings": planner.get("raised_swings", 0),
         "swing_clearance_short": planner.get("swing_clearance_short", 0),
+        # footholds moved off an edge (Footholds.shift_xy; the error above is of the moved one)
+        "moved_footholds": _moved(log.get("control/footholds")),
         "height_query_ms": query,
     }
+
+
+def _moved(footholds: list[Any]) -> dict[str, Any]:
+    """How many footholds were moved off an edge and how far (mm)."""
+    shifts = [1000 * float(np.hypot(*d)) for fh in footholds for d in fh.shift_xy]
+    moved = [d for d in shifts if d > 0.0]
+    return {"count": len(moved), "shift_mm": _stats(moved)}
 
 
 def _cross_track(points: np.ndarray, waypoints: np.ndarray) -> np.ndarray:

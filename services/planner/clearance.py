@@ -31,7 +31,7 @@ OBSTACLE_M = 0.005  # m, terrain this far above the higher end of a swing stands
 #                     (below it: depth noise on ground the plain swing clears anyway)
 MAX_RAISES = 4 * PATH_POINTS  # raises of one height per swing (each clears its worst point)
 SOLVE_TOL_M = 1e-9  # m, rounding of the linear raise
-MEMORY_POINTS = 600  # terrain points remembered (`TerrainMemory`): some 13 steps of replies
+MEMORY_POINTS = 1600  # terrain points remembered (`TerrainMemory`): some 13 steps of replies
 MEMORY_RADIUS_M = 0.012  # m, a remembered point this near stands for an unknown one
 
 

@@ -41,3 +41,14 @@ def predict_footholds(
     psi_lw = auxiliary_angle(origin_world, axis_world)
     in_aux = (feet_body - origin_body) @ rot2(-psi_lb).T  # eq. 7
     return in_aux @ rot2(psi_lw).T + origin_world  # eqs. 9 and 10
+
+
+def world_yaw(
+    origin_body: np.ndarray,
+    axis_body: np.ndarray,
+    origin_world: np.ndarray,
+    axis_world: np.ndarray,
+) -> float:
+    """Yaw (rad) of the body frame in the world that `predict_footholds` applies: eq. 8's
+    angle less eq. 6's (a world vector v is v @ rot2(yaw) in the body frame)."""
+    return auxiliary_angle(origin_world, axis_world) - auxiliary_angle(origin_body, axis_body)

@@ -63,7 +63,7 @@ from __future__ import annotations
 
 import enum
 import struct
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 
@@ -76,13 +76,14 @@ from services.planner.clearance import (
     raised_by,
     uncleared,
 )
+from services.planner.edges import edge_shift, probe_points
 from services.planner.estimator import (
     LPS_Z_TAU_S,
     PoseEstimator,
     StandingFixes,
     filter_gain,
 )
-from services.planner.footholds import frame_feet, predict_footholds
+from services.planner.footholds import frame_feet, predict_footholds, world_yaw
 from services.planner.gait import (
     foot_speeds,
     limited_twist,
@@ -101,9 +102,9 @@ from services.planner.heights import (
     plan_z_row,
     step_heights,
 )
-from services.planner.plane import to_body, to_world
+from services.planner.plane import rot2, to_body, to_world
 from services.planner.reach import ReachCeiling
-from services.planner.stride import stride_points, support_motion
+from services.planner.stride import planted_before, stride_points, support_motion
 from services.planner.swing import SwingPath, plan_swing
 from shared.config import Gait, RobotConfig
 from shared.geometry import N_LEGS, clamp_tilt, neutral_feet
@@ -466,6 +467,7 @@ class FootPlanner:
         self.now = TickState(self.params.neutral_xy.copy(), self.params.neutral[:, 2].copy())
         self.unknown_heights = 0  # swings that landed without a known terrain height
         self.raised_swings = 0  # swings raised over terrain under their path (`_cleared`)
+        self.moved_footholds = 0  # footholds moved off an edge (`_edge_shifts`)
         self.clearance_short = 0  # swings left short of clearance at some path point
         self.terrain = TerrainMemory()  # measured terrain of earlier replies (`_cleared`)
         self.late_replies = 0
@@ -566,6 +568,7 @@ class FootPlanner:
             "step_frequency_hz": round(self.now.frequency, 3),
             "unknown_heights": self.unknown_heights,
             "raised_swings": self.raised_swings,
+            "moved_footholds": self.moved_footholds,
             "swing_clearance_short": self.clearance_short,
             "late_height_replies": self.late_replies,
         }
@@ -618,6 +621,13 @@ class FootPlanner:
         end_support, ground_at_touchdown = moved[: len(pi)], moved[len(pi) :]
         t_support = 0.5 / frequency(at_touchdown, p)  # the support that starts then
         touchdown = stride_points(p.neutral_xy[si], at_touchdown[:2], at_touchdown[2], t_support)[0]
+        origin, axis = frame_feet(support)
+        o, a = support.index(origin), support.index(axis)
+        world = self.estimator.world_xy
+        frame = (end_support[o], end_support[a], world[origin - 1], world[axis - 1])
+        shift = self._edge_shifts(swing, predict_footholds(*frame, touchdown), touchdown, frame)
+        touchdown = touchdown + shift @ rot2(world_yaw(*frame))  # world shift -> body frame
+        predicted = predict_footholds(*frame, touchdown)  # eqs. 6-10 of the moved touchdown
         touchdown_ground = to_body(frame_pose(ground_at_touchdown), touchdown)
         now.ground_ref = GROUND_REF.copy()
         heights = {leg: step_heights(now.ground[leg - 1], None, p.gait) for leg in swing}
@@ -629,15 +639,17 @@ class FootPlanner:
         step = Step(index, paths, heights, body)
         feet = feet_body(now, step)
         pose = self._pose(step, feet)
-        origin, axis = frame_feet(support)
-        o, a = support.index(origin), support.index(axis)
-        world = self.estimator.world_xy
-        predicted = predict_footholds(
-            end_support[o], end_support[a], world[origin - 1], world[axis - 1], touchdown
-        )
         path_xy = np.vstack(
             [path_points(world[leg - 1], predicted[k]) for k, leg in enumerate(swing)]
         )
+        # the next step's footholds (the support legs', at the same twist) to look for edges at
+        upcoming = planted_before(
+            stride_points(p.neutral_xy[pi], at_touchdown[:2], at_touchdown[2], t_support)[0],
+            at_touchdown[:2],
+            at_touchdown[2],
+            t_support,
+        )
+        probes = probe_points(predict_footholds(*frame, upcoming))
         footholds = Footholds(
             stamp=inputs.stamp,
             step_index=index,
@@ -647,14 +659,50 @@ class FootPlanner:
             support_world=np.column_stack([world[pi], now.ground[pi] + self.estimator.z_offset]),
             support_body=feet[pi],
             body_pose=pose,
-            path_legs=np.repeat(np.array(swing, dtype="<i8"), len(path_xy) // len(swing)),
-            path_xy=path_xy,
+            path_legs=np.concatenate(
+                [
+                    np.repeat(np.array(swing, dtype="<i8"), len(path_xy) // len(swing)),
+                    np.repeat(np.array(support, dtype="<i8"), len(probes) // len(support)),
+                ]
+            ),
+            path_xy=np.vstack([path_xy, probes]),
+            shift_xy=shift,
         )
         request = Request(
             footholds, body.at(0.0), plan_z_row(inputs.tilt), frame_pose(ground_at_touchdown)
         )
         self.step = replace(step, request=request)
         return footholds
+
+    def _edge_shifts(
+        self,
+        swing: tuple[int, ...],
+        predicted: np.ndarray,
+        touchdown: np.ndarray,
+        frame: tuple[np.ndarray, ...],
+    ) -> np.ndarray:
+        """(n, 2) m, world shifts of the swing legs' `predicted` footholds off the edges in the
+        remembered terrain (`edges.edge_shift`), each keeping its body-frame `touchdown` (at
+        the forecast touchdown, `frame` its eqs. 6-10 feet) in the leg's reach at the body
+        height over flat ground; counted in `moved_footholds`."""
+        p, yaw = self.params, world_yaw(*frame)
+        z = -p.gait.body_height_m
+
+        def fits(leg: int, k: int) -> Callable[[np.ndarray], bool]:
+            def ok(shift: np.ndarray) -> bool:
+                foot = np.append(touchdown[k] + shift @ rot2(yaw), z)[None]
+                return bool(p.ceiling.headroom(leg, foot)[0] >= 0.0)
+
+            return ok
+
+        shifts = np.array(
+            [
+                edge_shift(predicted[k], self.terrain.xy, self.terrain.z, fits(leg, k))
+                for k, leg in enumerate(swing)
+            ]
+        )
+        self.moved_footholds += int(np.any(shifts != 0.0, axis=1).sum())
+        return shifts
 
     def _with_heights(
         self,

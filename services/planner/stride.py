@@ -32,6 +32,12 @@ def support_motion(points: np.ndarray, v: np.ndarray, omega: float, dt: float) -
     return (points - body_displacement(v, omega, dt)) @ rot2(omega * dt)
 
 
+def planted_before(points: np.ndarray, v: np.ndarray, omega: float, dt: float) -> np.ndarray:
+    """(n, 2) m, where planted body-frame `points` were `dt` s earlier, the body moving at
+    `v`, `omega` meanwhile: the inverse of `support_motion`."""
+    return points @ rot2(omega * dt).T + body_displacement(v, omega, dt)
+
+
 def stride_points(
     neutral: np.ndarray, v: np.ndarray, omega: float, t_support: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -39,7 +45,6 @@ def stride_points(
     `t_support` s at `v`, `omega` that passes the `neutral` points at mid-support (eqs. 2-4,
     generalised to turning)."""
     half = 0.5 * t_support
-    d = body_displacement(v, omega, half)
-    touchdown = neutral @ rot2(omega * half).T + d  # the inverse of support_motion over half
+    touchdown = planted_before(neutral, v, omega, half)
     lift_off = support_motion(neutral, v, omega, half)
     return touchdown, lift_off

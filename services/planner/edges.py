@@ -1,0 +1,91 @@
+"""Footholds clear of edges (issue 13): a foothold within a foot radius and a margin of a
+height jump among the measured terrain points around it moves onto the flat side before it
+is requested. Pure: plain arrays in, a shift out. Rule: README.md, "Footholds clear of edges".
+
+Each request carries a grid of probe points around the next step's footholds (`probe_points`,
+answered with the swing path points); the planner remembers what was measured
+(`clearance.TerrainMemory`) and, when it predicts those footholds a step later, looks for an
+edge around each (`edge_shift`). The prediction itself (eqs. 6-10) is unchanged: the shift
+moves the touchdown point the prediction is made of.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+PROBE_PITCH_M = 0.012  # m, spacing of the probe grid around a next step's foothold
+PROBE_HALF = 2  # the grid runs this many pitches either side: 5 x 5 points, +-24 mm
+EDGE_M = 0.007  # m, two measured points this far apart in height stand across an edge
+#                 (rubble's lowest box is 10 mm, depth noise a few mm)
+SAFE_M = 0.022  # m, least distance from a foothold to a measured point across an edge: the
+#                 foot sphere's 10 mm radius, its centre up to 4 mm behind the tip, and the
+#                 probe pitch's half (the edge lies somewhere between two points)
+MAX_SHIFT_M = 0.024  # m, the farthest a foothold moves (within the probe grid)
+SHIFT_PITCH_M = 0.004  # m, spacing of the candidate positions of a moved foothold
+NEAR_M = 0.008  # m, a candidate stands on the height of the nearest measured point this near
+LOOK_M = MAX_SHIFT_M + SAFE_M  # m, the measured points that matter around a foothold
+
+
+def probe_points(centres: np.ndarray) -> np.ndarray:
+    """(n * 25, 2) m: the probe grid (PROBE_PITCH_M, +-PROBE_HALF pitches) around each of the
+    (n, 2) `centres` (m, world), centre by centre."""
+    k = np.arange(-PROBE_HALF, PROBE_HALF + 1) * PROBE_PITCH_M
+    grid = np.stack(np.meshgrid(k, k, indexing="ij"), axis=-1).reshape(-1, 2)
+    return (np.asarray(centres)[:, None, :] + grid[None]).reshape(-1, 2)
+
+
+def shift_candidates() -> np.ndarray:
+    """(m, 2) m: the shifts tried, on a SHIFT_PITCH_M grid within MAX_SHIFT_M, nearest first
+    (ties in a fixed order: the result does not depend on sort stability)."""
+    n = int(MAX_SHIFT_M / SHIFT_PITCH_M)
+    k = np.arange(-n, n + 1) * SHIFT_PITCH_M
+    grid = np.stack(np.meshgrid(k, k, indexing="ij"), axis=-1).reshape(-1, 2)
+    grid = grid[np.hypot(*grid.T) <= MAX_SHIFT_M + 1e-12]
+    order = np.lexsort((grid[:, 1], grid[:, 0], np.round(np.hypot(*grid.T), 9)))
+    return grid[order]
+
+
+CANDIDATES = shift_candidates()
+
+
+def clear_distance(at: np.ndarray, xy: np.ndarray, z: np.ndarray) -> tuple[float, float]:
+    """(height, distance) at the (2,) point `at` (m): the height z (m) of the nearest of the
+    measured points (`xy` (n, 2), `z` (n,) m) within NEAR_M (nan: none, distance 0), and the
+    distance (m) from `at` to the nearest measured point more than EDGE_M above or below it
+    (inf: none)."""
+    d = np.hypot(*(xy - at).T)
+    if not len(d) or d.min() > NEAR_M:
+        return float("nan"), 0.0
+    height = float(z[np.argmin(d)])
+    across = np.abs(z - height) > EDGE_M
+    return height, float(d[across].min(initial=np.inf))
+
+
+def edge_shift(
+    foothold: np.ndarray,
+    xy: np.ndarray,
+    z: np.ndarray,
+    fits: Callable[[np.ndarray], bool] = lambda shift: True,
+) -> np.ndarray:
+    """(2,) m, how far to move the (2,) `foothold` (m) off an edge: zero where no measured
+    point (`xy` (n, 2) m, heights `z` (n,) m) across an edge is within SAFE_M of it or none
+    is near it (unknown ground is not this rule's); else the nearest candidate shift
+    (`CANDIDATES`) that `fits` (the leg's reach) whose point is SAFE_M clear, else the one
+    farthest from an edge if that beats the foothold itself."""
+    foothold = np.asarray(foothold, dtype=float)
+    near = np.hypot(*(xy - foothold).T) <= LOOK_M
+    xy, z = xy[near], z[near]
+    height, clear = clear_distance(foothold, xy, z)
+    if np.isnan(height) or clear >= SAFE_M:
+        return np.zeros(2)
+    best, best_clear = np.zeros(2), clear
+    for shift in CANDIDATES[1:]:
+        h, c = clear_distance(foothold + shift, xy, z)
+        if np.isnan(h) or c <= best_clear or not fits(shift):
+            continue
+        if c >= SAFE_M:
+            return shift.copy()
+        best, best_clear = shift, c
+    return best.copy()

@@ -1,0 +1,112 @@
+"""Footholds clear of edges (issue 13): the edge rule on plain data. A foothold near a height
+jump among the measured points moves onto the flat side, by the least shift that clears it;
+flat or unknown ground moves nothing; the reach predicate is obeyed."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from services.planner.edges import (
+    CANDIDATES,
+    EDGE_M,
+    MAX_SHIFT_M,
+    PROBE_HALF,
+    PROBE_PITCH_M,
+    SAFE_M,
+    clear_distance,
+    edge_shift,
+    probe_points,
+)
+
+PITCH = 0.004  # m, the measured points' grid (finer than the probes: the rule, not sampling)
+
+
+def measured(centre: np.ndarray, height) -> tuple[np.ndarray, np.ndarray]:
+    """A grid of measured points +-60 mm around `centre` with heights `height(xy)`."""
+    k = np.arange(-15, 16) * PITCH
+    xy = np.stack(np.meshgrid(k, k, indexing="ij"), axis=-1).reshape(-1, 2) + centre
+    return xy, np.array([height(p) for p in xy])
+
+
+def wall_at(x_edge: float, low: float, high: float):
+    """Terrain `high` (m) beyond x = x_edge (m), `low` before it: a box's side across +x."""
+    return lambda p: high if p[0] >= x_edge else low
+
+
+def test_probe_grid_is_centred_and_spaced() -> None:
+    centres = np.array([[1.0, 2.0], [-0.5, 0.25]])
+    pts = probe_points(centres).reshape(2, -1, 2)
+    n = (2 * PROBE_HALF + 1) ** 2
+    assert pts.shape == (2, n, 2)
+    np.testing.assert_allclose(pts.mean(axis=1), centres, atol=1e-12)
+    span = PROBE_HALF * PROBE_PITCH_M
+    np.testing.assert_allclose(np.abs(pts - centres[:, None]).max(axis=(0, 1)), [span, span])
+
+
+def test_candidates_nearest_first_within_reach_of_the_shift() -> None:
+    d = np.hypot(*CANDIDATES.T)
+    assert d[0] == 0.0 and np.all(np.diff(d) >= -1e-12) and d.max() <= MAX_SHIFT_M + 1e-12
+
+
+def test_flat_ground_moves_nothing() -> None:
+    f = np.array([0.3, -0.1])
+    xy, z = measured(f, lambda p: 0.02)
+    assert np.all(edge_shift(f, xy, z) == 0.0)
+
+
+def test_unknown_foothold_moves_nothing() -> None:
+    f = np.array([0.3, -0.1])
+    xy, z = measured(f + [0.2, 0.0], wall_at(0.5, 0.0, 0.04))  # nothing measured near f
+    assert np.all(edge_shift(f, xy, z) == 0.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    gap=st.floats(-0.02, 0.02),  # m, foothold to the wall along x (negative: on the box)
+    high=st.floats(2 * EDGE_M, 0.05),  # m, the box's height over the floor
+)
+def test_a_foothold_by_a_wall_moves_clear_of_it_along_x(gap: float, high: float) -> None:
+    f = np.array([0.4, 0.1])
+    xy, z = measured(f, wall_at(f[0] + gap, 0.0, high))
+    shift = edge_shift(f, xy, z)
+    moved = f + shift
+    h, clear = clear_distance(moved, xy, z)
+    assert clear >= SAFE_M, (gap, shift)
+    assert abs(shift[1]) < 1e-12  # straight away from a straight wall
+    # onto the nearer flat side: no farther than the edge's distance plus SAFE_M
+    assert np.hypot(*shift) <= abs(gap) + SAFE_M + PITCH
+    assert h == (high if moved[0] >= f[0] + gap else 0.0)
+
+
+def test_a_corner_moves_diagonally_off_both_walls() -> None:
+    f = np.array([0.0, 0.0])
+    box = lambda p: 0.03 if p[0] >= 0.005 and p[1] >= 0.005 else 0.0  # noqa: E731
+    xy, z = measured(f, box)
+    shift = edge_shift(f, xy, z)
+    assert clear_distance(f + shift, xy, z)[1] >= SAFE_M
+    assert shift[0] < 0.0 and shift[1] < 0.0  # onto the floor, away from the box
+
+
+def test_a_shift_the_reach_refuses_is_not_taken() -> None:
+    f = np.array([0.4, 0.1])
+    xy, z = measured(f, wall_at(f[0] + 0.001, 0.0, 0.04))  # the box's side 1 mm ahead
+    free = edge_shift(f, xy, z)
+    assert free[0] < 0.0  # back onto the floor
+    forward = edge_shift(f, xy, z, fits=lambda s: s[0] > 0.0)
+    assert forward[0] > 0.0 and clear_distance(f + forward, xy, z)[1] >= SAFE_M
+    assert np.all(edge_shift(f, xy, z, fits=lambda s: False) == 0.0)
+
+
+def test_a_narrow_gap_takes_the_best_it_can() -> None:
+    """Between two 20 mm wide boxes 30 mm apart no point is SAFE_M clear: the middle of the
+    gap is the best."""
+    f = np.array([0.0, 0.0])
+    boxes = lambda p: 0.04 if -0.027 <= p[0] < -0.007 or 0.023 <= p[0] < 0.043 else 0.0  # noqa: E731
+    xy, z = measured(f, boxes)
+    shift = edge_shift(f, xy, z)
+    _, before = clear_distance(f, xy, z)
+    _, after = clear_distance(f + shift, xy, z)
+    assert before < after < SAFE_M
+    assert abs(f[0] + shift[0] - 0.008) <= PITCH  # the gap's middle
