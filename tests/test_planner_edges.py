@@ -58,7 +58,7 @@ def test_flat_ground_moves_nothing() -> None:
 
 def test_unknown_foothold_moves_nothing() -> None:
     f = np.array([0.3, -0.1])
-    xy, z = measured(f + [0.2, 0.0], wall_at(0.5, 0.0, 0.04))  # nothing measured near f
+    xy, z = measured(f + np.array([0.2, 0.0]), wall_at(0.5, 0.0, 0.04))  # nothing measured near f
     assert np.all(edge_shift(f, xy, z) == 0.0)
 
 

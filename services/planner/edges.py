@@ -17,12 +17,13 @@ import numpy as np
 
 PROBE_PITCH_M = 0.012  # m, spacing of the probe grid around a next step's foothold
 PROBE_HALF = 2  # the grid runs this many pitches either side: 5 x 5 points, +-24 mm
-EDGE_M = 0.007  # m, two measured points this far apart in height stand across an edge
-#                 (rubble's lowest box is 10 mm, depth noise a few mm)
-SAFE_M = 0.022  # m, least distance from a foothold to a measured point across an edge: the
-#                 foot sphere's 10 mm radius, its centre up to 4 mm behind the tip, and the
-#                 probe pitch's half (the edge lies somewhere between two points)
-MAX_SHIFT_M = 0.024  # m, the farthest a foothold moves (within the probe grid)
+EDGE_M = 0.004  # m, two measured points this far apart in height stand across an edge
+#                 (boxes overlap in steps of a few mm; the depth noise on flat ground is ~1 mm)
+SAFE_M = 0.028  # m, least distance from a foothold to a measured point across an edge: the
+#                 foot sphere's 10 mm radius, its centre up to 4 mm behind the tip, half the
+#                 probe pitch (the edge lies somewhere between two points) and some 8 mm of
+#                 pose error and leg lag (the tibia leans over what is beside the foot)
+MAX_SHIFT_M = 0.030  # m, the farthest a foothold moves (the probe grid's edge and NEAR_M)
 SHIFT_PITCH_M = 0.004  # m, spacing of the candidate positions of a moved foothold
 NEAR_M = 0.008  # m, a candidate stands on the height of the nearest measured point this near
 LOOK_M = MAX_SHIFT_M + SAFE_M  # m, the measured points that matter around a foothold
