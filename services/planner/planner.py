@@ -468,6 +468,7 @@ class FootPlanner:
         self.unknown_heights = 0  # swings that landed without a known terrain height
         self.raised_swings = 0  # swings raised over terrain under their path (`_cleared`)
         self.moved_footholds = 0  # footholds moved off an edge (`_edge_shifts`)
+        self.remembered_heights = 0  # foothold heights from the terrain memory (`_remembered`)
         self.clearance_short = 0  # swings left short of clearance at some path point
         self.terrain = TerrainMemory()  # measured terrain of earlier replies (`_cleared`)
         self.late_replies = 0
@@ -537,8 +538,9 @@ class FootPlanner:
             self.late_replies += 1
             return False
         path = path_terrain(reply, req.footholds.path_legs)
+        terrain = self._remembered(req.footholds, valid_heights(reply))
         self._remember(req.footholds, reply)
-        self.step = self._with_heights(step, valid_heights(reply), path, started)
+        self.step = self._with_heights(step, terrain, path, started)
         self._feet = feet_body(self.now, self.step)
         return True
 
@@ -569,6 +571,7 @@ class FootPlanner:
             "unknown_heights": self.unknown_heights,
             "raised_swings": self.raised_swings,
             "moved_footholds": self.moved_footholds,
+            "remembered_heights": self.remembered_heights,
             "swing_clearance_short": self.clearance_short,
             "late_height_replies": self.late_replies,
         }
@@ -744,6 +747,20 @@ class FootPlanner:
         return replace(
             step, paths=paths, heights=heights, body=body, request=replace(req, replied=True)
         )
+
+    def _remembered(self, fh: Footholds, terrain: dict[int, float]) -> dict[int, float]:
+        """The reply's foothold heights `terrain` (leg id -> world z) with those it did not
+        measure filled from the terrain memory (`TerrainMemory.filled`: a point measured
+        earlier, e.g. a probe of the step before, when the leg's own links did not yet hide
+        it from the camera); counted in `remembered_heights`."""
+        out = dict(terrain)
+        for k, leg in enumerate(int(x) for x in fh.legs):
+            if leg not in out:
+                z = float(self.terrain.filled(fh.world_xy[k : k + 1], np.full(1, np.nan))[0])
+                if np.isfinite(z):
+                    out[leg] = z
+                    self.remembered_heights += 1
+        return out
 
     def _remember(self, fh: Footholds, reply: HeightReply) -> None:
         """Keep the reply's measured footholds and path points (`TerrainMemory`)."""
