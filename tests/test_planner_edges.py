@@ -1,6 +1,7 @@
 """Footholds clear of edges (issue 13): the edge rule on plain data. A foothold near a height
 jump among the measured points moves onto the flat side, by the least shift that clears it;
-flat or unknown ground moves nothing; the reach predicate is obeyed."""
+flat or unknown ground moves nothing; the reach predicate is obeyed; the plumbing (the next
+step's footholds, a world shift in the body frame) is exact."""
 
 from __future__ import annotations
 
@@ -19,6 +20,9 @@ from services.planner.edges import (
     edge_shift,
     probe_points,
 )
+from services.planner.footholds import predict_footholds, world_yaw
+from services.planner.plane import rot2
+from services.planner.stride import planted_before, support_motion
 
 PITCH = 0.004  # m, the measured points' grid (finer than the probes: the rule, not sampling)
 
@@ -110,3 +114,36 @@ def test_a_narrow_gap_takes_the_best_it_can() -> None:
     _, after = clear_distance(f + shift, xy, z)
     assert before < after < SAFE_M
     assert abs(f[0] + shift[0] - 0.008) <= PITCH  # the gap's middle
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    v=st.tuples(st.floats(-0.2, 0.2), st.floats(-0.2, 0.2)),
+    omega=st.floats(-1.0, 1.0),
+    dt=st.floats(0.0, 1.0),
+)
+def test_planted_before_undoes_the_support_motion(v, omega: float, dt: float) -> None:
+    """The next step's footholds are mapped back a support phase by the inverse motion."""
+    pts = np.array([[0.2, -0.15], [0.0, 0.3], [-0.25, 0.1]])
+    there = support_motion(pts, np.array(v), omega, dt)
+    np.testing.assert_allclose(planted_before(there, np.array(v), omega, dt), pts, atol=1e-12)
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    yaw=st.floats(-3.0, 3.0),
+    offset=st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0)),
+    shift=st.tuples(st.floats(-0.03, 0.03), st.floats(-0.03, 0.03)),
+)
+def test_a_world_shift_moves_the_prediction_by_as_much(yaw, offset, shift) -> None:
+    """A world shift turned into the body frame by `world_yaw` moves the eqs. 6-10 foothold
+    by that shift: world_xy - shift_xy is the gait's own prediction."""
+    o_b, a_b = np.array([-0.1, -0.2]), np.array([0.15, 0.2])
+    turn = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+    o_w, a_w = o_b @ turn.T + offset, a_b @ turn.T + offset
+    td = np.array([[0.3, -0.12]])
+    frame = (o_b, a_b, o_w, a_w)
+    moved = td + np.array(shift) @ rot2(world_yaw(*frame))
+    np.testing.assert_allclose(
+        predict_footholds(*frame, moved) - predict_footholds(*frame, td), [shift], atol=1e-12
+    )
