@@ -47,8 +47,8 @@ WORLD_M = 1.0e5  # m: world coordinates (100 km around the origin)
 BODY_M = 10.0  # m: body-frame coordinates (the legs reach a fraction of this)
 LEG_IDS = (1, 6)  # leg ids, legs 1..6
 MAX_LEGS = 6  # entries of a per-leg list
-MAX_PATH_POINTS = 128  # terrain points of one request (planner: 3 legs x 15 along the swing
-#                        paths, 3 x 25 probes around the next step's footholds)
+MAX_PATH_POINTS = 200  # terrain points of one request (planner: 3 legs x 15 along the swing
+#                        paths, 6 x 25 probes around the next two steps' footholds)
 MAX_WAYPOINTS = 10_000  # points of a mission
 MAX_DEPTH_PX = 4096  # rows or columns of a depth frame
 MIN_DEPTH_PX = 16  # rows or columns of a depth frame (camera.width_px, height_px: >= 16)
@@ -550,7 +550,7 @@ class Footholds(Message):
     )
     # Points along the swing paths whose terrain heights the planner checks its paths against
     # (paper sec. 3.1.1, "any number of intermediate points"), then probe points around the
-    # next step's footholds (under the support legs' ids) that it looks for edges in.
+    # next two steps' footholds (under those legs' ids) that it looks for edges in.
     path_legs: np.ndarray = arr(
         "<i8", (-1,), "leg id of each swing path point", *LEG_IDS, MAX_PATH_POINTS, empty=True
     )

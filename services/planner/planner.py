@@ -70,6 +70,7 @@ from functools import cached_property
 import numpy as np
 
 from services.planner.clearance import (
+    PATH_POINTS,
     TerrainMemory,
     clear_swing,
     path_points,
@@ -273,14 +274,15 @@ def valid_heights(reply: HeightReply) -> dict[int, float]:
     return {int(leg): float(h) for leg, h, ok in zip(*rows, strict=True) if ok}
 
 
-def path_terrain(reply: HeightReply, legs: np.ndarray) -> dict[int, np.ndarray]:
+def path_terrain(reply: HeightReply, fh: Footholds) -> dict[int, np.ndarray]:
     """Leg id -> terrain world z (m, nan = unknown) at its swing path points, in the order
-    the request (path_legs `legs`) listed them; a reply that does not match says nothing."""
-    rows = (reply.path_height, reply.path_valid)
-    if len(rows[0]) != len(legs) or len(rows[1]) != len(legs):
+    the request `fh` listed them (the first PATH_POINTS per swing leg; the probes after them
+    are not on the paths); a reply that does not match says nothing."""
+    legs, n = fh.path_legs, len(fh.legs) * PATH_POINTS
+    if len(reply.path_height) != len(legs) or len(reply.path_valid) != len(legs):
         return {}
-    z = np.where(reply.path_valid, reply.path_height, np.nan)
-    return {int(leg): z[legs == leg] for leg in np.unique(legs)}
+    z = np.where(reply.path_valid, reply.path_height, np.nan)[:n]
+    return {int(leg): z[legs[:n] == leg] for leg in np.unique(legs[:n])}
 
 
 def frame_pose(ref: np.ndarray) -> np.ndarray:
@@ -537,7 +539,7 @@ class FootPlanner:
             self.step = replace(step, request=replace(req, replied=True))
             self.late_replies += 1
             return False
-        path = path_terrain(reply, req.footholds.path_legs)
+        path = path_terrain(reply, req.footholds)
         terrain = self._remembered(req.footholds, valid_heights(reply))
         self._remember(req.footholds, reply)
         self.step = self._with_heights(step, terrain, path, started)
@@ -623,13 +625,14 @@ class FootPlanner:
         )
         end_support, ground_at_touchdown = moved[: len(pi)], moved[len(pi) :]
         t_support = 0.5 / frequency(at_touchdown, p)  # the support that starts then
-        touchdown = stride_points(p.neutral_xy[si], at_touchdown[:2], at_touchdown[2], t_support)[0]
+        v, w = at_touchdown[:2], at_touchdown[2]
+        own = stride_points(p.neutral_xy[si], v, w, t_support)[0]  # the gait's touchdowns
         origin, axis = frame_feet(support)
         o, a = support.index(origin), support.index(axis)
         world = self.estimator.world_xy
         frame = (end_support[o], end_support[a], world[origin - 1], world[axis - 1])
-        shift = self._edge_shifts(swing, predict_footholds(*frame, touchdown), touchdown, frame)
-        touchdown = touchdown + shift @ rot2(world_yaw(*frame))  # world shift -> body frame
+        shift = self._edge_shifts(swing, predict_footholds(*frame, own), own, frame)
+        touchdown = own + shift @ rot2(world_yaw(*frame))  # world shift -> body frame
         predicted = predict_footholds(*frame, touchdown)  # eqs. 6-10 of the moved touchdown
         touchdown_ground = to_body(frame_pose(ground_at_touchdown), touchdown)
         now.ground_ref = GROUND_REF.copy()
@@ -645,14 +648,18 @@ class FootPlanner:
         path_xy = np.vstack(
             [path_points(world[leg - 1], predicted[k]) for k, leg in enumerate(swing)]
         )
-        # the next step's footholds (the support legs', at the same twist) to look for edges at
-        upcoming = planted_before(
-            stride_points(p.neutral_xy[pi], at_touchdown[:2], at_touchdown[2], t_support)[0],
-            at_touchdown[:2],
-            at_touchdown[2],
-            t_support,
+        # the next two steps' footholds (the support legs', then the swing legs' again, at the
+        # same twist) to look for edges at: the farther are seen before a leg's own links hide
+        # them (the hexagon's leg 1 is right in front of the camera)
+        ahead = np.vstack(
+            [
+                planted_before(
+                    stride_points(p.neutral_xy[pi], v, w, t_support)[0], v, w, t_support
+                ),
+                planted_before(own, v, w, 2.0 * t_support),
+            ]
         )
-        probes = probe_points(predict_footholds(*frame, upcoming))
+        probes = probe_points(predict_footholds(*frame, ahead))
         footholds = Footholds(
             stamp=inputs.stamp,
             step_index=index,
@@ -664,8 +671,8 @@ class FootPlanner:
             body_pose=pose,
             path_legs=np.concatenate(
                 [
-                    np.repeat(np.array(swing, dtype="<i8"), len(path_xy) // len(swing)),
-                    np.repeat(np.array(support, dtype="<i8"), len(probes) // len(support)),
+                    np.repeat(np.array(swing, dtype="<i8"), PATH_POINTS),
+                    np.repeat(np.array(support + swing, dtype="<i8"), len(probes) // len(ahead)),
                 ]
             ),
             path_xy=np.vstack([path_xy, probes]),
@@ -783,7 +790,8 @@ class FootPlanner:
         leg's reach cut back to the largest share of it in reach (bisection; `short` then
         counts what it leaves uncleared)."""
         fh, p = req.footholds, self.params
-        xy = fh.path_xy[fh.path_legs == leg]
+        n = len(fh.legs) * PATH_POINTS  # the path points; the probes follow
+        xy = fh.path_xy[:n][fh.path_legs[:n] == leg]
         world_z = self.terrain.filled(xy, world_z)
         plan_z = np.array(
             [
