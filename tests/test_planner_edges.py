@@ -16,7 +16,8 @@ from services.planner.edges import (
     PROBE_HALF,
     PROBE_PITCH_M,
     SAFE_M,
-    clear_distance,
+    TIBIA_SLOPE,
+    edge_margin,
     edge_shift,
     probe_points,
 )
@@ -76,44 +77,51 @@ def test_a_foothold_by_a_wall_moves_clear_of_it_along_x(gap: float, high: float)
     xy, z = measured(f, wall_at(f[0] + gap, 0.0, high))
     shift = edge_shift(f, xy, z)
     moved = f + shift
-    h, clear = clear_distance(moved, xy, z)
-    assert clear >= SAFE_M, (gap, shift)
+    h, margin = edge_margin(moved, xy, z)
     assert abs(shift[1]) < 1e-12  # straight away from a straight wall
-    # onto the nearer flat side: no farther than the edge's distance plus SAFE_M
-    assert np.hypot(*shift) <= abs(gap) + SAFE_M + PITCH
     assert h == (high if moved[0] >= f[0] + gap else 0.0)
+    # clear where a clear point is in range: on the box SAFE_M past the edge, on the floor
+    # SAFE_M and the tibia's lean short of it
+    on_box = max(0.0, gap + SAFE_M + PITCH)
+    on_floor = max(0.0, SAFE_M + TIBIA_SLOPE * high - gap + PITCH)
+    if min(on_box, on_floor) <= MAX_SHIFT_M - PITCH:
+        assert margin >= 0.0, (gap, high, shift)
+        assert np.hypot(*shift) <= min(on_box, on_floor) + 1e-9
+    else:  # none in range: the best it can
+        assert margin > edge_margin(f, xy, z)[1]
 
 
 def test_a_corner_moves_diagonally_off_both_walls() -> None:
     f = np.array([0.0, 0.0])
-    box = lambda p: 0.03 if p[0] >= 0.005 and p[1] >= 0.005 else 0.0  # noqa: E731
+    box = lambda p: 0.01 if p[0] >= 0.005 and p[1] >= 0.005 else 0.0  # noqa: E731
     xy, z = measured(f, box)
     shift = edge_shift(f, xy, z)
-    assert clear_distance(f + shift, xy, z)[1] >= SAFE_M
+    assert edge_margin(f + shift, xy, z)[1] >= 0.0
     assert shift[0] < 0.0 and shift[1] < 0.0  # onto the floor, away from the box
 
 
 def test_a_shift_the_reach_refuses_is_not_taken() -> None:
     f = np.array([0.4, 0.1])
-    xy, z = measured(f, wall_at(f[0] + 0.001, 0.0, 0.04))  # the box's side 1 mm ahead
+    xy, z = measured(f, wall_at(f[0] + 0.008, 0.0, 0.01))  # a 10 mm box's side 8 mm ahead
     free = edge_shift(f, xy, z)
-    assert free[0] < 0.0  # back onto the floor
-    forward = edge_shift(f, xy, z, fits=lambda s: s[0] > 0.0)
-    assert forward[0] > 0.0 and clear_distance(f + forward, xy, z)[1] >= SAFE_M
+    assert free[0] < 0.0 and edge_margin(f + free, xy, z)[1] >= 0.0  # back, clear
+    ahead = edge_shift(f, xy, z, fits=lambda s: s[0] >= 0.0)
+    fitting = [c for c in CANDIDATES if c[0] >= 0.0]
+    best = max(edge_margin(f + c, xy, z)[1] for c in fitting)
+    assert ahead[0] >= 0.0 and edge_margin(f + ahead, xy, z)[1] == best
     assert np.all(edge_shift(f, xy, z, fits=lambda s: False) == 0.0)
 
 
 def test_a_narrow_gap_takes_the_best_it_can() -> None:
-    """Between two 20 mm wide boxes 30 mm apart no point is SAFE_M clear: the middle of the
-    gap is the best."""
+    """Between two 20 mm wide boxes 30 mm apart no point is clear: the move goes to the
+    candidate with the largest margin."""
     f = np.array([0.0, 0.0])
     boxes = lambda p: 0.04 if -0.027 <= p[0] < -0.007 or 0.023 <= p[0] < 0.043 else 0.0  # noqa: E731
     xy, z = measured(f, boxes)
     shift = edge_shift(f, xy, z)
-    _, before = clear_distance(f, xy, z)
-    _, after = clear_distance(f + shift, xy, z)
-    assert before < after < SAFE_M
-    assert abs(f[0] + shift[0] - 0.008) <= PITCH  # the gap's middle
+    margins = [edge_margin(f + c, xy, z)[1] for c in CANDIDATES]
+    _, after = edge_margin(f + shift, xy, z)
+    assert margins[0] < after == max(margins) < 0.0
 
 
 @settings(max_examples=50, deadline=None)

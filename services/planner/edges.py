@@ -23,10 +23,13 @@ SAFE_M = 0.028  # m, least distance from a foothold to a measured point across a
 #                 foot sphere's 10 mm radius, its centre up to 4 mm behind the tip, half the
 #                 probe pitch (the edge lies somewhere between two points) and some 8 mm of
 #                 pose error and leg lag (the tibia leans over what is beside the foot)
+TIBIA_SLOPE = 0.5  # m per m: a wall above the foot must stand this much farther per metre
+#                    of its height (the tibia leans over it toward the hip, at lift-off
+#                    some 27 deg from vertical: on `stairs` it met the riser's top edge)
 MAX_SHIFT_M = 0.030  # m, the farthest a foothold moves (the probe grid's edge and NEAR_M)
 SHIFT_PITCH_M = 0.004  # m, spacing of the candidate positions of a moved foothold
 NEAR_M = 0.008  # m, a candidate stands on the height of the nearest measured point this near
-LOOK_M = MAX_SHIFT_M + SAFE_M  # m, the measured points that matter around a foothold
+LOOK_M = MAX_SHIFT_M + SAFE_M + TIBIA_SLOPE * 0.05  # m, the points that matter (50 mm walls)
 
 
 def probe_points(centres: np.ndarray) -> np.ndarray:
@@ -51,17 +54,19 @@ def shift_candidates() -> np.ndarray:
 CANDIDATES = shift_candidates()
 
 
-def clear_distance(at: np.ndarray, xy: np.ndarray, z: np.ndarray) -> tuple[float, float]:
-    """(height, distance) at the (2,) point `at` (m): the height z (m) of the nearest of the
-    measured points (`xy` (n, 2), `z` (n,) m) within NEAR_M (nan: none, distance 0), and the
-    distance (m) from `at` to the nearest measured point more than EDGE_M above or below it
-    (inf: none)."""
+def edge_margin(at: np.ndarray, xy: np.ndarray, z: np.ndarray) -> tuple[float, float]:
+    """(height, margin) at the (2,) point `at` (m): the height z (m) of the nearest of the
+    measured points (`xy` (n, 2), `z` (n,) m) within NEAR_M (nan: none, margin -inf), and
+    how much farther (m) than it needs every measured point across an edge (more than EDGE_M
+    above or below it) stands: SAFE_M, plus TIBIA_SLOPE times its height above (inf: none;
+    negative: too near)."""
     d = np.hypot(*(xy - at).T)
     if not len(d) or d.min() > NEAR_M:
-        return float("nan"), 0.0
+        return float("nan"), -np.inf
     height = float(z[np.argmin(d)])
     across = np.abs(z - height) > EDGE_M
-    return height, float(d[across].min(initial=np.inf))
+    need = SAFE_M + TIBIA_SLOPE * np.maximum(z - height, 0.0)
+    return height, float((d - need)[across].min(initial=np.inf))
 
 
 def edge_shift(
@@ -70,23 +75,23 @@ def edge_shift(
     z: np.ndarray,
     fits: Callable[[np.ndarray], bool] = lambda shift: True,
 ) -> np.ndarray:
-    """(2,) m, how far to move the (2,) `foothold` (m) off an edge: zero where no measured
-    point (`xy` (n, 2) m, heights `z` (n,) m) across an edge is within SAFE_M of it or none
-    is near it (unknown ground is not this rule's); else the nearest candidate shift
-    (`CANDIDATES`) that `fits` (the leg's reach) whose point is SAFE_M clear, else the one
-    farthest from an edge if that beats the foothold itself."""
+    """(2,) m, how far to move the (2,) `foothold` (m) off an edge: zero where it has no
+    edge too near (`edge_margin` of the measured points `xy` (n, 2) m, heights `z` (n,) m,
+    not negative) or no measured point near it (unknown ground is not this rule's); else the
+    nearest candidate shift (`CANDIDATES`) that `fits` (the leg's reach) with no edge too
+    near, else the one with the largest margin if that beats the foothold's own."""
     foothold = np.asarray(foothold, dtype=float)
     near = np.hypot(*(xy - foothold).T) <= LOOK_M
     xy, z = xy[near], z[near]
-    height, clear = clear_distance(foothold, xy, z)
-    if np.isnan(height) or clear >= SAFE_M:
+    height, margin = edge_margin(foothold, xy, z)
+    if np.isnan(height) or margin >= 0.0:
         return np.zeros(2)
-    best, best_clear = np.zeros(2), clear
+    best, best_margin = np.zeros(2), margin
     for shift in CANDIDATES[1:]:
-        h, c = clear_distance(foothold + shift, xy, z)
-        if np.isnan(h) or c <= best_clear or not fits(shift):
+        h, m = edge_margin(foothold + shift, xy, z)
+        if np.isnan(h) or m <= best_margin or not fits(shift):
             continue
-        if c >= SAFE_M:
+        if m >= 0.0:
             return shift.copy()
-        best, best_clear = shift, c
+        best, best_margin = shift, m
     return best.copy()
