@@ -131,12 +131,18 @@ def _footholds(log: RunLog, cfg: RobotConfig) -> dict[str, Any]:
     query = {}
     if "height" in log.status:
         query = log.status["height"].details.get("height_query_ms", {})
+    planner = log.status["planner"].details if "planner" in log.status else {}
     return {
         "foothold_error_mm": _stats(errors),
         "swings_without_touchdown": missed,
         "terrain_height_error_mm": _stats(h_err),
         "unknown_heights": unknown,
         "swing_collisions": len(log.get("truth/collision")),
+        # swings raised over terrain under their path, and those left short of it (reach)
+        "raised_swings": planner.get("raised_swings", 0),
+        "swing_clearance_short": planner.get("swing_clearance_short", 0),
+        # footholds moved off an edge (Footholds.shift_xy; the error above is of the moved one)
+        "moved_footholds": _moved(log.get("control/footholds")),
         "height_query_ms": query,
     }
 
@@ -145,14 +151,21 @@ def _footing(log: RunLog) -> dict[str, Any]:
     """The planner's account of its landings from control/feet (`runlog.footings`): by footing
     (measured, declared flat, blind), `blind_landings` apart so that one shows at a glance,
     and `blind_holds`, the steps it did not take for a blind foothold."""
-    if not log.get("control/feet"):
-        return {}
+    if not any(len(f.footing) for f in log.get("control/feet")):
+        return {}  # no planner account (no planner, or a recording from before it)
     account = footings(log)
     return {
         "landings": account.counts,
         "blind_landings": account.counts["blind"],
         "blind_holds": account.holds,
     }
+
+
+def _moved(footholds: list[Any]) -> dict[str, Any]:
+    """How many footholds were moved off an edge and how far (mm)."""
+    shifts = [1000 * float(np.hypot(*d)) for fh in footholds for d in fh.shift_xy]
+    moved = [d for d in shifts if d > 0.0]
+    return {"count": len(moved), "shift_mm": _stats(moved)}
 
 
 def _cross_track(points: np.ndarray, waypoints: np.ndarray) -> np.ndarray:

@@ -105,7 +105,7 @@ def footings(log: RunLog) -> Footings:
     down before it went anywhere). A hold begins where the state turns "holding", or where a
     step tried again from a hold (its request stamped at that tick) is held again."""
     out = Footings()
-    feet: list[m.FootTargets] = log.get("control/feet")
+    feet = [f for f in log.get("control/feet") if len(f.footing)]  # an older planner: none
     asked = {fh.stamp for fh in log.get("control/footholds")}
     for a, b in itertools.pairwise(feet):
         if b.state == HOLDING:
@@ -140,7 +140,7 @@ def landings(log: RunLog, cfg: RobotConfig) -> tuple[list[Landing], int]:
     states = {s.stamp: s for s in log.get("truth/state")}
     joints = {j.stamp: j for j in log.get("sensors/joints")}
     landed = footings(log).landed
-    account = bool(log.get("control/feet"))  # the planner's: which requests were swung
+    account = any(len(f.footing) for f in log.get("control/feet"))  # which requests were swung
     out, missed = [], 0
     for leg, swings in by_leg.items():
         ends = [t for t, _, _ in swings[1:]] + [math.inf]

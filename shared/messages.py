@@ -47,6 +47,8 @@ WORLD_M = 1.0e5  # m: world coordinates (100 km around the origin)
 BODY_M = 10.0  # m: body-frame coordinates (the legs reach a fraction of this)
 LEG_IDS = (1, 6)  # leg ids, legs 1..6
 MAX_LEGS = 6  # entries of a per-leg list
+MAX_PATH_POINTS = 200  # terrain points of one request (planner: 3 legs x 15 along the swing
+#                        paths, 6 x 25 probes around the next two steps' footholds)
 MAX_WAYPOINTS = 10_000  # points of a mission
 MAX_DEPTH_PX = 4096  # rows or columns of a depth frame
 MIN_DEPTH_PX = 16  # rows or columns of a depth frame (camera.width_px, height_px: >= 16)
@@ -99,15 +101,16 @@ def arr(
     hi: float | None = None,
     max_len: int = MAX_WAYPOINTS,
     min_len: int = 0,
-    optional: bool = False,
+    empty: bool = False,
 ) -> Any:
     """An ndarray field with a fixed dtype and shape (-1 = any length from `min_len` to
     `max_len` on that axis) and, for numbers, every element within [lo, hi] (floats are
-    always finite). `optional`: the constructor's default is the empty array (on the wire
-    the field is still required)."""
-    empty = tuple(0 if n == -1 else n for n in shape)
+    always finite). `empty`: the constructor's default is a zero-length array (a field added
+    later; the wire format still carries it)."""
+    rest = tuple(0 if n < 0 else n for n in shape[1:])
+    default = (lambda: np.zeros((0, *rest), dtype)) if empty else dataclasses.MISSING
     return field(
-        **({"default_factory": lambda: np.zeros(empty, dtype)} if optional else {}),
+        default_factory=default,
         metadata={
             "dtype": np.dtype(dtype).str,
             "shape": shape,
@@ -289,6 +292,20 @@ class Message:
 
 
 _SCHEMAS: dict[type, tuple[frozenset[str], tuple[tuple[str, str, Check], ...]]] = {}
+_LATER: dict[type, dict[str, Callable[[], Any]]] = {}  # fields added later: their defaults
+
+
+def _later_fields(cls: type) -> dict[str, Callable[[], Any]]:
+    """Name -> default factory of the fields of `cls` added later (`arr(..., empty=True)`):
+    a payload of an older publisher or recording without them decodes with their defaults."""
+    later = _LATER.get(cls)
+    if later is None:
+        later = _LATER[cls] = {
+            f.name: f.default_factory
+            for f in dataclasses.fields(cls)
+            if f.default_factory is not dataclasses.MISSING
+        }
+    return later
 
 
 def _schema(cls: type) -> tuple[frozenset[str], tuple[tuple[str, str, Check], ...]]:
@@ -346,7 +363,10 @@ def decode(cls: type[M], payload: bytes | bytearray | memoryview) -> M:
         extra, missing = set(raw) - names, names - set(raw)
         if extra:
             raise DecodeError(f"{cls.NAME}: unknown field {sorted(map(str, extra))[0][:MAX_TEXT]}")
-        raise DecodeError(f"{cls.NAME}: missing field {sorted(missing)[0]}")
+        later = _later_fields(cls)
+        if not missing <= later.keys():
+            raise DecodeError(f"{cls.NAME}: missing field {sorted(missing - later.keys())[0]}")
+        raw.update((name, _encode_array(later[name]())) for name in missing)
     values = {name: check(where, raw[name]) for name, where, check in schema}
     for group in cls.SAME_LENGTH:
         if len({len(values[name]) for name in group}) > 1:
@@ -502,7 +522,14 @@ class FootTargets(Message):
     step_index: int = integer(0)
     state: str = text()
     footing: np.ndarray = arr(
-        "|u1", (6,), "per leg, FOOTINGS code of its landing (swing) or stance (support)", 0, 2
+        "|u1",
+        (-1,),
+        "per leg, FOOTINGS code of its landing (swing) or stance (support); empty: from a "
+        "planner without the account (an older recording)",
+        0,
+        2,
+        MAX_LEGS,
+        empty=True,
     )
 
 
@@ -517,7 +544,11 @@ class Footholds(Message):
     """Predicted world footholds of the next swing (eqs. 6-10); also the height request."""
 
     NAME: ClassVar[str] = "Footholds"
-    SAME_LENGTH = (("legs", "world_xy"), ("support_legs", "support_world", "support_body"))
+    SAME_LENGTH = (
+        ("legs", "world_xy"),
+        ("support_legs", "support_world", "support_body"),
+        ("path_legs", "path_xy"),
+    )
     step_index: int = integer(0)
     legs: np.ndarray = arr("<i8", (-1,), "leg ids 1..6 of the swing feet", *LEG_IDS, MAX_LEGS)
     world_xy: np.ndarray = arr(
@@ -533,6 +564,26 @@ class Footholds(Message):
     body_pose: np.ndarray = arr(
         "<f8", (4,), "world body pose estimate x y z (m), yaw (rad)", -WORLD_M, WORLD_M
     )
+    # Points along the swing paths whose terrain heights the planner checks its paths against
+    # (paper sec. 3.1.1, "any number of intermediate points"), then probe points around the
+    # next two steps' footholds (under those legs' ids) that it looks for edges in.
+    path_legs: np.ndarray = arr(
+        "<i8", (-1,), "leg id of each swing path point", *LEG_IDS, MAX_PATH_POINTS, empty=True
+    )
+    path_xy: np.ndarray = arr(
+        "<f8",
+        (-1, 2),
+        "m, world x y of each swing path point",
+        -WORLD_M,
+        WORLD_M,
+        MAX_PATH_POINTS,
+        empty=True,
+    )
+    # How far each foothold was moved off an edge (planner `edges`): world_xy is eqs. 6-10 of
+    # the moved touchdown point, world_xy - shift_xy that of the gait's own.
+    shift_xy: np.ndarray = arr(
+        "<f8", (-1, 2), "m, world x y shift of each foothold", -1.0, 1.0, MAX_LEGS, empty=True
+    )
 
 
 @dataclass(frozen=True)
@@ -540,7 +591,10 @@ class HeightReply(Message):
     """Terrain heights at requested footholds (eqs. 11-14); `valid` false = unknown."""
 
     NAME: ClassVar[str] = "HeightReply"
-    SAME_LENGTH = (("legs", "height", "valid", "snapshot", "snapshot_age_s"),)
+    SAME_LENGTH = (
+        ("legs", "height", "valid", "snapshot", "snapshot_age_s"),
+        ("path_height", "path_valid"),
+    )
     step_index: int = integer(0)
     legs: np.ndarray = arr("<i8", (-1,), "leg ids", *LEG_IDS, MAX_LEGS)
     height: np.ndarray = arr("<f8", (-1,), "m, world z (0 where unknown)", -1e3, 1e3, MAX_LEGS)
@@ -550,6 +604,19 @@ class HeightReply(Message):
     )
     snapshot_age_s: np.ndarray = arr(
         "<f8", (-1,), "s, age of that snapshot", -MAX_STAMP_S, MAX_STAMP_S, MAX_LEGS
+    )
+    # The terrain at the request's swing path points (Footholds.path_xy), in their order.
+    path_height: np.ndarray = arr(
+        "<f8",
+        (-1,),
+        "m, world z at each path point (0 where unknown)",
+        -1e3,
+        1e3,
+        MAX_PATH_POINTS,
+        empty=True,
+    )
+    path_valid: np.ndarray = arr(
+        "|b1", (-1,), "false = unknown", max_len=MAX_PATH_POINTS, empty=True
     )
 
 
@@ -567,7 +634,7 @@ class Mission(Message):
         -TURN,
         TURN,
         max_len=1,
-        optional=True,
+        empty=True,
     )
 
 

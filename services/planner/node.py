@@ -12,7 +12,11 @@ reply is applied when it arrives by re-solving the rest of the swing.
 
 Status: state = gait state; details = step index and frequency, the swings landed by footing
 (`measured_landings`, `flat_landings`, `blind_landings`: README.md, "Never step blind"),
-`blind_holds` (steps not taken for a blind foothold), `late_height_replies`.
+`blind_holds` (steps not taken for a blind foothold), `late_height_replies`, `raised_swings`
+(swings raised over terrain standing under their path), `moved_footholds` (moved off an
+edge), `remembered_heights` (foothold heights from the terrain memory) and
+`swing_clearance_short` (swings left short of clearance at some point of their path: out of
+the leg's reach).
 
 control/motion is actuating: a replayed command must not make the robot walk.
 """

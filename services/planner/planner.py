@@ -68,19 +68,28 @@ from __future__ import annotations
 
 import enum
 import struct
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
 
+from services.planner.clearance import (
+    PATH_POINTS,
+    TerrainMemory,
+    clear_swing,
+    path_points,
+    raised_by,
+    uncleared,
+)
+from services.planner.edges import edge_shift, probe_points
 from services.planner.estimator import (
     LPS_Z_TAU_S,
     PoseEstimator,
     StandingFixes,
     filter_gain,
 )
-from services.planner.footholds import frame_feet, predict_footholds
+from services.planner.footholds import frame_feet, predict_footholds, world_yaw
 from services.planner.gait import (
     foot_speeds,
     limited_twist,
@@ -101,9 +110,9 @@ from services.planner.heights import (
     plan_z_row,
     step_heights,
 )
-from services.planner.plane import to_body, to_world
+from services.planner.plane import rot2, to_body, to_world
 from services.planner.reach import ReachCeiling
-from services.planner.stride import stride_points, support_motion
+from services.planner.stride import planted_before, stride_points, support_motion
 from services.planner.swing import SwingPath, plan_swing
 from shared.config import Gait, RobotConfig
 from shared.geometry import N_LEGS, clamp_tilt, neutral_feet
@@ -168,11 +177,13 @@ class Params:
     k_lps_z: float  # estimator gain of one LPS fix, z
     k_imu: float  # estimator gain of one IMU yaw (one per tick)
     apex_room: float  # m, least body height over the highest support foot (body_height_target)
+    ceiling: ReachCeiling  # how high each foot can be lifted (a raised swing stays under it)
 
     @classmethod
     def of(cls, cfg: RobotConfig) -> Params:
         neutral = neutral_feet(cfg)
         gait, tau = cfg.gait, cfg.guidance.lps_filter_tau_s
+        ceiling = ReachCeiling.of(cfg)
         return cls(
             cfg=cfg,
             neutral=neutral,
@@ -181,7 +192,8 @@ class Params:
             k_lps=filter_gain(1.0 / cfg.timing.lps_rate_hz, tau),
             k_lps_z=filter_gain(1.0 / cfg.timing.lps_rate_hz, LPS_Z_TAU_S),
             k_imu=filter_gain(cfg.control_period_s, tau),
-            apex_room=ReachCeiling.of(cfg).apex_room(neutral, gait.step_height_m),
+            apex_room=ceiling.apex_room(neutral, gait.step_height_m),
+            ceiling=ceiling,
         )
 
     @property
@@ -229,6 +241,8 @@ class Request:
     flat: np.ndarray  # (k,) bool per foothold: on declared-flat ground (`heights.declared_flat`)
     body_z: float  # plan-frame body z at the request (to read the reply's world heights)
     plan_z: np.ndarray  # (3,) level-frame offset -> plan z at the request (`plan_z_row`)
+    ground_end: np.ndarray  # (3,) pose (x, y, yaw) of the step's ground frame in the body
+    #                         frame at the forecast touchdown (the reach check of a raise)
     replied: bool = False  # its reply was taken (applied or too late): a repeat is ignored
 
 
@@ -282,6 +296,17 @@ def valid_heights(reply: HeightReply) -> dict[int, float]:
     if len({len(r) for r in rows}) != 1:
         return {}
     return {int(leg): float(h) for leg, h, ok in zip(*rows, strict=True) if ok}
+
+
+def path_terrain(reply: HeightReply, fh: Footholds) -> dict[int, np.ndarray]:
+    """Leg id -> terrain world z (m, nan = unknown) at its swing path points, in the order
+    the request `fh` listed them (the first PATH_POINTS per swing leg; the probes after them
+    are not on the paths); a reply that does not match says nothing."""
+    legs, n = fh.path_legs, len(fh.legs) * PATH_POINTS
+    if len(reply.path_height) != len(legs) or len(reply.path_valid) != len(legs):
+        return {}
+    z = np.where(reply.path_valid, reply.path_height, np.nan)[:n]
+    return {int(leg): z[legs[:n] == leg] for leg in np.unique(legs[:n])}
 
 
 def frame_pose(ref: np.ndarray) -> np.ndarray:
@@ -420,7 +445,25 @@ def plan(lift_off_xy: np.ndarray, touchdown_xy: np.ndarray, h: StepHeights) -> S
         start_z=h.start_z,
         apex_z=h.apex_z,
         end_z=h.end_z,
+        over_z=h.over_z,
     )
+
+
+REACH_SAMPLES = 17  # step progress values at which a raised swing is checked against the reach
+REACH_HALVINGS = 6  # bisection of a raise cut back to the reach: to 1/64 of it
+
+
+def in_reach(
+    leg: int, path: SwingPath, ground_end: np.ndarray, body: BodyHeight, p: Params
+) -> bool:
+    """Whether leg `leg`'s swing `path` (ground frame) stays under its reach ceiling, the ground
+    frame moving from the body frame at lift-off to `ground_end` (pose, at touchdown) in
+    proportion to the step progress, the body along `body`."""
+    feet = np.empty((REACH_SAMPLES, 3))
+    for i, s in enumerate(np.linspace(0.0, 1.0, REACH_SAMPLES)):
+        q = path.at(s)
+        feet[i] = (*to_world(s * ground_end, q[None, :2])[0], q[2] - body.at(s))
+    return bool(np.all(p.ceiling.headroom(leg, feet) >= 0.0))
 
 
 def swing_points(now: TickState, step: Step) -> dict[int, np.ndarray]:
@@ -462,6 +505,11 @@ class FootPlanner:
         self.blind_holds = 0  # steps not taken: a swing foothold was blind
         self._start_xy = np.zeros(2)  # m, world xy of the first pose (declared-flat centre)
         self.now.footing[:] = FLAT if cfg.gait.flat_start_radius_m > 0 else BLIND
+        self.raised_swings = 0  # swings raised over terrain under their path (`_cleared`)
+        self.moved_footholds = 0  # footholds moved off an edge (`_edge_shifts`)
+        self.remembered_heights = 0  # foothold heights from the terrain memory (`_remembered`)
+        self.clearance_short = 0  # swings left short of clearance at some path point
+        self.terrain = TerrainMemory()  # measured terrain of earlier replies (`_cleared`)
         self.late_replies = 0
         self._published_at = -np.inf  # s, stamp of the last foot targets (`targets`)
         self._feet = feet_body(self.now, self.step)  # of `now` and `step` between calls:
@@ -536,7 +584,10 @@ class FootPlanner:
             self.step = replace(step, request=replace(req, replied=True))
             self.late_replies += 1
             return False
-        step = self._with_heights(step, valid_heights(reply), started)
+        path = path_terrain(reply, req.footholds)
+        terrain = self._remembered(req.footholds, valid_heights(reply))
+        self._remember(req.footholds, reply)
+        step = self._with_heights(step, terrain, path, started)
         self.step = self._held(step, req.footholds.stamp) if self._must_hold(step) else step
         self._feet = feet_body(self.now, self.step)
         return True
@@ -570,6 +621,10 @@ class FootPlanner:
             "flat_landings": self.landings["flat"],
             "blind_landings": self.landings["blind"],
             "blind_holds": self.blind_holds,
+            "raised_swings": self.raised_swings,
+            "moved_footholds": self.moved_footholds,
+            "remembered_heights": self.remembered_heights,
+            "swing_clearance_short": self.clearance_short,
             "late_height_replies": self.late_replies,
         }
 
@@ -621,7 +676,15 @@ class FootPlanner:
         )
         end_support, ground_at_touchdown = moved[: len(pi)], moved[len(pi) :]
         t_support = 0.5 / frequency(at_touchdown, p)  # the support that starts then
-        touchdown = stride_points(p.neutral_xy[si], at_touchdown[:2], at_touchdown[2], t_support)[0]
+        v, w = at_touchdown[:2], at_touchdown[2]
+        own = stride_points(p.neutral_xy[si], v, w, t_support)[0]  # the gait's touchdowns
+        origin, axis = frame_feet(support)
+        o, a = support.index(origin), support.index(axis)
+        world = self.estimator.world_xy
+        frame = (end_support[o], end_support[a], world[origin - 1], world[axis - 1])
+        shift = self._edge_shifts(swing, predict_footholds(*frame, own), own, frame)
+        touchdown = own + shift @ rot2(world_yaw(*frame))  # world shift -> body frame
+        predicted = predict_footholds(*frame, touchdown)  # eqs. 6-10 of the moved touchdown
         touchdown_ground = to_body(frame_pose(ground_at_touchdown), touchdown)
         now.ground_ref = GROUND_REF.copy()
         heights = {leg: step_heights(now.ground[leg - 1], None, p.gait) for leg in swing}
@@ -633,31 +696,93 @@ class FootPlanner:
         step = Step(index, paths, heights, body=body)
         feet = feet_body(now, step)
         pose = self._pose(step, feet)
-        origin, axis = frame_feet(support)
-        o, a = support.index(origin), support.index(axis)
-        world = self.estimator.world_xy
+        path_xy = np.vstack(
+            [path_points(world[leg - 1], predicted[k]) for k, leg in enumerate(swing)]
+        )
+        # the next two steps' footholds (the support legs', then the swing legs' again, at the
+        # same twist) to look for edges at: the farther are seen before a leg's own links hide
+        # them (the hexagon's leg 1 is right in front of the camera)
+        ahead = np.vstack(
+            [
+                planted_before(
+                    stride_points(p.neutral_xy[pi], v, w, t_support)[0], v, w, t_support
+                ),
+                planted_before(own, v, w, 2.0 * t_support),
+            ]
+        )
+        probes = probe_points(predict_footholds(*frame, ahead))
         footholds = Footholds(
             stamp=inputs.stamp,
             step_index=index,
             legs=np.array(swing, dtype="<i8"),
-            world_xy=predict_footholds(
-                end_support[o], end_support[a], world[origin - 1], world[axis - 1], touchdown
-            ),
+            world_xy=predicted,
             support_legs=np.array(support, dtype="<i8"),
             support_world=np.column_stack([world[pi], now.ground[pi] + self.estimator.z_offset]),
             support_body=feet[pi],
             body_pose=pose,
+            path_legs=np.concatenate(
+                [
+                    np.repeat(np.array(swing, dtype="<i8"), PATH_POINTS),
+                    np.repeat(np.array(support + swing, dtype="<i8"), len(probes) // len(ahead)),
+                ]
+            ),
+            path_xy=np.vstack([path_xy, probes]),
+            shift_xy=shift,
         )
         flat = declared_flat(footholds.world_xy, self._start_xy, p.gait.flat_start_radius_m)
         codes = {leg: footing(heights[leg], f) for leg, f in zip(swing, flat, strict=True)}
         step = replace(step, footing=codes)
-        request = Request(footholds, flat, body.at(0.0), plan_z_row(inputs.tilt))
+        request = Request(
+            footholds,
+            flat,
+            body.at(0.0),
+            plan_z_row(inputs.tilt),
+            frame_pose(ground_at_touchdown),
+        )
         self.step = replace(step, request=request)
         return footholds
 
-    def _with_heights(self, step: Step, terrain: dict[int, float], started: bool) -> Step:
-        """The step with the reply's terrain heights (leg id -> world z): swings planned anew,
-        or if `started` (targets of it went out) the rest of them re-solved."""
+    def _edge_shifts(
+        self,
+        swing: tuple[int, ...],
+        predicted: np.ndarray,
+        touchdown: np.ndarray,
+        frame: tuple[np.ndarray, ...],
+    ) -> np.ndarray:
+        """(n, 2) m, world shifts of the swing legs' `predicted` footholds off the edges in the
+        remembered terrain (`edges.edge_shift`), each keeping its body-frame `touchdown` (at
+        the forecast touchdown, `frame` its eqs. 6-10 feet) in the leg's reach at the body
+        height over flat ground; counted in `moved_footholds`."""
+        p, yaw = self.params, world_yaw(*frame)
+        z = -p.gait.body_height_m
+
+        def fits(leg: int, k: int) -> Callable[[np.ndarray], bool]:
+            def ok(shift: np.ndarray) -> bool:
+                foot = np.append(touchdown[k] + shift @ rot2(yaw), z)[None]
+                return bool(p.ceiling.headroom(leg, foot)[0] >= 0.0)
+
+            return ok
+
+        shifts = np.array(
+            [
+                edge_shift(predicted[k], self.terrain.xy, self.terrain.z, fits(leg, k))
+                for k, leg in enumerate(swing)
+            ]
+        )
+        self.moved_footholds += int(np.any(shifts != 0.0, axis=1).sum())
+        return shifts
+
+    def _with_heights(
+        self,
+        step: Step,
+        terrain: dict[int, float],
+        path: dict[int, np.ndarray],
+        started: bool,
+    ) -> Step:
+        """The step with the reply's terrain heights (leg id -> world z) and the terrain along
+        the swing paths (leg id -> world z at its path points, nan = unknown): swings raised
+        over what stands under them (`_cleared`) and planned anew, or if `started` (targets
+        of it went out) the rest of them re-solved (with the raised apex only)."""
         req, now, gait = step.request, self.now, self.params.gait
         heights, paths, feet = dict(step.heights), dict(step.paths), dict(step.footing)
         fh = req.footholds
@@ -669,16 +794,22 @@ class FootPlanner:
                 if leg in terrain
                 else None
             )
-            h = step_heights(heights[leg].lift_z, z, gait)
-            heights[leg] = h
-            feet[leg] = footing(h, bool(req.flat[k]))
+            heights[leg] = step_heights(heights[leg].lift_z, z, gait)
+            feet[leg] = footing(heights[leg], bool(req.flat[k]))
+        target = body_target(now.ground, heights, self.params)
+        body = step.body.retargeted(now.s, target) if started else step.body.replanned(target)
+        for leg in heights:
+            lift_off, touchdown = now.feet_xy[leg - 1], paths[leg].at(1.0)[:2]
+            if leg in path and not started:
+                cleared = self._cleared(leg, heights[leg], path[leg], req, body, touchdown)
+                self.raised_swings += cleared != heights[leg]
+                heights[leg] = cleared
+            h = heights[leg]
             paths[leg] = (
                 paths[leg].resolved(now.s, h.end_z, h.apex_z)
                 if started
-                else plan(now.feet_xy[leg - 1], paths[leg].at(1.0)[:2], h)
+                else plan(lift_off, touchdown, h)
             )
-        target = body_target(now.ground, heights, self.params)
-        body = step.body.retargeted(now.s, target) if started else step.body.replanned(target)
         return replace(
             step,
             paths=paths,
@@ -728,6 +859,68 @@ class FootPlanner:
             out[leg - 1] = code
         return out
 
+    def _remembered(self, fh: Footholds, terrain: dict[int, float]) -> dict[int, float]:
+        """The reply's foothold heights `terrain` (leg id -> world z) with those it did not
+        measure filled from the terrain memory (`TerrainMemory.filled`: a point measured
+        earlier, e.g. a probe of the step before, when the leg's own links did not yet hide
+        it from the camera); counted in `remembered_heights`."""
+        out = dict(terrain)
+        for k, leg in enumerate(int(x) for x in fh.legs):
+            if leg not in out:
+                z = float(self.terrain.filled(fh.world_xy[k : k + 1], np.full(1, np.nan))[0])
+                if np.isfinite(z):
+                    out[leg] = z
+                    self.remembered_heights += 1
+        return out
+
+    def _remember(self, fh: Footholds, reply: HeightReply) -> None:
+        """Keep the reply's measured footholds and path points (`TerrainMemory`)."""
+        path = np.where(reply.path_valid, reply.path_height, np.nan)
+        if len(path) == len(fh.path_xy) and len(reply.height) == len(fh.world_xy):
+            feet = np.where(reply.valid, reply.height, np.nan)
+            self.terrain.add(np.vstack([fh.world_xy, fh.path_xy]), np.concatenate([feet, path]))
+
+    def _cleared(
+        self,
+        leg: int,
+        h: StepHeights,
+        world_z: np.ndarray,
+        req: Request,
+        body: BodyHeight,
+        touchdown: np.ndarray,
+    ) -> StepHeights:
+        """Leg `leg`'s heights `h` raised over the terrain along its path (`world_z` at the
+        request's path points, nan = unknown; `clearance.clear_swing`), a raise out of the
+        leg's reach cut back to the largest share of it in reach (bisection; `short` then
+        counts what it leaves uncleared)."""
+        fh, p = req.footholds, self.params
+        n = len(fh.legs) * PATH_POINTS  # the path points; the probes follow
+        xy = fh.path_xy[:n][fh.path_legs[:n] == leg]
+        world_z = self.terrain.filled(xy, world_z)
+        plan_z = np.array(
+            [
+                foot_height_from_terrain(z, q, fh.body_pose, req.body_z, req.plan_z)
+                if np.isfinite(z)
+                else np.nan
+                for z, q in zip(world_z, xy, strict=True)
+            ]
+        )
+        raised = clear_swing(h, plan_z)
+        lift_off = self.now.feet_xy[leg - 1]
+
+        def fits(t: float) -> bool:
+            path = plan(lift_off, touchdown, raised_by(h, raised, t))
+            return in_reach(leg, path, req.ground_end, body, p)
+
+        if raised == h or fits(1.0):
+            return raised
+        lo, hi = 0.0, 1.0
+        for _ in range(REACH_HALVINGS):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if fits(mid) else (lo, mid)
+        cut = raised_by(h, raised, lo)
+        return replace(cut, short=max(1, uncleared(cut, plan_z)))
+
     def _end_step(self) -> None:
         """Touchdown: the swing feet become support feet where they landed; their world
         positions are recomputed from the pose estimate (drift correction)."""
@@ -743,6 +936,7 @@ class FootPlanner:
         for leg, code in step.footing.items():
             now.footing[leg - 1] = code
             self.landings[FOOTINGS[code]] += 1
+        self.clearance_short += sum(h.short > 0 for h in step.heights.values())
         self.step = Step(step.index, body=step.body.settled())
         self.estimator.place(legs, feet_body(now, self.step), pose)
         now.s = 0.0
