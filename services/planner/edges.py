@@ -17,12 +17,8 @@ import numpy as np
 
 PROBE_PITCH_M = 0.012  # m, spacing of the probe grid around a next step's foothold
 PROBE_HALF = 2  # the grid runs this many pitches either side: 5 x 5 points, +-24 mm
-EDGE_M = 0.005  # m, two measured points this far apart in height stand across an edge
-#                 (boxes overlap in steps of 5 mm and more; on flat ground points measured
-#                 from different snapshots differ by up to 4-5 mm)
-CORROBORATE_M = 0.018  # m, a point across an edge counts only with another on its side this
-#                        near (a lone point is a mixed pixel or a leg in view: on flat ground
-#                        single points 15-45 mm high)
+EDGE_M = 0.004  # m, two measured points this far apart in height stand across an edge
+#                 (boxes overlap in steps of a few mm; the depth noise on flat ground is ~1 mm)
 SAFE_M = 0.028  # m, least distance from a foothold to a measured point across an edge: the
 #                 foot sphere's 10 mm radius, its centre up to 4 mm behind the tip, half the
 #                 probe pitch (the edge lies somewhere between two points) and some 8 mm of
@@ -61,22 +57,15 @@ CANDIDATES = shift_candidates()
 def edge_margin(at: np.ndarray, xy: np.ndarray, z: np.ndarray) -> tuple[float, float]:
     """(height, margin) at the (2,) point `at` (m): the height z (m) of the nearest of the
     measured points (`xy` (n, 2), `z` (n,) m) within NEAR_M (nan: none, margin -inf), and
-    how much farther (m) than it needs every measured point across an edge stands (more
-    than EDGE_M above or below it, with another such on its side within CORROBORATE_M):
-    SAFE_M, plus TIBIA_SLOPE times its height above (inf: none; negative: too near)."""
+    how much farther (m) than it needs every measured point across an edge (more than EDGE_M
+    above or below it) stands: SAFE_M, plus TIBIA_SLOPE times its height above (inf: none;
+    negative: too near)."""
     d = np.hypot(*(xy - at).T)
     if not len(d) or d.min() > NEAR_M:
         return float("nan"), -np.inf
     height = float(z[np.argmin(d)])
-    rise = z - height
-    across = np.abs(rise) > EDGE_M
-    idx = np.flatnonzero(across)
-    if len(idx):  # keep those with a neighbour on the same side of the edge
-        pair = np.hypot(*(xy[idx, None] - xy[None, idx]).transpose(2, 0, 1)) <= CORROBORATE_M
-        pair &= np.sign(rise[idx, None]) == np.sign(rise[None, idx])
-        np.fill_diagonal(pair, False)
-        across[idx[~pair.any(axis=1)]] = False
-    need = SAFE_M + TIBIA_SLOPE * np.maximum(rise, 0.0)
+    across = np.abs(z - height) > EDGE_M
+    need = SAFE_M + TIBIA_SLOPE * np.maximum(z - height, 0.0)
     return height, float((d - need)[across].min(initial=np.inf))
 
 
