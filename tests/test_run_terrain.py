@@ -186,33 +186,50 @@ def test_step_down(tmp_path: Path) -> None:
         assert down >= 2 and set(on[:down]) == {PLATFORM} and set(on[down:]) == {FLOOR}
 
 
-def test_rubble(tmp_path: Path) -> None:
-    """Random boxes 10-40 mm high (seeded): no fall, swings raised over the boxes under their
-    paths, the feet land where predicted (15 mm rms before the path check), the terrain
-    heights within 8 mm rms."""
-    s = run_scenario(tmp_path, "rubble")
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+@pytest.mark.parametrize("config", ROBOTS, ids=robot_id)
+def test_rubble(tmp_path: Path, config: str, seed: int) -> None:
+    """Random boxes 10-40 mm high, sim seeds 1-4 with either robot: no fall, swings raised over
+    the boxes under their paths and footholds moved off their edges, the feet land where
+    predicted (15 mm rms before the path check), the terrain heights within 5 mm rms (7 mm
+    before the edge rule: landings on box edges)."""
+    s = run_scenario(tmp_path, "rubble", "--config", config, "--set", f"sim.seed={seed}")
     assert not s["fell"]
     assert s["missed_ticks"] == 0
     assert s["raised_swings"] > 0
+    assert s["moved_footholds"]["count"] > 0
     f = s["foothold_error_mm"]
     assert f["n"] >= 50 and f["rms"] < 8.0 and f["max"] < 30.0, f
     h = s["terrain_height_error_mm"]
-    assert h["n"] >= 40 and h["rms"] < 8.0, h
-    assert any(x.terrain_m > FLOOR for x in steps(s["_record"], "rubble"))  # it is rubble
+    assert h["n"] >= 40 and h["rms"] < 5.0, h
+    assert any(x.terrain_m > FLOOR for x in steps(s["_record"], "rubble", config))  # rubble
 
 
-def test_stairs(tmp_path: Path) -> None:
+# The hexagon's leg 1 steps blind: its own links hide its footholds from the camera (measured
+# on 2 of its 14 steps), so it meets the first riser (docs/decisions.md D28).
+LEG_1_BLIND = pytest.mark.xfail(reason="hexagon leg 1 unmeasured: D28", strict=True)
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        pytest.param(ROBOTS[0], id="robot", marks=LEG_1_BLIND),
+        pytest.param(ROBOTS[1], id="phantomx"),
+    ],
+)
+def test_stairs(tmp_path: Path, config: str) -> None:
     """Three 40 mm steps up: every foot climbs them one by one, never back down, and ends on
-    the top; the feet land where predicted; the body stays level."""
-    s = run_scenario(tmp_path, "stairs")
+    the top, no swing touching a riser; the feet land where predicted; the body stays level."""
+    s = run_scenario(tmp_path, "stairs", "--config", config)
     assert not s["fell"]
     assert s["missed_ticks"] == 0
+    assert s["swing_collisions"] == 0
     assert s["max_abs_roll_deg"] < 3.0 and s["max_abs_pitch_deg"] < 3.0
     f = s["foothold_error_mm"]
     assert f["n"] >= 60 and f["rms"] < 5.0 and f["max"] < 15.0, f
     h = s["terrain_height_error_mm"]
     assert h["n"] >= 40 and h["rms"] < 5.0, h
-    all_steps = steps(s["_record"], "stairs")
+    all_steps = steps(s["_record"], "stairs", config)
     for leg in range(1, 7):
         on = surfaces(all_steps, leg)
         assert on == sorted(on) and on[-1] == STAIRS[-1], (leg, on)
