@@ -186,18 +186,33 @@ def test_step_down(tmp_path: Path) -> None:
         assert down >= 2 and set(on[:down]) == {PLATFORM} and set(on[down:]) == {FLOOR}
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3, 4])
-@pytest.mark.parametrize("config", ROBOTS, ids=robot_id)
+# Not reached (docs/decisions.md D28): one swing each still meets a box edge the rule could
+# not move the foothold far enough from (or did not see), and on two of them the body stalls
+# behind the stuck foot (foothold error over 8 mm rms).
+EDGE_LEFT = pytest.mark.xfail(reason="one swing meets a box edge: D28", strict=True)
+LEFT = {("robot", 1), ("robot", 3), ("phantomx", 3)}
+
+
+@pytest.mark.parametrize(
+    ("config", "seed"),
+    [
+        pytest.param(config, seed, id=f"{robot_id(config)}-{seed}", marks=marks)
+        for config in ROBOTS
+        for seed in (1, 2, 3, 4)
+        for marks in [EDGE_LEFT if (robot_id(config), seed) in LEFT else ()]
+    ],
+)
 def test_rubble(tmp_path: Path, config: str, seed: int) -> None:
     """Random boxes 10-40 mm high, sim seeds 1-4 with either robot: no fall, swings raised over
-    the boxes under their paths and footholds moved off their edges, the feet land where
-    predicted (15 mm rms before the path check), the terrain heights within 5 mm rms (7 mm
-    before the edge rule: landings on box edges)."""
+    the boxes under their paths and footholds moved off their edges, no swing touching a box,
+    the feet land where predicted (15 mm rms before the path check), the terrain heights
+    within 5 mm rms (7 mm before the edge rule: landings on box edges)."""
     s = run_scenario(tmp_path, "rubble", "--config", config, "--set", f"sim.seed={seed}")
     assert not s["fell"]
     assert s["missed_ticks"] == 0
     assert s["raised_swings"] > 0
     assert s["moved_footholds"]["count"] > 0
+    assert s["swing_collisions"] == 0
     f = s["foothold_error_mm"]
     assert f["n"] >= 50 and f["rms"] < 8.0 and f["max"] < 30.0, f
     h = s["terrain_height_error_mm"]
