@@ -54,7 +54,13 @@ def _number(rng: np.random.Generator, lo: float, hi: float, integer: bool) -> An
 
 def _array(rng: np.random.Generator, meta: typing.Mapping[str, Any]) -> np.ndarray:
     shape = tuple(
-        int(rng.integers(meta["min_len"], max(meta["min_len"], 7), endpoint=True)) if n == -1 else n
+        int(
+            rng.integers(
+                meta["min_len"], max(meta["min_len"], min(7, meta["max_len"])), endpoint=True
+            )
+        )
+        if n == -1
+        else n
         for n in meta["shape"]
     )
     dtype = np.dtype(meta["dtype"])
