@@ -12,8 +12,10 @@ reply is applied when it arrives by re-solving the rest of the swing.
 
 Status: state = gait state; details = step index and frequency, `unknown_heights` (swings
 that landed without a known terrain height), `late_height_replies`, `raised_swings` (swings
-raised over terrain standing under their path) and `swing_clearance_short` (swings left
-short of clearance at some point of their path: out of the leg's reach).
+raised over terrain standing under their path), `swing_clearance_short` (swings left
+short of clearance at some point of their path: out of the leg's reach), `moved_footholds`
+(footholds moved off an edge) and `remembered_heights` (foothold heights the reply did not
+measure, taken from the terrain memory).
 
 control/motion is actuating: a replayed command must not make the robot walk.
 """
