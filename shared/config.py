@@ -185,7 +185,7 @@ class Gait:
         0.7, "m", 0.0, 5.0, "declared flat: unmeasured ground this near the start pose (0 = none)"
     )
     blind_footholds: str = field(
-        default="hold",
+        default="step",
         metadata={
             "unit": "-",
             "choices": ("hold", "step"),

@@ -23,6 +23,7 @@ from shared.runtime import Node, Service, Tick
 
 ROOT = Path(__file__).resolve().parent.parent
 CFG = RobotConfig()
+H = CFG.gait.body_height_m  # m: standing on the floor, the LPS fixes say
 DT = CFG.control_period_s
 TERRAIN_Z = 0.02  # every requested foothold is this high: tripod A steps up on its first step
 pytestmark = pytest.mark.integration
@@ -32,7 +33,8 @@ pytestmark = pytest.mark.integration
 def planner(bus_env: dict[str, str], tmp_path: Path) -> Iterator[subprocess.Popen]:
     log = (tmp_path / "planner.log").open("w")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "services.planner"],
+        # the safety net under test: a blind foothold's step is held
+        [sys.executable, "-m", "services.planner", "--set", "gait.blind_footholds=hold"],
         env=bus_env,
         cwd=ROOT,
         stdout=log,
@@ -74,7 +76,7 @@ class Bench:
         self._reply = height.publisher("height/reply")
         height.serve(Service(on={height.subscribe("control/footholds"): self.answer}))
         self.status: list[m.ServiceStatus] = []
-        self.position = np.array([0.0, 0.0, 0.1])  # m, what the LPS fixes say
+        self.position = np.array([0.0, 0.0, H])  # m, what the LPS fixes say
         self.known = True  # False: every height unknown (a camera that saw nothing)
         self.fixes = True  # False: no LPS (the pose is the planner's legged odometry)
         self._status_sub = sim.session.declare_subscriber(
@@ -223,7 +225,7 @@ def test_no_command_means_standing_still(planner, bus) -> None:
         assert out is not None and out.tick == j
         assert out.state == "standing" and not out.swing.any()
     assert time.monotonic() - t0 < CFG.timing.sync_timeout_s  # a single wait would last that
-    assert math.isclose(out.body_pose[2], 0.1)
+    assert math.isclose(out.body_pose[2], H)
 
 
 def test_after_a_sim_restart_the_planner_takes_the_new_fixes(planner, bus) -> None:
@@ -235,7 +237,7 @@ def test_after_a_sim_restart_the_planner_takes_the_new_fixes(planner, bus) -> No
     for j in range(side.warm_up(0.0) + 1, 150):  # 3 s of the first sim
         out = side.tick(j, 0.0)
     assert out.body_pose[:2] == pytest.approx([0.0, 0.0], abs=1e-6)
-    side.position = np.array([1.0, 0.5, 0.1])  # the new sim starts the robot elsewhere
+    side.position = np.array([1.0, 0.5, H])  # the new sim starts the robot elsewhere
     side.feet.forget_after(-DT)  # the bench's own view of the old epoch (it has no clock)
     for k in range(40):  # 0.8 s: the fixes of INITIAL_AVERAGE_S and then some
         out = side.tick(k, 0.0)
