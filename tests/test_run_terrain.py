@@ -186,11 +186,11 @@ def test_step_down(tmp_path: Path) -> None:
         assert down >= 2 and set(on[:down]) == {PLATFORM} and set(on[down:]) == {FLOOR}
 
 
-# Not reached (docs/decisions.md D28): one swing each still meets a box edge the rule could
-# not move the foothold far enough from (or did not see), and on two of them the body stalls
-# behind the stuck foot (foothold error over 8 mm rms).
+# Not reached (docs/decisions.md D28): one swing still meets a box edge the rule could not
+# move the foothold far enough from (or did not see), and the body stalls behind the stuck
+# foot (foothold error over 8 mm rms).
 EDGE_LEFT = pytest.mark.xfail(reason="one swing meets a box edge: D28", strict=True)
-LEFT = {("robot", 1), ("robot", 3), ("phantomx", 3)}
+LEFT = {("phantomx", 3)}
 
 
 @pytest.mark.parametrize(
