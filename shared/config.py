@@ -58,6 +58,11 @@ def _f(default: Any, unit: str, lo: float | None, hi: float | None, doc: str) ->
     return field(default=default, metadata={"unit": unit, "min": lo, "max": hi, "doc": doc})
 
 
+def _choice(default: str, choices: tuple[str, ...], doc: str) -> Any:
+    """A text field that is one of `choices`."""
+    return field(default=default, metadata={"unit": "-", "choices": choices, "doc": doc})
+
+
 def _port(default: str, doc: str) -> Any:
     """A serial port path field: absolute, or empty for no such device."""
     return field(
@@ -184,14 +189,11 @@ class Gait:
     flat_start_radius_m: float = _f(
         0.7, "m", 0.0, 5.0, "declared flat: unmeasured ground this near the start pose (0 = none)"
     )
-    blind_footholds: str = field(
-        default="step",
-        metadata={
-            "unit": "-",
-            "choices": ("hold", "step"),
-            "doc": "a foothold neither measured nor declared flat: hold (do not take the step) "
-            "or step (onto the last support height, counted blind)",
-        },
+    blind_footholds: str = _choice(
+        "step",
+        ("hold", "step"),
+        "a foothold neither measured nor declared flat: hold (do not take the step) "
+        "or step (onto the last support height, counted blind)",
     )
     # The planner's heights are in the frame the legs tilt against (services.planner.heights);
     # taking the tilt command over into them brings that frame back to level, so tilt is left
@@ -288,13 +290,10 @@ class GuidanceGains:
     slow_radius_m: float = _f(0.2, "m", 0.0, 5.0, "slow down within this of the last waypoint")
     min_speed_mps: float = _f(0.03, "m/s", 0.0, 1.0, "slowest approach speed")
     lps_filter_tau_s: float = _f(0.3, "s", 0.0, 5.0, "low-pass time constant of LPS position")
-    walk_mode: str = field(
-        default="turn",
-        metadata={
-            "unit": "-",
-            "choices": ("crab", "turn"),
-            "doc": "turn (the paper's): face the track; crab: hold yaw, walk at a crab angle",
-        },
+    walk_mode: str = _choice(
+        "turn",
+        ("crab", "turn"),
+        "turn (the paper's): face the track; crab: hold yaw, walk at a crab angle",
     )
     turn_in_place_deg: float = _f(
         10.0, "deg", 0.0, 180.0, "heading error beyond which the robot stops and turns in place"
@@ -391,14 +390,11 @@ class Hardware:
 class LifecycleSettings:
     """The operator's life cycle (shared/lifecycle.py): power-up, arming, standing, sitting."""
 
-    power_up: str = field(
-        default="ready",
-        metadata={
-            "unit": "-",
-            "choices": ("ready", "disarmed"),
-            "doc": "the sim's start: standing and armed, or seated and disarmed (on hardware "
-            "the robot always powers up disarmed)",
-        },
+    power_up: str = _choice(
+        "ready",
+        ("ready", "disarmed"),
+        "the sim's start: standing and armed, or seated and disarmed (on hardware "
+        "the robot always powers up disarmed)",
     )
     arm_speed_dps: float = _f(30.0, "deg/s", 1.0, 180.0, "joint speed while arming (to seated)")
     seat_height_m: float = _f(

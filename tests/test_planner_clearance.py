@@ -24,7 +24,7 @@ from services.planner.clearance import (
     uncleared,
 )
 from services.planner.heights import StepHeights, step_heights
-from services.planner.swing import plan_swing
+from services.planner.planner import plan
 from shared.config import Gait
 
 GAIT = Gait()
@@ -32,15 +32,7 @@ LIFT_OFF, TOUCHDOWN = np.array([0.20, -0.15]), np.array([0.30, -0.13])  # m, gro
 
 
 def path_of(h: StepHeights):
-    return plan_swing(
-        LIFT_OFF,
-        TOUCHDOWN,
-        lift_z=h.lift_z,
-        start_z=h.start_z,
-        apex_z=h.apex_z,
-        end_z=h.end_z,
-        over_z=h.over_z,
-    )
+    return plan(LIFT_OFF, TOUCHDOWN, h)
 
 
 def z_over(h: StepHeights, fraction: float) -> float:
