@@ -55,7 +55,8 @@ inside its triangle) and nothing moves; when the command returns the step goes o
 it stopped, so a short dropout costs no steps. Only a zero command that lasts
 gait.halt_hold_s (the mission is done) settles the robot on six feet at neutral.
 
-Hold (decision). A step whose swing foothold is blind (neither measured nor declared flat,
+Hold (decision; `gait.blind_footholds: hold`, else the blind foothold is stepped on and
+counted). A step whose swing foothold is blind (neither measured nor declared flat,
 `heights.footing`) is not taken: its swing feet go back down where they lifted off, the body
 stops at once and the gait holds (HOLDING) until the command changes; README.md, "Never step
 blind". Every tick's targets carry each leg's footing, so the log says what was done.
