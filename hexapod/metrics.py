@@ -151,9 +151,9 @@ def _footing(log: RunLog) -> dict[str, Any]:
     """The planner's account of its landings from control/feet (`runlog.footings`): by footing
     (measured, declared flat, blind), `blind_landings` apart so that one shows at a glance,
     and `blind_holds`, the steps it did not take for a blind foothold."""
-    if not any(len(f.footing) for f in log.get("control/feet")):
-        return {}  # no planner account (no planner, or a recording from before it)
     account = footings(log)
+    if not account.kept:
+        return {}  # no planner account (no planner, or a recording from before it)
     return {
         "landings": account.counts,
         "blind_landings": account.counts["blind"],

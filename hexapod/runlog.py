@@ -93,6 +93,7 @@ class Footings:
     landed: dict[tuple[int, int], str] = field(default_factory=dict)  # (step, leg) -> name
     counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(m.FOOTINGS, 0))
     holds: int = 0  # steps not taken for a blind foothold
+    kept: bool = False  # the log has the planner's account (an older planner's has none)
 
 
 HOLDING = "holding"  # FootTargets.state of a held step (services.planner.planner.PlannerState)
@@ -106,6 +107,7 @@ def footings(log: RunLog) -> Footings:
     step tried again from a hold (its request stamped at that tick) is held again."""
     out = Footings()
     feet = [f for f in log.get("control/feet") if len(f.footing)]  # an older planner: none
+    out.kept = bool(feet)
     asked = {fh.stamp for fh in log.get("control/footholds")}
     for a, b in itertools.pairwise(feet):
         if b.state == HOLDING:
@@ -139,14 +141,14 @@ def landings(log: RunLog, cfg: RobotConfig) -> tuple[list[Landing], int]:
     touchdowns: list[m.TruthTouchdown] = log.get("truth/touchdown")
     states = {s.stamp: s for s in log.get("truth/state")}
     joints = {j.stamp: j for j in log.get("sensors/joints")}
-    landed = footings(log).landed
-    account = any(len(f.footing) for f in log.get("control/feet"))  # which requests were swung
+    account = footings(log)  # the planner's: which requests were swung
+    landed = account.landed
     out, missed = [], 0
     for leg, swings in by_leg.items():
         ends = [t for t, _, _ in swings[1:]] + [math.inf]
         nexts = [fh.step_index for _, fh, _ in swings[1:]] + [None]
         for (t0, fh, i), t1, step in zip(swings, ends, nexts, strict=True):
-            if step == fh.step_index or (account and (fh.step_index, leg) not in landed):
+            if step == fh.step_index or (account.kept and (fh.step_index, leg) not in landed):
                 continue  # held
             td = next((x for x in reversed(touchdowns) if x.leg == leg and t0 < x.stamp < t1), None)
             if td is None:
