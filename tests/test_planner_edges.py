@@ -1,7 +1,8 @@
 """Footholds clear of edges (issue 13): the edge rule on plain data. A foothold near a height
 jump among the measured points moves onto the flat side, by the least shift that clears it;
-flat or unknown ground moves nothing; the reach predicate is obeyed; the plumbing (the next
-step's footholds, a world shift in the body frame) is exact."""
+flat, sloping or unknown ground and the robot's own legs in view move nothing; a box is not
+a leg; the reach predicate is obeyed; the plumbing (the next step's footholds, a world shift
+in the body frame) is exact."""
 
 from __future__ import annotations
 
@@ -12,14 +13,18 @@ from hypothesis import strategies as st
 from services.planner.edges import (
     CANDIDATES,
     EDGE_M,
+    EDGE_PAIRS,
     MAX_SHIFT_M,
     PROBE_HALF,
     PROBE_PITCH_M,
     SAFE_M,
     TIBIA_SLOPE,
+    EdgeMemory,
     edge_margin,
     edge_shift,
+    grid_jumps,
     probe_points,
+    spikes,
 )
 from services.planner.footholds import predict_footholds, world_yaw
 from services.planner.plane import rot2
@@ -28,11 +33,22 @@ from services.planner.stride import planted_before, support_motion
 PITCH = 0.004  # m, the measured points' grid (finer than the probes: the rule, not sampling)
 
 
-def measured(centre: np.ndarray, height) -> tuple[np.ndarray, np.ndarray]:
-    """A grid of measured points +-60 mm around `centre` with heights `height(xy)`."""
+def measured(centre: np.ndarray, height) -> tuple[np.ndarray, np.ndarray, EdgeMemory]:
+    """A grid of measured points +-60 mm around `centre` with heights `height(xy)`, and its
+    jumps."""
     k = np.arange(-15, 16) * PITCH
     xy = np.stack(np.meshgrid(k, k, indexing="ij"), axis=-1).reshape(-1, 2) + centre
-    return xy, np.array([height(p) for p in xy])
+    z = np.array([height(p) for p in xy])
+    return xy, z, EdgeMemory(*grid_jumps(xy.reshape(1, 31, 31, 2), z.reshape(1, 31, 31)))
+
+
+def probed(centres: np.ndarray, height) -> tuple[np.ndarray, np.ndarray, EdgeMemory]:
+    """The probe grids around `centres` (m) measured as one reply of heights `height(xy)`."""
+    xy = probe_points(centres)
+    z = np.array([height(p) for p in xy])
+    edges = EdgeMemory()
+    edges.add(xy, z)
+    return xy, z, edges
 
 
 def wall_at(x_edge: float, low: float, high: float):
@@ -57,14 +73,16 @@ def test_candidates_nearest_first_within_reach_of_the_shift() -> None:
 
 def test_flat_ground_moves_nothing() -> None:
     f = np.array([0.3, -0.1])
-    xy, z = measured(f, lambda p: 0.02)
-    assert np.all(edge_shift(f, xy, z) == 0.0)
+    xy, z, e = measured(f, lambda p: 0.02)
+    assert np.all(edge_shift(f, xy, z, e) == 0.0)
 
 
 def test_unknown_foothold_moves_nothing() -> None:
     f = np.array([0.3, -0.1])
-    xy, z = measured(f + np.array([0.2, 0.0]), wall_at(0.5, 0.0, 0.04))  # nothing measured near f
-    assert np.all(edge_shift(f, xy, z) == 0.0)
+    xy, z, e = measured(
+        f + np.array([0.2, 0.0]), wall_at(0.5, 0.0, 0.04)
+    )  # nothing measured near f
+    assert np.all(edge_shift(f, xy, z, e) == 0.0)
 
 
 @settings(max_examples=60, deadline=None)
@@ -74,10 +92,10 @@ def test_unknown_foothold_moves_nothing() -> None:
 )
 def test_a_foothold_by_a_wall_moves_clear_of_it_along_x(gap: float, high: float) -> None:
     f = np.array([0.4, 0.1])
-    xy, z = measured(f, wall_at(f[0] + gap, 0.0, high))
-    shift = edge_shift(f, xy, z)
+    xy, z, e = measured(f, wall_at(f[0] + gap, 0.0, high))
+    shift = edge_shift(f, xy, z, e)
     moved = f + shift
-    h, margin = edge_margin(moved, xy, z)
+    h, margin = edge_margin(moved, xy, z, e)
     assert abs(shift[1]) < 1e-12  # straight away from a straight wall
     assert h == (high if moved[0] >= f[0] + gap else 0.0)
     # clear where a clear point is in range: on the box SAFE_M past the edge, on the floor
@@ -88,28 +106,125 @@ def test_a_foothold_by_a_wall_moves_clear_of_it_along_x(gap: float, high: float)
         assert margin >= 0.0, (gap, high, shift)
         assert np.hypot(*shift) <= min(on_box, on_floor) + 1e-9
     else:  # none in range: the best it can
-        assert margin > edge_margin(f, xy, z)[1]
+        assert margin > edge_margin(f, xy, z, e)[1]
 
 
 def test_a_corner_moves_diagonally_off_both_walls() -> None:
     f = np.array([0.0, 0.0])
     box = lambda p: 0.01 if p[0] >= 0.005 and p[1] >= 0.005 else 0.0  # noqa: E731
-    xy, z = measured(f, box)
-    shift = edge_shift(f, xy, z)
-    assert edge_margin(f + shift, xy, z)[1] >= 0.0
+    xy, z, e = measured(f, box)
+    shift = edge_shift(f, xy, z, e)
+    assert edge_margin(f + shift, xy, z, e)[1] >= 0.0
     assert shift[0] < 0.0 and shift[1] < 0.0  # onto the floor, away from the box
+
+
+AROUND = np.array([[0.0, 0.0], [0.03, 0.0], [-0.03, 0.0], [0.0, 0.03], [0.0, -0.03]])  # m
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    angle=st.floats(0.0, 15.0),  # deg, the slope
+    heading=st.floats(-np.pi, np.pi),  # rad, the way it rises
+    base=st.floats(-0.2, 0.2),  # m, its height at the foothold
+    at=st.tuples(st.floats(-0.01, 0.01), st.floats(-0.01, 0.01)),  # m, the foothold
+)
+def test_a_slope_is_no_edge(angle: float, heading: float, base: float, at) -> None:
+    """A ramp or side slope (up to 15 deg, any heading) moves no foothold: neighbouring
+    probes a pitch apart rise less than EDGE_M, however far the farther ones stand."""
+    rise = np.tan(np.radians(angle)) * np.array([np.cos(heading), np.sin(heading)])
+    xy, z, e = probed(AROUND, lambda p: base + p @ rise)
+    assert len(e.z) == 0
+    assert np.all(edge_shift(np.array(at), xy, z, e) == 0.0)
+
+
+def test_replies_from_two_views_a_few_mm_apart_make_no_edge() -> None:
+    """Two replies of the same flat ground 6 mm apart in height (views from two poses): the
+    jumps are between probes of one reply only."""
+    edges = EdgeMemory()
+    for offset, dz in ((0.0, 0.0), (0.006, 0.006)):
+        edges.add(probe_points(AROUND + offset), np.full(len(AROUND) * 25, dz))
+    assert len(edges.z) == 0
+
+
+@settings(max_examples=40, deadline=None)
+@given(step=st.floats(0.008, 0.02), gap=st.floats(0.001, 0.015))
+def test_a_step_of_10_mm_is_an_edge(step: float, gap: float) -> None:
+    """A step (8 mm and more, here at the probes' own pitch) `gap` (m) before the foothold:
+    the foothold on the floor moves back, clear of the step's top."""
+    f = np.array([0.0, 0.0])
+    xy, z, e = probed(AROUND, wall_at(gap, 0.0, step))
+    assert len(e.z) and np.all(e.z[:, 1] - e.z[:, 0] == step)
+    shift = edge_shift(f, xy, z, e)
+    assert shift[0] < 0.0  # back (sideways by a little where the probes' pairs lie so)
+    assert edge_margin(f + shift, xy, z, e)[1] >= 0.0
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    at=st.tuples(st.integers(0, 4), st.integers(0, 4)),  # the probe on the leg
+    wide=st.booleans(),  # the leg covers two neighbouring probes
+    high=st.floats(2 * EDGE_M, 0.1),  # m, its height over the ground
+)
+def test_a_leg_in_view_is_not_terrain(at, wide: bool, high: float) -> None:
+    """The robot's own foot or tibia seen by the camera: one probe (or two neighbours) far
+    above the ground all around is no terrain, so it makes no edge and moves nothing."""
+    z = np.zeros((5, 5))
+    z[at] = high
+    if wide:
+        z[at[0], min(at[1] + 1, 4)] = high
+    xy = probe_points(np.zeros((1, 2)))
+    edges = EdgeMemory()
+    edges.add(xy, z.ravel())
+    inner = 0 < at[0] < 4 and 0 < at[1] < 4  # at a grid's side too few neighbours are known
+    if inner:
+        assert len(edges.z) == 0
+        assert np.all(edge_shift(np.zeros(2), xy, z.ravel(), edges) == 0.0)
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    sides=st.tuples(st.floats(0.05, 0.12), st.floats(0.05, 0.12)),  # m, rubble's boxes
+    yaw=st.floats(0.0, np.pi),
+    centre=st.tuples(st.floats(-0.06, 0.06), st.floats(-0.06, 0.06)),  # m, box to the grid
+    high=st.floats(0.01, 0.04),  # m
+)
+def test_a_box_is_not_a_leg(sides, yaw: float, centre, high: float) -> None:
+    """No point of a box (rubble's sizes, any yaw, anywhere under a 9 x 9 probe grid) with
+    all its neighbours measured is taken for a spike: at its sharpest corner two of them stand
+    on it too. (At a grid's side a box's corner poking in by one probe is: the price of
+    dropping the legs there, which is where they are seen; another grid measures it whole.)"""
+    k = np.arange(-4, 5) * PROBE_PITCH_M
+    xy = np.stack(np.meshgrid(k, k, indexing="ij"), axis=-1)
+    local = (xy - np.array(centre)) @ rot2(yaw)
+    on_box = np.all(np.abs(local) <= np.array(sides) / 2, axis=-1)
+    z = np.where(on_box, high, 0.0)
+    assert not np.any(spikes(z[None])[0, 1:-1, 1:-1])
+
+
+def test_ground_measured_again_replaces_its_jumps() -> None:
+    """A jump (a leg since moved away, an older view) is forgotten once both its probes are
+    measured again; the memory keeps EDGE_PAIRS."""
+    xy = probe_points(np.zeros((1, 2)))
+    edges = EdgeMemory()
+    edges.add(xy, np.where(xy[:, 0] > 0.005, 0.02, 0.0))
+    assert len(edges.z) == 5
+    edges.add(xy + 0.003, np.zeros(25))  # within NEAR_M of each
+    assert len(edges.z) == 0
+    for i in range(EDGE_PAIRS // 5 + 3):
+        edges.add(xy + np.array([0.1 * i, 0.0]), np.where(xy[:, 0] > 0.005, 0.02, 0.0))
+    assert len(edges.z) == EDGE_PAIRS
 
 
 def test_a_shift_the_reach_refuses_is_not_taken() -> None:
     f = np.array([0.4, 0.1])
-    xy, z = measured(f, wall_at(f[0] + 0.008, 0.0, 0.01))  # a 10 mm box's side 8 mm ahead
-    free = edge_shift(f, xy, z)
-    assert free[0] < 0.0 and edge_margin(f + free, xy, z)[1] >= 0.0  # back, clear
-    ahead = edge_shift(f, xy, z, fits=lambda s: s[0] >= 0.0)
+    xy, z, e = measured(f, wall_at(f[0] + 0.008, 0.0, 0.01))  # a 10 mm box's side 8 mm ahead
+    free = edge_shift(f, xy, z, e)
+    assert free[0] < 0.0 and edge_margin(f + free, xy, z, e)[1] >= 0.0  # back, clear
+    ahead = edge_shift(f, xy, z, e, fits=lambda s: s[0] >= 0.0)
     fitting = [c for c in CANDIDATES if c[0] >= 0.0]
-    best = max(edge_margin(f + c, xy, z)[1] for c in fitting)
-    assert ahead[0] >= 0.0 and edge_margin(f + ahead, xy, z)[1] == best
-    assert np.all(edge_shift(f, xy, z, fits=lambda s: False) == 0.0)
+    best = max(edge_margin(f + c, xy, z, e)[1] for c in fitting)
+    assert ahead[0] >= 0.0 and edge_margin(f + ahead, xy, z, e)[1] == best
+    assert np.all(edge_shift(f, xy, z, e, fits=lambda s: False) == 0.0)
 
 
 def test_a_narrow_gap_takes_the_best_it_can() -> None:
@@ -117,10 +232,10 @@ def test_a_narrow_gap_takes_the_best_it_can() -> None:
     candidate with the largest margin."""
     f = np.array([0.0, 0.0])
     boxes = lambda p: 0.04 if -0.027 <= p[0] < -0.007 or 0.023 <= p[0] < 0.043 else 0.0  # noqa: E731
-    xy, z = measured(f, boxes)
-    shift = edge_shift(f, xy, z)
-    margins = [edge_margin(f + c, xy, z)[1] for c in CANDIDATES]
-    _, after = edge_margin(f + shift, xy, z)
+    xy, z, e = measured(f, boxes)
+    shift = edge_shift(f, xy, z, e)
+    margins = [edge_margin(f + c, xy, z, e)[1] for c in CANDIDATES]
+    _, after = edge_margin(f + shift, xy, z, e)
     assert margins[0] < after == max(margins) < 0.0
 
 

@@ -4,21 +4,30 @@ is requested. Pure: plain arrays in, a shift out. Rule: README.md, "Footholds cl
 
 Each request carries a grid of probe points around the next step's footholds (`probe_points`,
 answered with the swing path points); the planner remembers what was measured
-(`clearance.TerrainMemory`) and, when it predicts those footholds a step later, looks for an
-edge around each (`edge_shift`). The prediction itself (eqs. 6-10) is unchanged: the shift
-moves the touchdown point the prediction is made of.
+(`clearance.TerrainMemory`) and the jumps between neighbouring probes of one reply
+(`EdgeMemory`: a slope rises less, the robot's own legs in view are `spikes`) and, when it
+predicts those footholds a step later, looks for an edge around each (`edge_shift`). The
+prediction itself (eqs. 6-10) is unchanged: the shift moves the touchdown point the
+prediction is made of.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 
 PROBE_PITCH_M = 0.012  # m, spacing of the probe grid around a next step's foothold
 PROBE_HALF = 2  # the grid runs this many pitches either side: 5 x 5 points, +-24 mm
-EDGE_M = 0.004  # m, two measured points this far apart in height stand across an edge
-#                 (boxes overlap in steps of a few mm; the depth noise on flat ground is ~1 mm)
+PROBE_SIDE = 2 * PROBE_HALF + 1  # probes along a side of the grid
+EDGE_M = 0.006  # m, two neighbouring probes of one reply (a pitch apart) this far apart in
+#                 height stand across an edge: a slope under 26 deg rises less (on the hexagon's
+#                 10 deg ramp they differ by up to 5.5 mm, 2.1 of it the slope, the rest two
+#                 snapshots' depth and pose errors; the depth noise on flat ground is ~1 mm, a
+#                 smaller step no hazard to a 10 mm foot). Of one reply only: another reply's
+#                 view, from another pose, may be some 6 mm off
+EDGE_PAIRS = 400  # jumps remembered (`EdgeMemory`): a reply of rubble has some 20
 SAFE_M = 0.028  # m, least distance from a foothold to a measured point across an edge: the
 #                 foot sphere's 10 mm radius, its centre up to 4 mm behind the tip, half the
 #                 probe pitch (the edge lies somewhere between two points) and some 8 mm of
@@ -29,6 +38,10 @@ TIBIA_SLOPE = 0.5  # m per m: a wall above the foot must stand this much farther
 MAX_SHIFT_M = 0.030  # m, the farthest a foothold moves (the probe grid's edge and NEAR_M)
 SHIFT_PITCH_M = 0.004  # m, spacing of the candidate positions of a moved foothold
 NEAR_M = 0.008  # m, a candidate stands on the height of the nearest measured point this near
+SPIKE_SIMILAR = 1  # a probe above all its measured neighbours but this many by more than EDGE_M
+#                   is a thin thing, the robot's foot or tibia in view (20 mm, under two
+#                   pitches), not terrain: a box (50 mm and more, any yaw) has two on it
+SPIKE_KNOWN = 5  # of its 8 neighbours at least this many measured (fewer say too little)
 LOOK_M = MAX_SHIFT_M + SAFE_M + TIBIA_SLOPE * 0.05  # m, the points that matter (50 mm walls)
 
 
@@ -54,41 +67,116 @@ def shift_candidates() -> np.ndarray:
 CANDIDATES = shift_candidates()
 
 
-def edge_margin(at: np.ndarray, xy: np.ndarray, z: np.ndarray) -> tuple[float, float]:
+def neighbours(z: np.ndarray) -> np.ndarray:
+    """(8, g, k, k) the heights of the 8 neighbours of each point of the (g, k, k) grids `z`
+    (nan beyond a grid's side)."""
+    pad = np.pad(z, ((0, 0), (1, 1), (1, 1)), constant_values=np.nan)
+    k = z.shape[1]
+    return np.array(
+        [
+            pad[:, 1 + i : 1 + i + k, 1 + j : 1 + j + k]
+            for i in (-1, 0, 1)
+            for j in (-1, 0, 1)
+            if i or j
+        ]
+    )
+
+
+def spikes(z: np.ndarray) -> np.ndarray:
+    """(g, k, k) bool, the points of the (g, k, k) probe grids `z` (m, nan = unknown) more than
+    EDGE_M above all but SPIKE_SIMILAR of their measured neighbours (at least SPIKE_KNOWN):
+    the robot's own foot or tibia seen by the camera, not terrain."""
+    around = neighbours(z)
+    known = np.isfinite(around).sum(axis=0)
+    below = (around < z[None] - EDGE_M).sum(axis=0)
+    return (known >= SPIKE_KNOWN) & (below >= known - SPIKE_SIMILAR)
+
+
+def grid_jumps(xy: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The edges in the (g, k, k, 2) grids `xy` (m) of heights `z` (g, k, k) (m, nan =
+    unknown): every pair of neighbours along a side (a pitch apart) more than EDGE_M apart in
+    height, `spikes` left out; ((m, 2, 2) m, their points (lower first), (m, 2) m, heights)."""
+    z = np.where(spikes(z), np.nan, z)
+    pairs_xy, pairs_z = [], []
+    for a, b in ((np.s_[:, :-1], np.s_[:, 1:]), (np.s_[:, :, :-1], np.s_[:, :, 1:])):
+        za, zb = z[a], z[b]
+        jump = np.abs(za - zb) > EDGE_M  # false where either is unknown
+        low = np.where(za <= zb, 0, 1)[jump]
+        both_xy = np.stack([xy[a][jump], xy[b][jump]], axis=1)
+        both_z = np.stack([za[jump], zb[jump]], axis=1)
+        order = np.stack([low, 1 - low], axis=1)
+        pairs_xy.append(np.take_along_axis(both_xy, order[..., None], axis=1))
+        pairs_z.append(np.take_along_axis(both_z, order, axis=1))
+    return np.concatenate(pairs_xy), np.concatenate(pairs_z)
+
+
+@dataclass
+class EdgeMemory:
+    """The last EDGE_PAIRS jumps measured (`grid_jumps`, world): ground measured again
+    replaces what was remembered of it (a newer, nearer view; a leg since moved away)."""
+
+    xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
+    z: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+
+    def add(self, xy: np.ndarray, z: np.ndarray) -> None:
+        """Remember the jumps of the probe grids `xy` ((g * 25, 2) m, `probe_points` order)
+        with heights `z` (m, nan = unknown), forgetting those with both ends measured again
+        (a measured probe within NEAR_M of each)."""
+        xy = xy.reshape(-1, PROBE_SIDE, PROBE_SIDE, 2)
+        z = z.reshape(-1, PROBE_SIDE, PROBE_SIDE)
+        known = xy[np.isfinite(z)]
+        if len(self.z) and len(known):
+            d = np.hypot(*(self.xy[:, :, None] - known[None, None]).transpose(3, 0, 1, 2))
+            again = (d.min(axis=2) <= NEAR_M).all(axis=1)
+            self.xy, self.z = self.xy[~again], self.z[~again]
+        pairs_xy, pairs_z = grid_jumps(xy, z)
+        self.xy = np.concatenate([self.xy, pairs_xy])[-EDGE_PAIRS:]
+        self.z = np.concatenate([self.z, pairs_z])[-EDGE_PAIRS:]
+
+
+def edge_margin(
+    at: np.ndarray, xy: np.ndarray, z: np.ndarray, edges: EdgeMemory
+) -> tuple[float, float]:
     """(height, margin) at the (2,) point `at` (m): the height z (m) of the nearest of the
     measured points (`xy` (n, 2), `z` (n,) m) within NEAR_M (nan: none, margin -inf), and
-    how much farther (m) than it needs every measured point across an edge (more than EDGE_M
-    above or below it) stands: SAFE_M, plus TIBIA_SLOPE times its height above (inf: none;
-    negative: too near)."""
+    how much farther (m) than it needs the point across each of the `edges` (of its pair, the
+    one farther from that height) stands: SAFE_M, plus TIBIA_SLOPE times its rise over the
+    other (inf: none; negative: too near)."""
     d = np.hypot(*(xy - at).T)
     if not len(d) or d.min() > NEAR_M:
         return float("nan"), -np.inf
     height = float(z[np.argmin(d)])
-    across = np.abs(z - height) > EDGE_M
-    need = SAFE_M + TIBIA_SLOPE * np.maximum(z - height, 0.0)
-    return height, float((d - need)[across].min(initial=np.inf))
+    far = np.argmax(np.abs(edges.z - height), axis=1)  # 0: the lower one is across
+    across = edges.xy[np.arange(len(far)), far]
+    rise = np.where(far == 1, 1.0, 0.0) * (edges.z[:, 1] - edges.z[:, 0])
+    need = SAFE_M + TIBIA_SLOPE * rise
+    return height, float((np.hypot(*(across - at).T) - need).min(initial=np.inf))
 
 
 def edge_shift(
     foothold: np.ndarray,
     xy: np.ndarray,
     z: np.ndarray,
+    edges: EdgeMemory,
     fits: Callable[[np.ndarray], bool] = lambda shift: True,
 ) -> np.ndarray:
     """(2,) m, how far to move the (2,) `foothold` (m) off an edge: zero where it has no
     edge too near (`edge_margin` of the measured points `xy` (n, 2) m, heights `z` (n,) m,
-    not negative) or no measured point near it (unknown ground is not this rule's); else the
-    nearest candidate shift (`CANDIDATES`) that `fits` (the leg's reach) with no edge too
-    near, else the one with the largest margin if that beats the foothold's own."""
+    and the `edges`, not negative) or no measured point near it (unknown ground is not this
+    rule's); else the nearest candidate shift (`CANDIDATES`) that `fits` (the leg's reach)
+    with no edge too near, else the one with the largest margin if that beats the foothold's
+    own."""
     foothold = np.asarray(foothold, dtype=float)
     near = np.hypot(*(xy - foothold).T) <= LOOK_M
     xy, z = xy[near], z[near]
-    height, margin = edge_margin(foothold, xy, z)
+    close = (np.hypot(*(edges.xy - foothold).transpose(2, 0, 1)) <= LOOK_M).any(axis=1)
+    edges = EdgeMemory(edges.xy[close], edges.z[close])
+    height, margin = edge_margin(foothold, xy, z, edges)
     if np.isnan(height) or margin >= 0.0:
         return np.zeros(2)
     best, best_margin = np.zeros(2), margin
     for shift in CANDIDATES[1:]:
-        h, m = edge_margin(foothold + shift, xy, z)
+        h, m = edge_margin(foothold + shift, xy, z, edges)
         if np.isnan(h) or m <= best_margin or not fits(shift):
             continue
         if m >= 0.0:

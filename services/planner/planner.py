@@ -83,7 +83,7 @@ from services.planner.clearance import (
     raised_by,
     uncleared,
 )
-from services.planner.edges import edge_shift, probe_points
+from services.planner.edges import EdgeMemory, edge_shift, probe_points
 from services.planner.estimator import (
     LPS_Z_TAU_S,
     PoseEstimator,
@@ -511,6 +511,7 @@ class FootPlanner:
         self.remembered_heights = 0  # foothold heights from the terrain memory (`_remembered`)
         self.clearance_short = 0  # swings left short of clearance at some path point
         self.terrain = TerrainMemory()  # measured terrain of earlier replies (`_cleared`)
+        self.edges = EdgeMemory()  # the jumps among earlier replies' probes (`_edge_shifts`)
         self.late_replies = 0
         self._published_at = -np.inf  # s, stamp of the last foot targets (`targets`)
         self._feet = feet_body(self.now, self.step)  # of `now` and `step` between calls:
@@ -766,7 +767,7 @@ class FootPlanner:
 
         shifts = np.array(
             [
-                edge_shift(predicted[k], self.terrain.xy, self.terrain.z, fits(leg, k))
+                edge_shift(predicted[k], self.terrain.xy, self.terrain.z, self.edges, fits(leg, k))
                 for k, leg in enumerate(swing)
             ]
         )
@@ -880,6 +881,8 @@ class FootPlanner:
         if len(path) == len(fh.path_xy) and len(reply.height) == len(fh.world_xy):
             feet = np.where(reply.valid, reply.height, np.nan)
             self.terrain.add(np.vstack([fh.world_xy, fh.path_xy]), np.concatenate([feet, path]))
+            n = len(fh.legs) * PATH_POINTS  # the path points; the probes follow
+            self.edges.add(fh.path_xy[n:], path[n:])
 
     def _cleared(
         self,
