@@ -13,18 +13,12 @@ from test_run_scenarios import near_deg, run_scenario
 pytestmark = pytest.mark.integration
 
 
-# Not reached: on the PhantomX two swings of the back legs touch the 50 mm platform's edge
-# mid-swing (their tibias, after the body turned 50 deg towards the walking direction).
-TOUCHES_EDGE = pytest.mark.xfail(reason="2 swings touch the platform edge", strict=True)
-
-
 @pytest.mark.parametrize(
     ("scenario", "crab", "config"),
     [
-        pytest.param(name, crab, config, id=f"{name}-{robot_id(config)}", marks=marks)
+        pytest.param(name, crab, config, id=f"{name}-{robot_id(config)}")
         for name, crab in (("crab-30-step-up", 30.0), ("crab-60-step-up", 60.0))
         for config in ROBOTS
-        for marks in [TOUCHES_EDGE if (crab, robot_id(config)) == (60.0, "phantomx") else ()]
     ],
 )
 def test_crab_onto_a_step_looks_where_it_walks(

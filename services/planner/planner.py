@@ -751,10 +751,10 @@ class FootPlanner:
         touchdown: np.ndarray,
         frame: tuple[np.ndarray, ...],
     ) -> np.ndarray:
-        """(n, 2) m, world shifts of the swing legs' `predicted` footholds off the edges in the
-        remembered terrain (`edges.edge_shift`), each keeping its body-frame `touchdown` (at
-        the forecast touchdown, `frame` its eqs. 6-10 feet) in the leg's reach at the body
-        height over flat ground; counted in `moved_footholds`."""
+        """(n, 2) m, world shifts of the swing legs' `predicted` footholds off the remembered
+        edges (`edges.edge_shift`), each keeping its body-frame `touchdown` (at the forecast
+        touchdown, `frame` its eqs. 6-10 feet) in the leg's reach at the body height over
+        flat ground; counted in `moved_footholds`."""
         p, yaw = self.params, world_yaw(*frame)
         z = -p.gait.body_height_m
 
@@ -876,7 +876,8 @@ class FootPlanner:
         return out
 
     def _remember(self, fh: Footholds, reply: HeightReply) -> None:
-        """Keep the reply's measured footholds and path points (`TerrainMemory`)."""
+        """Keep the reply's measured footholds and path points (`TerrainMemory`) and the
+        jumps among its probes (`EdgeMemory`)."""
         path = np.where(reply.path_valid, reply.path_height, np.nan)
         if len(path) == len(fh.path_xy) and len(reply.height) == len(fh.world_xy):
             feet = np.where(reply.valid, reply.height, np.nan)
