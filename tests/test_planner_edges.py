@@ -31,6 +31,7 @@ from services.planner.plane import rot2
 from services.planner.stride import planted_before, support_motion
 
 PITCH = 0.004  # m, the measured points' grid (finer than the probes: the rule, not sampling)
+NO_FEET = np.zeros((0, 2))  # m, no foot of the robot near what is measured
 
 
 def measured(centre: np.ndarray, height) -> tuple[np.ndarray, np.ndarray, EdgeMemory]:
@@ -39,7 +40,7 @@ def measured(centre: np.ndarray, height) -> tuple[np.ndarray, np.ndarray, EdgeMe
     k = np.arange(-15, 16) * PITCH
     xy = np.stack(np.meshgrid(k, k, indexing="ij"), axis=-1).reshape(-1, 2) + centre
     z = np.array([height(p) for p in xy])
-    return xy, z, EdgeMemory(*grid_jumps(xy.reshape(1, 31, 31, 2), z.reshape(1, 31, 31)))
+    return xy, z, EdgeMemory(*grid_jumps(xy.reshape(1, 31, 31, 2), z.reshape(1, 31, 31), NO_FEET))
 
 
 def probed(centres: np.ndarray, height) -> tuple[np.ndarray, np.ndarray, EdgeMemory]:
@@ -47,7 +48,7 @@ def probed(centres: np.ndarray, height) -> tuple[np.ndarray, np.ndarray, EdgeMem
     xy = probe_points(centres)
     z = np.array([height(p) for p in xy])
     edges = EdgeMemory()
-    edges.add(xy, z)
+    edges.add(xy, z, NO_FEET)
     return xy, z, edges
 
 
@@ -142,7 +143,7 @@ def test_replies_from_two_views_a_few_mm_apart_make_no_edge() -> None:
     jumps are between probes of one reply only."""
     edges = EdgeMemory()
     for offset, dz in ((0.0, 0.0), (0.006, 0.006)):
-        edges.add(probe_points(AROUND + offset), np.full(len(AROUND) * 25, dz))
+        edges.add(probe_points(AROUND + offset), np.full(len(AROUND) * 25, dz), NO_FEET)
     assert len(edges.z) == 0
 
 
@@ -164,21 +165,27 @@ def test_a_step_of_10_mm_is_an_edge(step: float, gap: float) -> None:
     at=st.tuples(st.integers(0, 4), st.integers(0, 4)),  # the probe on the leg
     wide=st.booleans(),  # the leg covers two neighbouring probes
     high=st.floats(2 * EDGE_M, 0.1),  # m, its height over the ground
+    foot=st.tuples(st.floats(-0.02, 0.02), st.floats(-0.02, 0.02)),  # m, the foot from it
 )
-def test_a_leg_in_view_is_not_terrain(at, wide: bool, high: float) -> None:
+def test_a_leg_in_view_is_not_terrain(at, wide: bool, high: float, foot) -> None:
     """The robot's own foot or tibia seen by the camera: one probe (or two neighbours) far
-    above the ground all around is no terrain, so it makes no edge and moves nothing."""
+    above the ground all around it, by one of the robot's feet, is no terrain: it makes no
+    edge and moves nothing. The same thing with no foot near is terrain (a box's corner
+    poking into the grid's side): an edge."""
     z = np.zeros((5, 5))
     z[at] = high
     if wide:
         z[at[0], min(at[1] + 1, 4)] = high
     xy = probe_points(np.zeros((1, 2)))
-    edges = EdgeMemory()
-    edges.add(xy, z.ravel())
-    inner = 0 < at[0] < 4 and 0 < at[1] < 4  # at a grid's side too few neighbours are known
-    if inner:
-        assert len(edges.z) == 0
-        assert np.all(edge_shift(np.zeros(2), xy, z.ravel(), edges) == 0.0)
+    leg = xy.reshape(5, 5, 2)[at]
+    seen = EdgeMemory()
+    seen.add(xy, z.ravel(), (leg + np.array(foot))[None])
+    corner = EdgeMemory()
+    corner.add(xy, z.ravel(), leg[None] + 0.1)
+    assert len(corner.z) > 0
+    if at[0] % 4 or at[1] % 4:  # at a grid's corner too few neighbours are known
+        assert len(seen.z) == 0
+        assert np.all(edge_shift(np.zeros(2), xy, z.ravel(), seen) == 0.0)
 
 
 @settings(max_examples=80, deadline=None)
@@ -190,15 +197,16 @@ def test_a_leg_in_view_is_not_terrain(at, wide: bool, high: float) -> None:
 )
 def test_a_box_is_not_a_leg(sides, yaw: float, centre, high: float) -> None:
     """No point of a box (rubble's sizes, any yaw, anywhere under a 9 x 9 probe grid) with
-    all its neighbours measured is taken for a spike: at its sharpest corner two of them stand
-    on it too. (At a grid's side a box's corner poking in by one probe is: the price of
-    dropping the legs there, which is where they are seen; another grid measures it whole.)"""
+    all its neighbours measured is taken for a leg, even with a foot beside it: at its
+    sharpest corner two of them stand on it too. (At a grid's side a box's corner may poke in
+    by one probe: only a foot of the robot near tells a leg from it.)"""
     k = np.arange(-4, 5) * PROBE_PITCH_M
     xy = np.stack(np.meshgrid(k, k, indexing="ij"), axis=-1)
     local = (xy - np.array(centre)) @ rot2(yaw)
     on_box = np.all(np.abs(local) <= np.array(sides) / 2, axis=-1)
     z = np.where(on_box, high, 0.0)
-    assert not np.any(spikes(z[None])[0, 1:-1, 1:-1])
+    feet = xy.reshape(-1, 2)  # a foot by every probe
+    assert not np.any(spikes(xy[None], z[None], feet)[0, 1:-1, 1:-1])
 
 
 def test_ground_measured_again_replaces_its_jumps() -> None:
@@ -206,12 +214,12 @@ def test_ground_measured_again_replaces_its_jumps() -> None:
     measured again; the memory keeps EDGE_PAIRS."""
     xy = probe_points(np.zeros((1, 2)))
     edges = EdgeMemory()
-    edges.add(xy, np.where(xy[:, 0] > 0.005, 0.02, 0.0))
+    edges.add(xy, np.where(xy[:, 0] > 0.005, 0.02, 0.0), NO_FEET)
     assert len(edges.z) == 5
-    edges.add(xy + 0.003, np.zeros(25))  # within NEAR_M of each
+    edges.add(xy + 0.003, np.zeros(25), NO_FEET)  # within NEAR_M of each
     assert len(edges.z) == 0
     for i in range(EDGE_PAIRS // 5 + 3):
-        edges.add(xy + np.array([0.1 * i, 0.0]), np.where(xy[:, 0] > 0.005, 0.02, 0.0))
+        edges.add(xy + np.array([0.1 * i, 0.0]), np.where(xy[:, 0] > 0.005, 0.02, 0.0), NO_FEET)
     assert len(edges.z) == EDGE_PAIRS
 
 

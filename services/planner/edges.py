@@ -39,9 +39,11 @@ MAX_SHIFT_M = 0.030  # m, the farthest a foothold moves (the probe grid's edge a
 SHIFT_PITCH_M = 0.004  # m, spacing of the candidate positions of a moved foothold
 NEAR_M = 0.008  # m, a candidate stands on the height of the nearest measured point this near
 SPIKE_SIMILAR = 1  # a probe above all its measured neighbours but this many by more than EDGE_M
-#                   is a thin thing, the robot's foot or tibia in view (20 mm, under two
-#                   pitches), not terrain: a box (50 mm and more, any yaw) has two on it
+#                   is a thin thing (20 mm, under two pitches): a box (50 mm and more, any yaw)
+#                   has two on it, but at a grid's side its corner may poke in by one or two
 SPIKE_KNOWN = 5  # of its 8 neighbours at least this many measured (fewer say too little)
+LEG_M = 0.030  # m, such a thin thing this near a foot of the robot is that foot or its tibia
+#                in the camera's view (seen within 17 mm of a standing foot, 11-48 mm high)
 LOOK_M = MAX_SHIFT_M + SAFE_M + TIBIA_SLOPE * 0.05  # m, the points that matter (50 mm walls)
 
 
@@ -82,21 +84,26 @@ def neighbours(z: np.ndarray) -> np.ndarray:
     )
 
 
-def spikes(z: np.ndarray) -> np.ndarray:
-    """(g, k, k) bool, the points of the (g, k, k) probe grids `z` (m, nan = unknown) more than
-    EDGE_M above all but SPIKE_SIMILAR of their measured neighbours (at least SPIKE_KNOWN):
-    the robot's own foot or tibia seen by the camera, not terrain."""
+def spikes(xy: np.ndarray, z: np.ndarray, feet: np.ndarray) -> np.ndarray:
+    """(g, k, k) bool, the points of the (g, k, k, 2) probe grids `xy` (m) of heights `z`
+    (g, k, k) (m, nan = unknown) that are the robot's own foot or tibia seen by the camera,
+    not terrain: more than EDGE_M above all but SPIKE_SIMILAR of their measured neighbours
+    (at least SPIKE_KNOWN) and within LEG_M of one of the (n, 2) `feet` (m, world)."""
     around = neighbours(z)
     known = np.isfinite(around).sum(axis=0)
-    below = (around < z[None] - EDGE_M).sum(axis=0)
-    return (known >= SPIKE_KNOWN) & (below >= known - SPIKE_SIMILAR)
+    thin = (known >= SPIKE_KNOWN) & (
+        (around < z[None] - EDGE_M).sum(axis=0) >= known - SPIKE_SIMILAR
+    )
+    to_feet = np.hypot(*np.moveaxis(xy[..., None, :] - feet, -1, 0))  # (g, k, k, n) m
+    return thin & (to_feet.min(axis=-1, initial=np.inf) <= LEG_M)
 
 
-def grid_jumps(xy: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def grid_jumps(xy: np.ndarray, z: np.ndarray, feet: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The edges in the (g, k, k, 2) grids `xy` (m) of heights `z` (g, k, k) (m, nan =
     unknown): every pair of neighbours along a side (a pitch apart) more than EDGE_M apart in
-    height, `spikes` left out; ((m, 2, 2) m, their points (lower first), (m, 2) m, heights)."""
-    z = np.where(spikes(z), np.nan, z)
+    height, the `spikes` by the (n, 2) `feet` (m) left out; ((m, 2, 2) m, their points (lower
+    first), (m, 2) m, heights)."""
+    z = np.where(spikes(xy, z, feet), np.nan, z)
     pairs_xy, pairs_z = [], []
     for a, b in ((np.s_[:, :-1], np.s_[:, 1:]), (np.s_[:, :, :-1], np.s_[:, :, 1:])):
         za, zb = z[a], z[b]
@@ -118,10 +125,11 @@ class EdgeMemory:
     xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
     z: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
-    def add(self, xy: np.ndarray, z: np.ndarray) -> None:
+    def add(self, xy: np.ndarray, z: np.ndarray, feet: np.ndarray) -> None:
         """Remember the jumps of the probe grids `xy` ((g * 25, 2) m, `probe_points` order)
-        with heights `z` (m, nan = unknown), forgetting those with both ends measured again
-        (a measured probe within NEAR_M of each)."""
+        with heights `z` (m, nan = unknown), measured with the robot's feet at `feet` ((n, 2)
+        m, world), forgetting those with both ends measured again (a measured probe within
+        NEAR_M of each)."""
         xy = xy.reshape(-1, PROBE_SIDE, PROBE_SIDE, 2)
         z = z.reshape(-1, PROBE_SIDE, PROBE_SIDE)
         known = xy[np.isfinite(z)]
@@ -129,7 +137,7 @@ class EdgeMemory:
             d = np.hypot(*(self.xy[:, :, None] - known[None, None]).transpose(3, 0, 1, 2))
             again = (d.min(axis=2) <= NEAR_M).all(axis=1)
             self.xy, self.z = self.xy[~again], self.z[~again]
-        pairs_xy, pairs_z = grid_jumps(xy, z)
+        pairs_xy, pairs_z = grid_jumps(xy, z, feet)
         self.xy = np.concatenate([self.xy, pairs_xy])[-EDGE_PAIRS:]
         self.z = np.concatenate([self.z, pairs_z])[-EDGE_PAIRS:]
 

@@ -883,7 +883,7 @@ class FootPlanner:
             feet = np.where(reply.valid, reply.height, np.nan)
             self.terrain.add(np.vstack([fh.world_xy, fh.path_xy]), np.concatenate([feet, path]))
             n = len(fh.legs) * PATH_POINTS  # the path points; the probes follow
-            self.edges.add(fh.path_xy[n:], path[n:])
+            self.edges.add(fh.path_xy[n:], path[n:], self.estimator.world_xy)
 
     def _cleared(
         self,
