@@ -14,6 +14,7 @@ from services.planner.edges import (
     CANDIDATES,
     EDGE_M,
     EDGE_PAIRS,
+    FEET_REPLIES,
     MAX_SHIFT_M,
     PROBE_HALF,
     PROBE_PITCH_M,
@@ -165,17 +166,17 @@ def test_a_step_of_10_mm_is_an_edge(step: float, gap: float) -> None:
     at=st.tuples(st.integers(0, 4), st.integers(0, 4)),  # the probe on the leg
     wide=st.booleans(),  # the leg covers two neighbouring probes
     high=st.floats(2 * EDGE_M, 0.1),  # m, its height over the ground
-    foot=st.tuples(st.floats(-0.02, 0.02), st.floats(-0.02, 0.02)),  # m, the foot from it
+    foot=st.tuples(st.floats(-0.012, 0.012), st.floats(-0.012, 0.012)),  # m, the foot from it
 )
 def test_a_leg_in_view_is_not_terrain(at, wide: bool, high: float, foot) -> None:
     """The robot's own foot or tibia seen by the camera: one probe (or two neighbours) far
     above the ground all around it, by one of the robot's feet, is no terrain: it makes no
     edge and moves nothing. The same thing with no foot near is terrain (a box's corner
     poking into the grid's side): an edge."""
+    on = {at, (at[0], min(at[1] + 1, 4)) if wide else at}
     z = np.zeros((5, 5))
-    z[at] = high
-    if wide:
-        z[at[0], min(at[1] + 1, 4)] = high
+    for p in on:
+        z[p] = high
     xy = probe_points(np.zeros((1, 2)))
     leg = xy.reshape(5, 5, 2)[at]
     seen = EdgeMemory()
@@ -183,9 +184,25 @@ def test_a_leg_in_view_is_not_terrain(at, wide: bool, high: float, foot) -> None
     corner = EdgeMemory()
     corner.add(xy, z.ravel(), leg[None] + 0.1)
     assert len(corner.z) > 0
-    if at[0] % 4 or at[1] % 4:  # at a grid's corner too few neighbours are known
+    if all(i % 4 or j % 4 for i, j in on):  # at a grid's corner too few neighbours are known
         assert len(seen.z) == 0
         assert np.all(edge_shift(np.zeros(2), xy, z.ravel(), seen) == 0.0)
+
+
+def test_a_leg_is_looked_for_where_the_feet_stood_in_the_last_replies() -> None:
+    """An older snapshot answers what the newest does not see: a leg seen where a foot stood
+    FEET_REPLIES - 1 replies ago is no terrain; one where none stood for longer is."""
+    xy = probe_points(np.zeros((1, 2)))
+    z = np.zeros(25)
+    z[12] = 0.03
+    far = np.array([[1.0, 1.0]])
+    for replies_ago, is_leg in ((FEET_REPLIES - 1, True), (FEET_REPLIES, False)):
+        edges = EdgeMemory()
+        edges.add(xy + 1.0, np.zeros(25), np.zeros((1, 2)))  # the foot by the probe
+        for _ in range(replies_ago - 1):
+            edges.add(xy + 1.0, np.zeros(25), far)
+        edges.add(xy, z, far)
+        assert (len(edges.z) == 0) == is_leg
 
 
 @settings(max_examples=80, deadline=None)

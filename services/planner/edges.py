@@ -44,6 +44,8 @@ SPIKE_SIMILAR = 1  # a probe above all its measured neighbours but this many by 
 SPIKE_KNOWN = 5  # of its 8 neighbours at least this many measured (fewer say too little)
 LEG_M = 0.030  # m, such a thin thing this near a foot of the robot is that foot or its tibia
 #                in the camera's view (seen within 17 mm of a standing foot, 11-48 mm high)
+FEET_REPLIES = 3  # the feet of this many replies are looked at: an older snapshot answers
+#                   what the newest does not see (legs there seen where they stood a step ago)
 LOOK_M = MAX_SHIFT_M + SAFE_M + TIBIA_SLOPE * 0.05  # m, the points that matter (50 mm walls)
 
 
@@ -124,12 +126,15 @@ class EdgeMemory:
 
     xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
     z: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    feet: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # of FEET_REPLIES
 
     def add(self, xy: np.ndarray, z: np.ndarray, feet: np.ndarray) -> None:
         """Remember the jumps of the probe grids `xy` ((g * 25, 2) m, `probe_points` order)
         with heights `z` (m, nan = unknown), measured with the robot's feet at `feet` ((n, 2)
-        m, world), forgetting those with both ends measured again (a measured probe within
-        NEAR_M of each)."""
+        m, world; legs are looked for by those of the last FEET_REPLIES), forgetting those
+        with both ends measured again (a measured probe within NEAR_M of each)."""
+        self.feet = np.vstack([self.feet, feet])
+        self.feet = self.feet[max(0, len(self.feet) - FEET_REPLIES * len(feet)) :]
         xy = xy.reshape(-1, PROBE_SIDE, PROBE_SIDE, 2)
         z = z.reshape(-1, PROBE_SIDE, PROBE_SIDE)
         known = xy[np.isfinite(z)]
@@ -137,7 +142,7 @@ class EdgeMemory:
             d = np.hypot(*(self.xy[:, :, None] - known[None, None]).transpose(3, 0, 1, 2))
             again = (d.min(axis=2) <= NEAR_M).all(axis=1)
             self.xy, self.z = self.xy[~again], self.z[~again]
-        pairs_xy, pairs_z = grid_jumps(xy, z, feet)
+        pairs_xy, pairs_z = grid_jumps(xy, z, self.feet)
         self.xy = np.concatenate([self.xy, pairs_xy])[-EDGE_PAIRS:]
         self.z = np.concatenate([self.z, pairs_z])[-EDGE_PAIRS:]
 
