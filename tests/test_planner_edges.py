@@ -24,6 +24,7 @@ from services.planner.edges import (
     edge_margin,
     edge_shift,
     grid_jumps,
+    line_jumps,
     probe_points,
     spikes,
 )
@@ -159,6 +160,25 @@ def test_a_step_of_10_mm_is_an_edge(step: float, gap: float) -> None:
     shift = edge_shift(f, xy, z, e)
     assert shift[0] < 0.0  # back (sideways by a little where the probes' pairs lie so)
     assert edge_margin(f + shift, xy, z, e)[1] >= 0.0
+
+
+@settings(max_examples=40, deadline=None)
+@given(drop=st.floats(0.02, 0.06), shadow=st.integers(1, 2))
+def test_a_drop_into_a_shadow_is_an_edge_from_the_last_probe_on_top(
+    drop: float, shadow: int
+) -> None:
+    """A step down (`drop` m) whose floor is hidden for `shadow` probes past the edge: the
+    jump spans the gap, its lower end a pitch past the last probe seen on top, so a foothold
+    on top by the edge moves back from it, not from the far floor."""
+    row = np.arange(5) * PROBE_PITCH_M
+    xy = np.column_stack([row, np.zeros(5)])
+    z = np.where(row < 0.015, drop, 0.0)  # on top: the first two probes
+    z[2 : 2 + shadow] = np.nan
+    (jump,) = line_jumps(xy, z)
+    np.testing.assert_allclose(jump[0], [xy[2], xy[1]])
+    np.testing.assert_allclose(jump[1], [0.0, drop])
+    flat = np.where(np.isnan(z), np.nan, 0.0)  # the same gap on flat ground: no edge
+    assert line_jumps(xy, flat) == []
 
 
 @settings(max_examples=60, deadline=None)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from itertools import pairwise
 
 import numpy as np
 
@@ -100,23 +101,34 @@ def spikes(xy: np.ndarray, z: np.ndarray, feet: np.ndarray) -> np.ndarray:
     return thin & (to_feet.min(axis=-1, initial=np.inf) <= LEG_M)
 
 
+def line_jumps(xy: np.ndarray, z: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The edges along one line of probes (`xy` (k, 2) m a pitch apart, heights `z` (k,) m,
+    nan = unknown): each two measured ones with only unknown ones between them, n pitches
+    apart, more than n EDGE_M apart in height; as ((2, 2) m, (2,) m) points and heights, the
+    lower first. Across a gap (the shadow behind a drop) the lower one is placed a pitch past
+    the higher: the drop may begin anywhere past the last probe seen on top."""
+    known = np.flatnonzero(np.isfinite(z))
+    out = []
+    for a, b in pairwise(known):
+        if abs(z[b] - z[a]) <= EDGE_M * (b - a):
+            continue
+        hi, lo = (b, a) if z[b] > z[a] else (a, b)
+        past = hi + np.sign(lo - hi)
+        out.append((np.array([xy[past], xy[hi]]), np.array([z[lo], z[hi]])))
+    return out
+
+
 def grid_jumps(xy: np.ndarray, z: np.ndarray, feet: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The edges in the (g, k, k, 2) grids `xy` (m) of heights `z` (g, k, k) (m, nan =
-    unknown): every pair of neighbours along a side (a pitch apart) more than EDGE_M apart in
-    height, the `spikes` by the (n, 2) `feet` (m) left out; ((m, 2, 2) m, their points (lower
-    first), (m, 2) m, heights)."""
+    unknown): the `line_jumps` along every row and column, the `spikes` by the (n, 2) `feet`
+    (m) left out; ((m, 2, 2) m, their points (lower first), (m, 2) m, heights)."""
     z = np.where(spikes(xy, z, feet), np.nan, z)
-    pairs_xy, pairs_z = [], []
-    for a, b in ((np.s_[:, :-1], np.s_[:, 1:]), (np.s_[:, :, :-1], np.s_[:, :, 1:])):
-        za, zb = z[a], z[b]
-        jump = np.abs(za - zb) > EDGE_M  # false where either is unknown
-        low = np.where(za <= zb, 0, 1)[jump]
-        both_xy = np.stack([xy[a][jump], xy[b][jump]], axis=1)
-        both_z = np.stack([za[jump], zb[jump]], axis=1)
-        order = np.stack([low, 1 - low], axis=1)
-        pairs_xy.append(np.take_along_axis(both_xy, order[..., None], axis=1))
-        pairs_z.append(np.take_along_axis(both_z, order, axis=1))
-    return np.concatenate(pairs_xy), np.concatenate(pairs_z)
+    lines = [(xy[g, i], z[g, i]) for g in range(len(z)) for i in range(z.shape[1])]
+    lines += [(xy[g, :, j], z[g, :, j]) for g in range(len(z)) for j in range(z.shape[2])]
+    jumps = [jump for line in lines for jump in line_jumps(*line)]
+    if not jumps:
+        return np.zeros((0, 2, 2)), np.zeros((0, 2))
+    return np.array([p for p, _ in jumps]), np.array([h for _, h in jumps])
 
 
 @dataclass
