@@ -186,10 +186,11 @@ def test_step_down(tmp_path: Path) -> None:
         assert down >= 2 and set(on[:down]) == {PLATFORM} and set(on[down:]) == {FLOOR}
 
 
-# Not reached (docs/decisions.md D28): one swing still meets a box edge the rule could not
-# move the foothold far enough from (or did not see), and the body stalls behind the stuck
+# Not reached (docs/decisions.md D28, D29): with the PhantomX, seed 3, leg 1 lands 20 mm past
+# a rotated box's corner in its shadow (its foothold unmeasured, the grazing rays there read
+# 22-31 mm over the floor), its foot meets the corner, and the body stalls behind the stuck
 # foot (foothold error over 8 mm rms).
-EDGE_LEFT = pytest.mark.xfail(reason="one swing meets a box edge: D28", strict=True)
+EDGE_LEFT = pytest.mark.xfail(reason="one swing meets a box edge: D28, D29", strict=True)
 LEFT = {("phantomx", 3)}
 
 
