@@ -13,10 +13,21 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from services.height.frames import CameraMount
+from services.height.frames import (
+    CameraMount,
+    camera_to_body,
+    tilt_rotation,
+    world_to_snapshot_body,
+)
 from services.height.reference import terrain_heights_plain_loop, terrain_heights_scalar
 from services.height.ring import SnapshotRing, Snapshots
-from services.height.search import Heights, Sweep, terrain_heights
+from services.height.search import (
+    Heights,
+    Sweep,
+    may_see,
+    snapshot_crossings,
+    terrain_heights,
+)
 from services.height.synthetic import (
     Box,
     Intrinsics,
@@ -336,3 +347,44 @@ def test_the_walk_fixture_exercises_both_outcomes(walk: tuple[Snapshots, CameraM
     assert 0.2 < got.valid.mean() < 0.9
     assert len(set(got.seq[got.valid].tolist())) >= 4
     assert got.height.max() > 0.07
+
+
+def every_snapshot(world_xy: np.ndarray, snaps: Snapshots, mount: CameraMount) -> Heights:
+    """The search without its shortcuts: every snapshot asked for every foothold, the newest
+    with a crossing taken (what `crossing_heights` did before it went newest first)."""
+    xy = world_to_snapshot_body(world_xy[None], snaps.pose[:, None])
+    tilt = tilt_rotation(snaps.attitude)
+    crossing = np.zeros((len(snaps), len(world_xy), 3))
+    found = np.zeros((len(snaps), len(world_xy)), bool)
+    for s in range(len(snaps)):
+        crossing[s], found[s] = snapshot_crossings(xy[s], tilt[s], snaps, s, mount, CANDIDATES)
+    z_body = np.einsum("sj,sfj->sf", tilt[:, 2], camera_to_body(crossing, mount))
+    newest = len(snaps) - 1 - np.argmax(found[::-1], axis=0)
+    ok, feet = found.any(axis=0), np.arange(len(world_xy))
+    z_world = z_body[newest, feet] + snaps.pose[newest, 2]
+    return Heights(
+        np.where(ok, z_world, 0.0),
+        ok,
+        np.where(ok, snaps.seq[newest], -1),
+        np.where(ok, snaps.stamp[newest], 0.0),
+    )
+
+
+def test_newest_first_and_skipped_views_change_no_bit(walk: tuple[Snapshots, CameraMount]) -> None:
+    """Over a grid reaching past every image border, the search equals asking every snapshot
+    for every foothold to the bit, and a foothold `may_see` skips is found in no snapshot."""
+    snaps, mount = walk
+    xs, ys = np.meshgrid(np.linspace(-1.0, 2.5, 36), np.linspace(-1.5, 1.8, 34))
+    xy = np.column_stack([xs.ravel(), ys.ravel()])
+    got, want = terrain_heights(xy, snaps, mount, CANDIDATES), every_snapshot(xy, snaps, mount)
+    for name in ("height", "valid", "seq", "stamp"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+    level = world_to_snapshot_body(xy[None], snaps.pose[:, None])
+    tilt = tilt_rotation(snaps.attitude)
+    skipped = 0
+    for s in range(len(snaps)):
+        seen = may_see(level[s], tilt[s], snaps, s, mount, CANDIDATES)
+        _, found = snapshot_crossings(level[s], tilt[s], snaps, s, mount, CANDIDATES)
+        assert not (found & ~seen).any()
+        skipped += int((~seen).sum())
+    assert skipped > len(xy) and got.valid.any()  # both shortcuts were taken

@@ -1,8 +1,13 @@
 """Benchmark of the height query: one request for three footholds (a tripod's next step)
 against six 848 x 480 snapshots (a floor and two boxes, rendered analytically from the camera
-model along a straight walk), timed three ways in one run:
+model along a straight walk), timed three ways in one run, and the planner's whole request:
 
-  median_ms              the vectorised search (search.terrain_heights), one numpy pass
+  request_median_ms      the vectorised search for what the planner asks at a touchdown: the
+                         three footholds, 15 points along each of their swings and a 5 x 5
+                         probe grid around each foothold of the next two steps (198 points)
+
+  median_ms              the vectorised search (search.terrain_heights), one numpy pass a
+                         snapshot
   plain_loop_median_ms   the same query as a plain Python loop over the candidate heights
                          (reference.terrain_heights_plain_loop): every snapshot, foothold
                          and candidate, with the same helpers on one element at a time
@@ -16,8 +21,8 @@ model along a straight walk), timed three ways in one run:
 
 Each figure is the median of N timed runs (M for the slow plain loop), after one untimed
 warm-up run; all three implementations must agree before anything is timed. `--json` prints
-{"median_ms": ..., "plain_loop_median_ms": ..., "ratio": ..., "scalar_loop_median_ms": ...,
-"scalar_ratio": ...}, the three figures of the issue first. Targets: median under 1 ms,
+{"median_ms": ..., "request_median_ms": ..., "plain_loop_median_ms": ..., "ratio": ...,
+"scalar_loop_median_ms": ..., "scalar_ratio": ...}. Targets: median under 1 ms,
 ratio >= 50. Reported, never asserted.
 """
 
@@ -36,17 +41,19 @@ from services.height.ring import SnapshotRing, Snapshots
 from services.height.search import Heights, Sweep, terrain_heights
 from services.height.synthetic import D435_848, box_on_floor, render_depth
 from shared.config import RobotConfig
-from shared.geometry import TRIPOD_A, neutral_feet, rot_z
+from shared.geometry import TRIPOD_A, TRIPOD_B, neutral_feet, rot_z
 
 JSON_KEYS = (
     "median_ms",
+    "request_median_ms",
     "plain_loop_median_ms",
     "ratio",
     "scalar_loop_median_ms",
     "scalar_ratio",
 )
 EXPLAIN = {
-    "median_ms": "vectorised search, one numpy pass over all candidates",
+    "median_ms": "vectorised search, one numpy pass a snapshot over all candidates",
+    "request_median_ms": "the same for the planner's whole request (request_points)",
     "plain_loop_median_ms": "the same query as a plain Python loop over every candidate",
     "ratio": "plain_loop_median_ms / median_ms",
     "scalar_loop_median_ms": "scalar pure-Python loop, stops at the first crossing",
@@ -71,6 +78,28 @@ def scene(cfg: RobotConfig) -> tuple[Snapshots, np.ndarray, CameraMount, np.ndar
     newest = snaps.pose[-1]
     world_xy = feet @ rot_z(newest[3])[:2, :2].T + newest[:2]
     return snaps, world_xy, mount, Sweep(-cfg.gait.body_height_m).heights()
+
+
+PATH_POINTS = 15  # points along each swing (the planner's clearance check)
+PROBE_PITCH_M = 0.012  # m, spacing of the 5 x 5 probe grid around a next step's foothold
+PROBE_HALF = 2  # pitches either side of the foothold
+
+
+def request_points(cfg: RobotConfig, world_xy: np.ndarray, newest: np.ndarray) -> np.ndarray:
+    """(198, 2) world points (m) shaped like the planner's request at a touchdown: the
+    footholds, PATH_POINTS along each swing from the foot's place a step behind, and a probe
+    grid around each foothold of this step and of the other tripod's next one."""
+    step = cfg.gait.step_size_m
+    back = rot_z(newest[3])[:2, 0] * step  # one step along the body's heading
+    fractions = np.linspace(0.0, 1.0, PATH_POINTS)[:, None, None]
+    paths = (world_xy - back) + fractions * back  # (PATH_POINTS, 3, 2)
+    others = np.array(TRIPOD_B) - 1
+    nxt = neutral_feet(cfg)[others, :2] + [2.0 * step, 0.0]
+    nxt = nxt @ rot_z(newest[3])[:2, :2].T + newest[:2]
+    k = np.arange(-PROBE_HALF, PROBE_HALF + 1) * PROBE_PITCH_M
+    grid = np.stack(np.meshgrid(k, k), axis=-1).reshape(-1, 2)
+    probes = (np.concatenate([world_xy, nxt])[:, None] + grid).reshape(-1, 2)
+    return np.concatenate([world_xy, paths.transpose(1, 0, 2).reshape(-1, 2), probes])
 
 
 def median_ms(fn: Callable[[], object], repeat: int) -> float:
@@ -101,10 +130,14 @@ def run(repeat: int, loop_repeat: int) -> dict[str, object]:
         if not same(fast, other):
             raise SystemExit(f"bench: vectorised {fast} != {name} loop {other}")
     vec = median_ms(lambda: terrain_heights(*args), repeat)
+    points = request_points(RobotConfig(), world_xy, snaps.pose[-1])
+    request = median_ms(lambda: terrain_heights(points, *args[1:]), repeat)
     plain = median_ms(lambda: terrain_heights_plain_loop(*args), loop_repeat)
     scalar = median_ms(lambda: terrain_heights_scalar(*args), repeat)
     return {
         "median_ms": round(vec, 4),
+        "request_median_ms": round(request, 4),
+        "request_points": len(points),
         "plain_loop_median_ms": round(plain, 4),
         "ratio": round(plain / vec, 1),
         "scalar_loop_median_ms": round(scalar, 4),

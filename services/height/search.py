@@ -1,6 +1,7 @@
-"""The height search (paper eqs. 11-14), vectorised: every foothold x every candidate height x
-every snapshot in one numpy pass. Per foothold the answer is the first crossing from above of
-the residual measured - predicted depth, unknown on a shadow's edge. Derivation and diagrams:
+"""The height search (paper eqs. 11-14), vectorised: per snapshot, newest first, every foothold
+it still has to answer x every candidate height in one numpy pass. Per foothold the answer is
+the first crossing from above of the residual measured - predicted depth, unknown on a
+shadow's edge. Derivation and diagrams:
 README.md, "The search"; decisions: docs/decisions.md.
 """
 
@@ -22,6 +23,9 @@ from services.height.frames import (
 from services.height.ring import Snapshots
 
 SHADOW_FACTOR = 2.0  # 1: a residual jump beyond this many level-surface steps is a shadow's edge
+SKIP_MARGIN_PX = 2.0  # px: a candidate this far beyond an image border stays out whatever the
+#   rounding of its projection (`may_see`)
+SKIP_MIN_DEPTH_M = 0.01  # m: only a vertical this far in front of the camera is skipped
 
 
 def shadow_edge(
@@ -97,42 +101,104 @@ def terrain_heights(
 def crossing_heights(
     world_xy: np.ndarray, snaps: Snapshots, mount: CameraMount, candidates: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Level-frame terrain height (S, F) m of each foothold in each snapshot (eq. 13's Z_B for
-    a level body; eqs. 11-13 through `frames`), and whether a crossing was found (S, F)."""
-    n_snap, rows, cols = snaps.depth.shape
-    k = len(candidates)
-    origin = mount.origin
+    """Level-frame terrain height (S, F) m of each foothold in the newest snapshot with a
+    crossing (eq. 13's Z_B for a level body; eqs. 11-13 through `frames`), and whether a
+    crossing was found there (S, F): snapshots newest first, each searched only for the
+    footholds no newer one answered and that its image may see (`may_see`); the other
+    entries are False (their heights are not used)."""
+    n_snap, n_feet = len(snaps), len(world_xy)
     xy = world_to_snapshot_body(world_xy[None], snaps.pose[:, None])  # eq. 11, (S, F, 2)
-    level = np.empty((*xy.shape[:2], k, 3))  # candidates on the vertical over each foothold
-    level[..., :2] = xy[:, :, None]
-    level[..., 2] = candidates
     tilt = tilt_rotation(snaps.attitude)  # (S, 3, 3)
-    body = level @ tilt[:, None]  # P_B = R_t^T P_L, as rows
-    cam = body_to_camera(body, mount)  # eq. 12, (S, F, K, 3)
+    crossing = np.zeros((n_snap, n_feet, 3))  # camera frame, where measured = predicted z_c
+    found = np.zeros((n_snap, n_feet), bool)
+    pending = np.arange(n_feet)
+    for s in range(n_snap - 1, -1, -1):
+        ask = pending[may_see(xy[s, pending], tilt[s], snaps, s, mount, candidates)]
+        if len(ask):
+            crossing[s, ask], found[s, ask] = snapshot_crossings(
+                xy[s, ask], tilt[s], snaps, s, mount, candidates
+            )
+        pending = pending[~found[s, pending]]
+        if not len(pending):
+            break
+    at = camera_to_body(crossing, mount)  # eq. 13 is its z
+    return np.einsum("sj,sfj->sf", tilt[:, 2], at), found  # P_L = R_t P_B, its z
+
+
+def _camera_points(
+    xy: np.ndarray, tilt: np.ndarray, mount: CameraMount, candidates: np.ndarray
+) -> np.ndarray:
+    """(P, K, 3) camera-frame points (m) of the candidate heights over the (P, 2) level-frame
+    points `xy` of a body tilted by `tilt` (eqs. 12)."""
+    level = np.empty((len(xy), len(candidates), 3))  # candidates on the vertical over each
+    level[..., :2] = xy[:, None]
+    level[..., 2] = candidates
+    return body_to_camera(level @ tilt, mount)  # P_B = R_t^T P_L, as rows
+
+
+def may_see(
+    xy: np.ndarray,
+    tilt: np.ndarray,
+    snaps: Snapshots,
+    s: int,
+    mount: CameraMount,
+    candidates: np.ndarray,
+) -> np.ndarray:
+    """(P,) False where snapshot `s` certainly sees none of a point's candidates: both ends of
+    its vertical lie in front of the camera (SKIP_MIN_DEPTH_M) and beyond one image border by
+    SKIP_MARGIN_PX, so every candidate between does too (a segment in front of a pinhole
+    projects to a segment)."""
+    ends = _camera_points(xy, tilt, mount, candidates[[0, -1]])  # (P, 2, 3)
+    rows, cols = snaps.depth.shape[1:]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u, v = project(ends, snaps.intrinsics[s])
+    m = SKIP_MARGIN_PX
+    beyond = (u < -m) | (v < -m) | (u > cols - 1 + m) | (v > rows - 1 + m)
+    same_side = (
+        ((u < -m).all(-1))
+        | ((v < -m).all(-1))
+        | ((u > cols - 1 + m).all(-1))
+        | ((v > rows - 1 + m).all(-1))
+    )
+    in_front = (ends[..., 2] > SKIP_MIN_DEPTH_M).all(-1)
+    return ~(in_front & beyond.all(-1) & same_side)
+
+
+def snapshot_crossings(
+    xy: np.ndarray,
+    tilt: np.ndarray,
+    snaps: Snapshots,
+    s: int,
+    mount: CameraMount,
+    candidates: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The first crossing from above (P, 3) in the camera frame (m) of the (P, 2) level-frame
+    points `xy` in snapshot `s`, and whether there is one (P,) (eqs. 12-13)."""
+    rows, cols = snaps.depth.shape[1:]
+    k = len(candidates)
+    cam = _camera_points(xy, tilt, mount, candidates)  # eq. 12, (P, K, 3)
     z_c = cam[..., 2]
     with np.errstate(divide="ignore", invalid="ignore"):  # z_c <= 0 is masked below
-        u, v = project(cam, snaps.intrinsics[:, None, None])
-    image = np.arange(n_snap)[:, None, None]
-    counts, ok = sample_bilinear(snaps.depth.reshape(-1), cols, rows, image, u, v)
+        u, v = project(cam, snaps.intrinsics[s])
+    counts, ok = sample_bilinear(snaps.depth[s].reshape(-1), cols, rows, 0, u, v)
     ok &= z_c > 0
-    measured = counts * snaps.scale_m[:, None, None]
+    measured = counts * snaps.scale_m[s]
     residual = measured - z_c
     hidden = ok & (residual < 0)
-    j = k - 1 - np.argmax(hidden[..., ::-1], axis=-1)  # highest hidden candidate, (S, F)
-    row = np.arange(j.size).reshape(j.shape) * k  # flat indices of candidates j and j + 1
+    j = k - 1 - np.argmax(hidden[..., ::-1], axis=-1)  # highest hidden candidate, (P,)
+    row = np.arange(j.size) * k  # flat indices of candidates j and j + 1
     lo, hi = row + j, row + np.minimum(j + 1, k - 1)
     r, z_m = residual.reshape(-1), measured.reshape(-1)
     found = hidden.any(axis=-1) & (j < k - 1) & ok.reshape(-1)[hi]
     step = candidates[np.minimum(j + 1, k - 1)] - candidates[j]
-    found &= ~shadow_edge(r[hi] - r[lo], z_m[lo], candidates[j], step, origin[2])
+    found &= ~shadow_edge(r[hi] - r[lo], z_m[lo], candidates[j], step, mount.origin[2])
     t = np.divide(r[lo], r[lo] - r[hi], out=np.zeros(j.shape), where=found)  # r_j < 0 <= r_j+1
     x_c, y_c = cam[..., 0].reshape(-1), cam[..., 1].reshape(-1)
     crossing = np.stack(  # measured = predicted z_c there
         [_lerp(x_c[lo], x_c[hi], t), _lerp(y_c[lo], y_c[hi], t), _lerp(z_m[lo], z_m[hi], t)],
         axis=-1,
     )
-    at = camera_to_body(crossing, mount)  # eq. 13 is its z
-    return np.einsum("sj,sfj->sf", tilt[:, 2], at), found  # P_L = R_t P_B, its z
+    return crossing, found
 
 
 def _lerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
