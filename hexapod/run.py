@@ -93,7 +93,7 @@ def build_supervisor(
     names = choose_services(None, args.without, hardware=False)
     if not args.viz and "viz" in names:
         names.remove("viz")
-    sup = Supervisor(env=env, log_dir=log_dir)
+    sup = Supervisor(env=env, log_dir=log_dir, fork_server=True)
     sup.add("router")
     options = ServiceOptions(args.scenario, record, duration, args.realtime, gui=False)
     add_services(sup, names, common, options, restart_sim=False)

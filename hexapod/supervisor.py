@@ -15,6 +15,8 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from hexapod.forkserver import Forked, ForkServer
+
 ROOT = Path(__file__).resolve().parent.parent
 SERVICES = ("recorder", "guidance", "tilt", "height", "planner", "legs", "viz", "sim")
 HARDWARE_SERVICES = ("hw_gateway",)
@@ -47,7 +49,7 @@ class Child:
     name: str
     argv: list[str]
     restart: bool = True
-    proc: subprocess.Popen[bytes] | None = None
+    proc: subprocess.Popen[bytes] | Forked | None = None
     state: ChildState = ChildState.STOPPED
     restarts: int = 0
     pids: list[int] = field(default_factory=list)
@@ -93,7 +95,10 @@ class Supervisor:
         report: Callable[[str], None] | None = None,
         log_dir: Path | None = None,
         healthy_s: float = HEALTHY_S,
+        fork_server: bool = False,
     ) -> None:
+        """`fork_server` (with a `log_dir`): children forked from one pre-imported
+        interpreter (`hexapod.forkserver`) instead of started afresh."""
         self.env = dict(
             os.environ if env is None else env,
             PYTHONUNBUFFERED="1",
@@ -105,6 +110,8 @@ class Supervisor:
         self.log_dir = log_dir
         self.healthy_s = healthy_s
         self.children: list[Child] = []
+        self.fork_server = fork_server and log_dir is not None
+        self._server: ForkServer | None = None
 
     def add(self, name: str, extra: list[str] | None = None, restart: bool = True) -> Child:
         child = Child(name, service_argv(name, extra or []), restart)
@@ -112,13 +119,26 @@ class Supervisor:
         return child
 
     def _spawn(self, child: Child) -> None:
+        if self.fork_server and self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            if self._server is None:
+                self._server = ForkServer(self.env, ROOT)
+            log = self.log_dir / f"{child.name}.log"
+            child.proc = self._server.spawn(child.argv, self.env, ROOT, log)
+        else:
+            child.proc = self._popen(child)
+        child.pids.append(child.proc.pid)
+        child.state = ChildState.RUNNING
+        child.started_at = time.monotonic()
+
+    def _popen(self, child: Child) -> subprocess.Popen[bytes]:
         out = None
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             out = open(self.log_dir / f"{child.name}.log", "ab")  # noqa: SIM115 (child owns it)
         # A session of its own: a Ctrl-C in the terminal reaches the supervisor only, which
         # stops the children in order (a child mid-import would die with a traceback).
-        child.proc = subprocess.Popen(
+        proc = subprocess.Popen(
             child.argv,
             env=self.env,
             cwd=ROOT,
@@ -128,9 +148,7 @@ class Supervisor:
         )
         if out is not None:
             out.close()
-        child.pids.append(child.proc.pid)
-        child.state = ChildState.RUNNING
-        child.started_at = time.monotonic()
+        return proc
 
     def start(self, child: Child) -> None:
         self._spawn(child)
@@ -213,6 +231,9 @@ class Supervisor:
         for c in self.children:
             if not c.state.ended:
                 c.state = ChildState.STOPPED
+        if self._server is not None:
+            self._server.close()
+            self._server = None
 
     def processes(self) -> dict[str, dict[str, object]]:
         return {

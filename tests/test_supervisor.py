@@ -35,10 +35,13 @@ def settle(sup: Supervisor, cond, timeout_s: float = 10.0) -> None:  # type: ign
         time.sleep(0.02)
 
 
-@pytest.fixture
-def sup() -> Supervisor:
+@pytest.fixture(params=["popen", "fork server"])
+def sup(request: pytest.FixtureRequest, tmp_path) -> Supervisor:  # type: ignore[no-untyped-def]
+    """Children started afresh, or forked from the pre-imported fork server (`hexapod run`)."""
     lines: list[str] = []
-    s = Supervisor(report=lines.append, healthy_s=0.5)
+    forked = request.param == "fork server"  # it needs the log files: their paths cut off
+    s = Supervisor(report=lambda t: lines.append(t.split("; log ")[0]), log_dir=tmp_path,
+                   healthy_s=0.5, fork_server=forked)  # fmt: skip
     s.lines = lines  # type: ignore[attr-defined]
     yield s
     s.stop_all()
@@ -136,3 +139,29 @@ def test_up_exits_2_when_every_service_gives_up(tmp_path) -> None:  # type: igno
     for name in ("tilt", "guidance"):
         assert proc.stderr.count(f"{name} cannot start") == 1, proc.stderr[-3000:]
     assert "Traceback" not in proc.stderr
+
+
+BURN = "import sys; sum(range(4_000_000)); print('burnt', sys.argv[1:]); raise SystemExit(3)"
+
+
+def test_a_forked_child_is_its_own_process_with_its_own_log_and_cpu(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Forked from the fork server: the child's argv, environment and output are its own, its
+    exit code comes back, and once stopped the server is reaped, so the child's CPU counts in
+    the supervisor's children (what `/usr/bin/time` and `bench chain` measure)."""
+    import resource
+
+    def children_cpu_s() -> float:
+        usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return usage.ru_utime + usage.ru_stime
+
+    sup = Supervisor(env=dict(os.environ, BURN_ME="1"), report=lambda _: None,
+                     log_dir=tmp_path, fork_server=True)  # fmt: skip
+    child = Child("burn", [sys.executable, "-c", BURN, "a", "b"], restart=False)
+    sup.children.append(child)
+    cpu0 = children_cpu_s()
+    sup.start_all()
+    settle(sup, lambda: child.state is ChildState.FAILED)
+    assert child.exit_code == 3 and child.pids[0] != os.getpid()
+    sup.stop_all()
+    assert (tmp_path / "burn.log").read_text() == "burnt ['a', 'b']\n"
+    assert children_cpu_s() - cpu0 > 0.05  # the child's sum, reaped through the server
