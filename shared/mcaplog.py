@@ -282,12 +282,24 @@ class LogFile:
             )
 
     def metadata(self) -> dict[str, dict[str, str]]:
-        """The metadata records by name (chunks are skipped, not decompressed)."""
+        """The metadata records by name, the last of each name: a finished file's through its
+        summary's index, a crashed one's by a pass that skips the chunks (not decompressed)."""
         out: dict[str, dict[str, str]] = {}
-        for record in self._records(emit_chunks=True):
+        for record in self._indexed_metadata() or self._records(emit_chunks=True):
             if isinstance(record, Metadata):
                 out[record.name] = dict(record.metadata)
         return out
+
+    def _indexed_metadata(self) -> list[Metadata] | None:
+        """The metadata records in file order from the summary's index (None without one)."""
+        with self._open() as f:
+            try:
+                reader = make_reader(f)
+                if reader.get_summary() is None:
+                    return None
+                return list(reader.iter_metadata())
+            except (*_TRUNCATION_ERRORS, OSError):  # as in `_summary`
+                return None
 
     def decoded(self, suffixes: Collection[str] | None = None) -> Iterator[tuple[Record, Any]]:
         """(record, message) for our msgpack messages (of those key suffixes, if given);
