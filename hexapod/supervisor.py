@@ -26,6 +26,7 @@ RESTART_BACKOFF_S = 0.5  # s, the second restart of a crash series; doubles with
 RESTART_BACKOFF_MAX_S = 8.0  # s, the cap of the back-off
 HEALTHY_S = 10.0  # s running: the child counts as healthy, its crash series ends
 USAGE_EXIT = 2  # a usage, config or input-file error: restarting cannot help
+STOP_LAST = ("recorder", "router")  # stopped after the other children, in this order
 
 
 class ChildState(enum.Enum):
@@ -216,24 +217,32 @@ class Supervisor:
             time.sleep(POLL_S)
 
     def stop_all(self) -> None:
-        """SIGTERM in reverse start order, SIGKILL whoever outlives the grace period."""
+        """SIGTERM in reverse start order, SIGKILL whoever outlives the grace period: the
+        services first, then the recorder, which so records their last status, then the
+        router that carried it (STOP_LAST)."""
         live = [c for c in reversed(self.children) if c.proc is not None and c.proc.poll() is None]
-        for c in live:
-            c.proc.send_signal(signal.SIGTERM)
-        deadline = time.monotonic() + STOP_GRACE_S
-        for c in live:
-            try:
-                c.proc.wait(max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                self.report(f"{c.name} ignored SIGTERM; killing it")
-                c.proc.kill()
-                c.proc.wait()
+        waves = [[c for c in live if c.name not in STOP_LAST]]
+        waves += [[c for c in live if c.name == name] for name in STOP_LAST]
+        for wave in waves:
+            self._stop(wave)
         for c in self.children:
             if not c.state.ended:
                 c.state = ChildState.STOPPED
         if self._server is not None:
             self._server.close()
             self._server = None
+
+    def _stop(self, children: list[Child]) -> None:
+        for c in children:
+            c.proc.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + STOP_GRACE_S
+        for c in children:
+            try:
+                c.proc.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                self.report(f"{c.name} ignored SIGTERM; killing it")
+                c.proc.kill()
+                c.proc.wait()
 
     def processes(self) -> dict[str, dict[str, object]]:
         return {

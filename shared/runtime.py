@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import contextlib
 import dataclasses
 import enum
 import logging
@@ -882,6 +883,10 @@ class Node:
                     msg = event[2]
                 event[1](msg)
         finally:
+            # The last word, after the last tick: a periodic status may be up to
+            # STATUS_PERIOD_S older, and a run's summary reads the last one.
+            with contextlib.suppress(zenoh.ZError):
+                self.publish_status()
             self.close()
 
     def _claim_clock(self) -> None:
