@@ -14,6 +14,7 @@ and exits; a child left running then finds itself orphaned and ends (`BusOptions
 
 from __future__ import annotations
 
+import atexit
 import json
 import os
 import runpy
@@ -29,7 +30,7 @@ from typing import IO, Any
 
 # Imported once here, inherited by every child (a module imported later is the child's own).
 PRELOAD = ("services", "numpy", "zenoh", "msgpack", "yaml", "shared.runtime", "shared.scenario")
-EXIT_CRASH = 1  # a child whose module raised
+EXIT_CRASH = 1  # a child whose module raised, or exited with a text
 WAIT_POLL_S = 0.01  # s, how often `Forked.wait` looks for the exit
 
 
@@ -56,16 +57,25 @@ def _child(request: dict[str, Any], wake_fds: tuple[int, int]) -> None:
             _run(request["argv"])
             code = 0
         except SystemExit as exc:
-            code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+            code = _exit_code(exc)
+        atexit._run_exitfuncs()  # as an interpreter's exit does (logging, multiprocessing)
     except BaseException:
         traceback.print_exc()
-
     finally:
         try:
             sys.stdout.flush()
             sys.stderr.flush()
         finally:
             os._exit(code)
+
+
+def _exit_code(exc: SystemExit) -> int:
+    """The exit code of a `SystemExit`, its text (`sys.exit("...")`) on stderr, as the
+    interpreter does."""
+    if exc.code is None or isinstance(exc.code, int):
+        return exc.code or 0
+    print(exc.code, file=sys.stderr)
+    return EXIT_CRASH
 
 
 def _run(argv: list[str]) -> None:

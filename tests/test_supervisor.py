@@ -141,7 +141,10 @@ def test_up_exits_2_when_every_service_gives_up(tmp_path) -> None:  # type: igno
     assert "Traceback" not in proc.stderr
 
 
-BURN = "import sys; sum(range(4_000_000)); print('burnt', sys.argv[1:]); raise SystemExit(3)"
+BURN = (
+    "import os, sys; sum(range(4_000_000)); print('burnt', sys.argv[1:], os.environ['BURN_ME'])"
+    "; raise SystemExit(3)"
+)
 
 
 def test_a_forked_child_is_its_own_process_with_its_own_log_and_cpu(tmp_path) -> None:  # type: ignore[no-untyped-def]
@@ -162,6 +165,11 @@ def test_a_forked_child_is_its_own_process_with_its_own_log_and_cpu(tmp_path) ->
     sup.start_all()
     settle(sup, lambda: child.state is ChildState.FAILED)
     assert child.exit_code == 3 and child.pids[0] != os.getpid()
+    assert (tmp_path / "burn.log").read_text() == "burnt ['a', 'b'] 1\n"
+    told = Child("told", [sys.executable, "-c", "import sys; sys.exit('no pybullet')"], False)
+    sup.children.append(told)
+    sup.start(told)
+    settle(sup, lambda: told.state is ChildState.FAILED)
+    assert told.exit_code == 1 and (tmp_path / "told.log").read_text() == "no pybullet\n"
     sup.stop_all()
-    assert (tmp_path / "burn.log").read_text() == "burnt ['a', 'b']\n"
     assert children_cpu_s() - cpu0 > 0.05  # the child's sum, reaped through the server
