@@ -15,6 +15,8 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from hexapod.forkserver import Forked, ForkServer
+
 ROOT = Path(__file__).resolve().parent.parent
 SERVICES = ("recorder", "guidance", "tilt", "height", "planner", "legs", "viz", "sim")
 HARDWARE_SERVICES = ("hw_gateway",)
@@ -24,6 +26,7 @@ RESTART_BACKOFF_S = 0.5  # s, the second restart of a crash series; doubles with
 RESTART_BACKOFF_MAX_S = 8.0  # s, the cap of the back-off
 HEALTHY_S = 10.0  # s running: the child counts as healthy, its crash series ends
 USAGE_EXIT = 2  # a usage, config or input-file error: restarting cannot help
+STOP_LAST = ("recorder", "router")  # stopped after the other children, in this order
 
 
 class ChildState(enum.Enum):
@@ -47,7 +50,7 @@ class Child:
     name: str
     argv: list[str]
     restart: bool = True
-    proc: subprocess.Popen[bytes] | None = None
+    proc: subprocess.Popen[bytes] | Forked | None = None
     state: ChildState = ChildState.STOPPED
     restarts: int = 0
     pids: list[int] = field(default_factory=list)
@@ -93,7 +96,10 @@ class Supervisor:
         report: Callable[[str], None] | None = None,
         log_dir: Path | None = None,
         healthy_s: float = HEALTHY_S,
+        fork_server: bool = False,
     ) -> None:
+        """`fork_server` (with a `log_dir`): children forked from one pre-imported
+        interpreter (`hexapod.forkserver`) instead of started afresh."""
         self.env = dict(
             os.environ if env is None else env,
             PYTHONUNBUFFERED="1",
@@ -105,6 +111,8 @@ class Supervisor:
         self.log_dir = log_dir
         self.healthy_s = healthy_s
         self.children: list[Child] = []
+        self.fork_server = fork_server and log_dir is not None
+        self._server: ForkServer | None = None
 
     def add(self, name: str, extra: list[str] | None = None, restart: bool = True) -> Child:
         child = Child(name, service_argv(name, extra or []), restart)
@@ -112,13 +120,26 @@ class Supervisor:
         return child
 
     def _spawn(self, child: Child) -> None:
+        if self.fork_server and self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            if self._server is None:
+                self._server = ForkServer(self.env, ROOT)
+            log = self.log_dir / f"{child.name}.log"
+            child.proc = self._server.spawn(child.argv, self.env, ROOT, log)
+        else:
+            child.proc = self._popen(child)
+        child.pids.append(child.proc.pid)
+        child.state = ChildState.RUNNING
+        child.started_at = time.monotonic()
+
+    def _popen(self, child: Child) -> subprocess.Popen[bytes]:
         out = None
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             out = open(self.log_dir / f"{child.name}.log", "ab")  # noqa: SIM115 (child owns it)
         # A session of its own: a Ctrl-C in the terminal reaches the supervisor only, which
         # stops the children in order (a child mid-import would die with a traceback).
-        child.proc = subprocess.Popen(
+        proc = subprocess.Popen(
             child.argv,
             env=self.env,
             cwd=ROOT,
@@ -128,9 +149,7 @@ class Supervisor:
         )
         if out is not None:
             out.close()
-        child.pids.append(child.proc.pid)
-        child.state = ChildState.RUNNING
-        child.started_at = time.monotonic()
+        return proc
 
     def start(self, child: Child) -> None:
         self._spawn(child)
@@ -198,21 +217,32 @@ class Supervisor:
             time.sleep(POLL_S)
 
     def stop_all(self) -> None:
-        """SIGTERM in reverse start order, SIGKILL whoever outlives the grace period."""
+        """SIGTERM in reverse start order, SIGKILL whoever outlives the grace period: the
+        services first, then the recorder, which so records their last status, then the
+        router that carried it (STOP_LAST)."""
         live = [c for c in reversed(self.children) if c.proc is not None and c.proc.poll() is None]
-        for c in live:
+        waves = [[c for c in live if c.name not in STOP_LAST]]
+        waves += [[c for c in live if c.name == name] for name in STOP_LAST]
+        for wave in waves:
+            self._stop(wave)
+        for c in self.children:
+            if not c.state.ended:
+                c.state = ChildState.STOPPED
+        if self._server is not None:
+            self._server.close()
+            self._server = None
+
+    def _stop(self, children: list[Child]) -> None:
+        for c in children:
             c.proc.send_signal(signal.SIGTERM)
         deadline = time.monotonic() + STOP_GRACE_S
-        for c in live:
+        for c in children:
             try:
                 c.proc.wait(max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 self.report(f"{c.name} ignored SIGTERM; killing it")
                 c.proc.kill()
                 c.proc.wait()
-        for c in self.children:
-            if not c.state.ended:
-                c.state = ChildState.STOPPED
 
     def processes(self) -> dict[str, dict[str, object]]:
         return {
