@@ -48,13 +48,13 @@ gait:  # Tripod gait of the foot trajectory planner (paper eqs. 1-5).
   halt_hold_s: 5.0  # s [0.0, 600.0]: a halt holds the feet where they are (tripod stance) this long, then settles on six
   max_step_up_m: 0.08  # m [0.0, 0.3]: highest terrain step the planner accepts
   flat_start_radius_m: 0.7  # m [0.0, 5.0]: declared flat: unmeasured ground this near the start pose (0 = none)
-  blind_footholds: step  # -: a foothold neither measured nor declared flat: hold (do not take the step) or step (onto the last support height, counted blind)
+  blind_footholds: hold  # -: a foothold neither measured nor declared flat: hold (do not take the step) or step (onto the last support height, counted blind)
   tilt_takeover_per_s: 0.25  # 1/s [0.0, 5.0]: rate at which the foot heights take over the tilt command
 camera:  # Depth camera mount and model (paper eq. 12, Fig. 6).
   height_m: 0.06  # m [0.0, 1.0]: H_cam: camera optical centre above the body origin
   forward_m: 0.12  # m [-0.5, 1.0]: L: camera optical centre ahead of the body origin
   tilt_deg: 45.0  # deg [0.0, 90.0]: theta_cam: downward tilt from horizontal
-  left_imager_m: 0.0  # m [-0.1, 0.1]: L_I: depth origin offset to the left imager
+  left_imager_m: 0.0  # m [-0.1, 0.1]: L_I: depth origin (the left imager) left of the body centre plane
   width_px: 424  # px [16, 1920]: image width
   height_px: 240  # px [16, 1080]: image height
   fx_px: 213.5  # px [10.0, 5000.0]: focal length x
@@ -67,7 +67,7 @@ camera:  # Depth camera mount and model (paper eq. 12, Fig. 6).
   baseline_m: 0.05  # m [0.01, 0.3]: stereo baseline B for the noise model
   noise_subpixel: 0.0  # px [0.0, 1.0]: disparity RMS; 0.08 like a D435, 0 = off
   median_filter_px: 0  # px [0, 7]: height service's median kernel on every depth image (odd, 0 = off)
-  snapshots: 6  # 1 [1, 24]: height service: depth snapshots kept (the paper's 6)
+  snapshots: 14  # 1 [1, 24]: height service: depth snapshots kept (the paper's 6)
   fill_holes: false  # -: height service: each 0 pixel takes its farthest neighbour, every depth image
 timing:  # Rates and maximum input ages (design point 7).
   control_rate_hz: 50.0  # Hz [10.0, 500.0]: control tick rate (the clock)

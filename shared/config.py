@@ -190,7 +190,7 @@ class Gait:
         0.7, "m", 0.0, 5.0, "declared flat: unmeasured ground this near the start pose (0 = none)"
     )
     blind_footholds: str = _choice(
-        "step",
+        "hold",
         ("hold", "step"),
         "a foothold neither measured nor declared flat: hold (do not take the step) "
         "or step (onto the last support height, counted blind)",
@@ -208,10 +208,15 @@ class Gait:
 class Camera:
     """Depth camera mount and model (paper eq. 12, Fig. 6)."""
 
-    height_m: float = _f(0.06, "m", 0.0, 1.0, "H_cam: camera optical centre above the body origin")
+    # The hexagon's leg 1 stands right in front of the camera: mounted 0.1 m up and its depth
+    # origin 0.05 m left of the centre plane, the camera sees past that leg to its footholds
+    # and to the rear legs' on the same line (docs/decisions.md D30).
+    height_m: float = _f(0.1, "m", 0.0, 1.0, "H_cam: camera optical centre above the body origin")
     forward_m: float = _f(0.17, "m", -0.5, 1.0, "L: camera optical centre ahead of the body origin")
     tilt_deg: float = _f(45.0, "deg", 0.0, 90.0, "theta_cam: downward tilt from horizontal")
-    left_imager_m: float = _f(0.0, "m", -0.1, 0.1, "L_I: depth origin offset to the left imager")
+    left_imager_m: float = _f(
+        0.05, "m", -0.1, 0.1, "L_I: depth origin (the left imager) left of the body centre plane"
+    )
     width_px: int = _f(424, "px", 16, 1920, "image width")
     height_px: int = _f(240, "px", 16, 1080, "image height")
     fx_px: float = _f(213.5, "px", 10.0, 5000.0, "focal length x")
@@ -226,7 +231,9 @@ class Camera:
     median_filter_px: int = _f(
         0, "px", 0, 7, "height service's median kernel on every depth image (odd, 0 = off)"
     )
-    snapshots: int = _f(6, "1", 1, 24, "height service: depth snapshots kept (the paper's 6)")
+    # The paper's 6 see where the rear legs land walking ahead; a turn in place lands them on
+    # ground seen on the way in, up to 14 touchdowns back at a 90 deg corner (D30).
+    snapshots: int = _f(14, "1", 1, 24, "height service: depth snapshots kept (the paper's 6)")
     fill_holes: bool = field(
         default=False,
         metadata={
