@@ -33,8 +33,8 @@ pytestmark = pytest.mark.integration
 def planner(bus_env: dict[str, str], tmp_path: Path) -> Iterator[subprocess.Popen]:
     log = (tmp_path / "planner.log").open("w")
     proc = subprocess.Popen(
-        # the safety net under test: a blind foothold's step is held
-        [sys.executable, "-m", "services.planner", "--set", "gait.blind_footholds=hold"],
+        # the safety net under test, the default: a blind foothold's step is held
+        [sys.executable, "-m", "services.planner"],
         env=bus_env,
         cwd=ROOT,
         stdout=log,

@@ -220,18 +220,7 @@ def test_rubble(tmp_path: Path, config: str, seed: int) -> None:
     assert any(x.terrain_m > FLOOR for x in steps(s["_record"], "rubble", config))  # rubble
 
 
-# The hexagon's leg 1 steps blind: its own links hide its footholds from the camera (measured
-# on 2 of its 14 steps), so it meets the first riser (docs/decisions.md D28).
-LEG_1_BLIND = pytest.mark.xfail(reason="hexagon leg 1 unmeasured: D28", strict=True)
-
-
-@pytest.mark.parametrize(
-    "config",
-    [
-        pytest.param(ROBOTS[0], id="robot", marks=LEG_1_BLIND),
-        pytest.param(ROBOTS[1], id="phantomx"),
-    ],
-)
+@pytest.mark.parametrize("config", ROBOTS, ids=robot_id)
 def test_stairs(tmp_path: Path, config: str) -> None:
     """Three 40 mm steps up: every foot climbs them one by one, never back down, and ends on
     the top, no swing touching a riser; the feet land where predicted; the body stays level."""
