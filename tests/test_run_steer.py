@@ -13,18 +13,12 @@ from test_run_scenarios import near_deg, run_scenario
 pytestmark = pytest.mark.integration
 
 
-# Not reached: on the PhantomX two swings of the back legs touch the 50 mm platform's edge
-# mid-swing (their tibias, after the body turned 50 deg towards the walking direction).
-TOUCHES_EDGE = pytest.mark.xfail(reason="2 swings touch the platform edge", strict=True)
-
-
 @pytest.mark.parametrize(
     ("scenario", "crab", "config"),
     [
-        pytest.param(name, crab, config, id=f"{name}-{robot_id(config)}", marks=marks)
+        pytest.param(name, crab, config, id=f"{name}-{robot_id(config)}")
         for name, crab in (("crab-30-step-up", 30.0), ("crab-60-step-up", 60.0))
         for config in ROBOTS
-        for marks in [TOUCHES_EDGE if (crab, robot_id(config)) == (60.0, "phantomx") else ()]
     ],
 )
 def test_crab_onto_a_step_looks_where_it_walks(
@@ -44,7 +38,10 @@ def test_crab_onto_a_step_looks_where_it_walks(
 
 @pytest.mark.parametrize("config", ROBOTS, ids=robot_id)
 def test_waypoints_square_in_the_default_mode(tmp_path: Path, config: str) -> None:
+    """4/4 waypoints on track, every foothold measured (declared flat at the start): the
+    turns in place at the corners land on ground the kept snapshots saw on the way in."""
     s = run_scenario(tmp_path, "waypoints-square", "--config", config)
     assert not s["fell"] and s["missed_ticks"] == 0
     assert s["waypoints_reached"] == s["waypoints_total"] == 4, s["completion_time_s"]
     assert s["cross_track_error_m"]["rms"] < 0.03, s["cross_track_error_m"]
+    assert s["blind_landings"] == s["blind_holds"] == 0, s["landings"]
