@@ -399,6 +399,9 @@ def with_flat_start(radius_m: float) -> RobotConfig:
     )
 
 
+HOLD = dataclasses.replace(CFG, gait=dataclasses.replace(CFG.gait, blind_footholds="hold"))
+
+
 def test_declared_flat_ground_keeps_the_last_support_height_and_is_counted() -> None:
     seconds = 3.0 + CFG.gait.halt_hold_s + 4.0  # the halt, then stand: every swing landed
     cfg = with_flat_start(5.0)  # all the walk: 0.3 m
@@ -418,7 +421,7 @@ def test_a_blind_foothold_is_never_stepped_on_the_step_is_held(delay: int) -> No
     says so; it never lands outside the radius."""
     radius, start = CFG.gait.flat_start_radius_m, np.array([0.3, -0.2])
     trace, core = simulate(
-        constant(0.1, 0.0), 6.0, terrain=None, reply_delay_ticks=delay, start=(*start, 0)
+        constant(0.1, 0.0), 6.0, terrain=None, reply_delay_ticks=delay, start=(*start, 0), cfg=HOLD
     )
     assert core.landings["blind"] == 0 and core.landings["flat"] > 0
     assert core.blind_holds == 1  # the same command: never tried again
@@ -445,7 +448,7 @@ def test_stepping_blind_when_the_operator_says_so_is_counted() -> None:
 def test_a_held_step_is_tried_again_when_the_command_changes() -> None:
     turn = constant(0.0, 0.0, yaw_dps=20.0)  # on the spot: the feet stay on the start ground
     trace, core = simulate(lambda t: constant(0.1, 0.0)(t) if t < 4.0 else turn(t), 9.0,
-                           terrain=None)  # fmt: skip
+                           terrain=None, cfg=HOLD)  # fmt: skip
     states = trace.states()
     first = states.index(PlannerState.HOLDING)
     assert trace.t[first] < 4.0 and PlannerState.WALKING in states[first:]
@@ -455,7 +458,7 @@ def test_a_held_step_is_tried_again_when_the_command_changes() -> None:
 
 def test_too_high_a_step_is_rejected_and_held() -> None:
     terrain = platform(0.5, CFG.gait.max_step_up_m + 0.02)
-    trace, core = simulate(constant(0.1, 0.0, until=4.0), 8.0, terrain)
+    trace, core = simulate(constant(0.1, 0.0, until=4.0), 8.0, terrain, cfg=HOLD)
     assert core.blind_holds == 1 and core.landings["blind"] == 0
     assert all(world[2] == pytest.approx(0.0, abs=1e-9) for _, _, world in trace.landings)
 
