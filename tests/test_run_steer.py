@@ -13,12 +13,20 @@ from test_run_scenarios import near_deg, run_scenario
 pytestmark = pytest.mark.integration
 
 
+# Not reached: on the PhantomX two swings of the back legs touch the 50 mm platform's edge
+# mid-swing (their tibias, after the body turned 50 deg towards the walking direction).
+TOUCHES_EDGE = pytest.mark.xfail(reason="2 swings touch the platform edge", strict=True)
+# The PhantomX keeps the paper's 6 snapshots: its legs 4-6 land blind at the corners (D30).
+CORNERS_BLIND = pytest.mark.xfail(reason="PhantomX: 6 snapshots, corners blind: D30", strict=True)
+
+
 @pytest.mark.parametrize(
     ("scenario", "crab", "config"),
     [
-        pytest.param(name, crab, config, id=f"{name}-{robot_id(config)}")
+        pytest.param(name, crab, config, id=f"{name}-{robot_id(config)}", marks=marks)
         for name, crab in (("crab-30-step-up", 30.0), ("crab-60-step-up", 60.0))
         for config in ROBOTS
+        for marks in [TOUCHES_EDGE if (crab, robot_id(config)) == (60.0, "phantomx") else ()]
     ],
 )
 def test_crab_onto_a_step_looks_where_it_walks(
@@ -36,7 +44,13 @@ def test_crab_onto_a_step_looks_where_it_walks(
     assert s["blind_landings"] == 0, s["landings"]  # declared flat ones (the start) apart
 
 
-@pytest.mark.parametrize("config", ROBOTS, ids=robot_id)
+@pytest.mark.parametrize(
+    "config",
+    [
+        pytest.param(ROBOTS[0], id="robot"),
+        pytest.param(ROBOTS[1], id="phantomx", marks=CORNERS_BLIND),
+    ],
+)
 def test_waypoints_square_in_the_default_mode(tmp_path: Path, config: str) -> None:
     """4/4 waypoints on track, every foothold measured (declared flat at the start): the
     turns in place at the corners land on ground the kept snapshots saw on the way in."""
