@@ -13,6 +13,9 @@ from test_run_scenarios import near_deg, run_scenario
 pytestmark = pytest.mark.integration
 
 
+# The PhantomX keeps the paper's 6 snapshots: its legs 4-6 land blind at the corners (D30).
+CORNERS_BLIND = pytest.mark.xfail(reason="PhantomX: 6 snapshots, corners blind: D30", strict=True)
+
 @pytest.mark.parametrize(
     ("scenario", "crab", "config"),
     [
@@ -36,9 +39,18 @@ def test_crab_onto_a_step_looks_where_it_walks(
     assert s["blind_landings"] == 0, s["landings"]  # declared flat ones (the start) apart
 
 
-@pytest.mark.parametrize("config", ROBOTS, ids=robot_id)
+@pytest.mark.parametrize(
+    "config",
+    [
+        pytest.param(ROBOTS[0], id="robot"),
+        pytest.param(ROBOTS[1], id="phantomx", marks=CORNERS_BLIND),
+    ],
+)
 def test_waypoints_square_in_the_default_mode(tmp_path: Path, config: str) -> None:
+    """4/4 waypoints on track, every foothold measured (declared flat at the start): the
+    turns in place at the corners land on ground the kept snapshots saw on the way in."""
     s = run_scenario(tmp_path, "waypoints-square", "--config", config)
     assert not s["fell"] and s["missed_ticks"] == 0
     assert s["waypoints_reached"] == s["waypoints_total"] == 4, s["completion_time_s"]
     assert s["cross_track_error_m"]["rms"] < 0.03, s["cross_track_error_m"]
+    assert s["blind_landings"] == s["blind_holds"] == 0, s["landings"]
