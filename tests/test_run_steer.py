@@ -16,6 +16,7 @@ pytestmark = pytest.mark.integration
 # The PhantomX keeps the paper's 6 snapshots: its legs 4-6 land blind at the corners (D30).
 CORNERS_BLIND = pytest.mark.xfail(reason="PhantomX: 6 snapshots, corners blind: D30", strict=True)
 
+
 @pytest.mark.parametrize(
     ("scenario", "crab", "config"),
     [
