@@ -164,7 +164,7 @@ def _floor_pair(terrain_entries: list, robot_in_view: bool) -> tuple[np.ndarray,
 
 @pytest.mark.parametrize(
     ("terrain", "robot_in_view", "occluded"),
-    [([], False, (0, 0)), ([], True, (1000, 5000)), ([BOX_AHEAD], True, (4000, 20000))],
+    [([], False, (0, 0)), ([], True, (4000, 12000)), ([BOX_AHEAD], True, (4000, 20000))],
     ids=["flat-sky", "legs", "legs-and-box"],
 )
 def test_the_computed_floor_is_tinyrenderers_own(
