@@ -49,8 +49,7 @@ gait:  # Tripod gait of the foot trajectory planner (paper eqs. 1-5).
   max_step_up_m: 0.08  # m [0.0, 0.3]: highest terrain step the planner accepts
   flat_start_radius_m: 0.7  # m [0.0, 5.0]: declared flat: unmeasured ground this near the start pose (0 = none)
   # step, not the default hold: on rubble (box shadows) and step-down (the floor past the step
-  # edge) a foothold is in no kept snapshot and the hold stops the robot; and the paper's 6
-  # snapshots, not 14: older ones show its own legs around a turn (docs/decisions.md D30)
+  # edge) a foothold is in no kept snapshot and the hold stops the robot (docs/decisions.md D30)
   blind_footholds: step  # -: a foothold neither measured nor declared flat: hold (do not take the step) or step (onto the last support height, counted blind)
   tilt_takeover_per_s: 0.25  # 1/s [0.0, 5.0]: rate at which the foot heights take over the tilt command
 camera:  # Depth camera mount and model (paper eq. 12, Fig. 6).
@@ -70,7 +69,7 @@ camera:  # Depth camera mount and model (paper eq. 12, Fig. 6).
   baseline_m: 0.05  # m [0.01, 0.3]: stereo baseline B for the noise model
   noise_subpixel: 0.0  # px [0.0, 1.0]: disparity RMS; 0.08 like a D435, 0 = off
   median_filter_px: 0  # px [0, 7]: height service's median kernel on every depth image (odd, 0 = off)
-  snapshots: 6  # 1 [1, 24]: height service: depth snapshots kept (the paper's 6)
+  snapshots: 14  # 1 [1, 24]: height service: depth snapshots kept (the paper's 6)
   fill_holes: false  # -: height service: each 0 pixel takes its farthest neighbour, every depth image
 timing:  # Rates and maximum input ages (design point 7).
   control_rate_hz: 50.0  # Hz [10.0, 500.0]: control tick rate (the clock)

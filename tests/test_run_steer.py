@@ -13,10 +13,6 @@ from test_run_scenarios import near_deg, run_scenario
 pytestmark = pytest.mark.integration
 
 
-# The PhantomX keeps the paper's 6 snapshots: its legs 4-6 land blind at the corners (D30).
-CORNERS_BLIND = pytest.mark.xfail(reason="PhantomX: 6 snapshots, corners blind: D30", strict=True)
-
-
 @pytest.mark.parametrize(
     ("scenario", "crab", "config"),
     [
@@ -44,7 +40,7 @@ def test_crab_onto_a_step_looks_where_it_walks(
     "config",
     [
         pytest.param(ROBOTS[0], id="robot"),
-        pytest.param(ROBOTS[1], id="phantomx", marks=CORNERS_BLIND),
+        pytest.param(ROBOTS[1], id="phantomx"),
     ],
 )
 def test_waypoints_square_in_the_default_mode(tmp_path: Path, config: str) -> None:
