@@ -153,7 +153,6 @@ def may_see(
     with np.errstate(divide="ignore", invalid="ignore"):
         u, v = project(ends, snaps.intrinsics[s])
     m = SKIP_MARGIN_PX
-    beyond = (u < -m) | (v < -m) | (u > cols - 1 + m) | (v > rows - 1 + m)
     same_side = (
         ((u < -m).all(-1))
         | ((v < -m).all(-1))
@@ -161,7 +160,7 @@ def may_see(
         | ((v > rows - 1 + m).all(-1))
     )
     in_front = (ends[..., 2] > SKIP_MIN_DEPTH_M).all(-1)
-    return ~(in_front & beyond.all(-1) & same_side)
+    return ~(in_front & same_side)
 
 
 def snapshot_crossings(
