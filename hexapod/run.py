@@ -118,7 +118,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
 
     session = zenoh.open(peer_config(port))
-    session.declare_subscriber(keys.key("clock", robot), progress.on_clock)
+    clock_sub: zenoh.Subscriber | None = session.declare_subscriber(
+        keys.key("clock", robot), progress.on_clock
+    )
     print(
         f"hexapod run {scenario.name}: {duration:g} s sim, services and logs in {workdir}",
         file=sys.stderr,
@@ -132,6 +134,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         while not stop.is_set():
             sup.poll()
             progress.draw()
+            if clock_sub is not None and progress.t0 is not None and not progress.enabled:
+                clock_sub.undeclare()  # only the start was wanted: the ticks cost CPU here
+                clock_sub = None
             if sim.state is ChildState.FINISHED:
                 completed = True
                 break
