@@ -34,9 +34,11 @@ one-line note in `problems`. A file that is not MCAP at all raises `LogError`.
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 import struct
+import zlib
 from collections.abc import Collection, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,6 +46,7 @@ from typing import IO, Any
 
 import zstandard
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message, Metadata, Schema, Statistics
 from mcap.stream_reader import StreamReader, breakup_chunk
@@ -81,10 +84,13 @@ class _BoundedReads:
 
     def __init__(self, f: IO[bytes], size: int) -> None:
         self._f, self._size = f, size
+        self._pos = f.tell()  # kept here: the reader reads in order, and tell() costs a call
 
     def read(self, n: int = -1) -> bytes:
-        left = max(0, self._size - self._f.tell())
-        return self._f.read(left if n < 0 else min(n, left))
+        left = max(0, self._size - self._pos)
+        data = self._f.read(left if n < 0 else min(n, left))
+        self._pos += len(data)
+        return data
 
 
 class LogError(ValueError):
@@ -206,7 +212,7 @@ class LogFile:
             try:
                 if record.uncompressed_size > MAX_CHUNK_BYTES:
                     raise ValueError(f"a chunk of {record.uncompressed_size} bytes")
-                inner = breakup_chunk(record, validate_crc=True)
+                inner = _split_chunk(record)
             except _TRUNCATION_ERRORS as exc:
                 if f.tell() >= size:
                     self._note_bad_tail(found, f.tell(), size, exc)
@@ -391,6 +397,44 @@ class Recording:
         return (count, start, max(s.message_end_time for s in counted))
 
 
+_RECORD_HEAD = struct.Struct("<BQ")  # opcode, length (bytes) of an MCAP record
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log and publish time (ns)
+
+
+def _split_chunk(chunk: Chunk) -> list[Any]:
+    """`breakup_chunk(chunk, validate_crc=True)` of a chunk of messages only, parsed here at
+    a fraction of the reader's cost (it reads each field through a stream object); any other
+    chunk (a channel or schema in it, odd framing, another compression) goes to the reader."""
+    if chunk.compression not in ("zstd", ""):
+        return breakup_chunk(chunk, validate_crc=True)
+    data = chunk.data
+    if chunk.compression == "zstd":
+        data = zstandard.decompress(chunk.data, chunk.uncompressed_size)
+    if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+        return breakup_chunk(chunk, validate_crc=True)  # raises the reader's CRC error
+    out: list[Any] = []
+    pos, end = 0, len(data)
+    while pos < end:
+        if end - pos < _RECORD_HEAD.size:
+            return breakup_chunk(chunk, validate_crc=True)
+        opcode, length = _RECORD_HEAD.unpack_from(data, pos)
+        body = pos + _RECORD_HEAD.size
+        if opcode != Opcode.MESSAGE or length < _MESSAGE_HEAD.size or body + length > end:
+            return breakup_chunk(chunk, validate_crc=True)
+        channel, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(data, body)
+        out.append(
+            Message(
+                channel_id=channel,
+                log_time=log_time,
+                data=data[body + _MESSAGE_HEAD.size : body + length],
+                publish_time=publish_time,
+                sequence=sequence,
+            )
+        )
+        pos = body + length
+    return out
+
+
 def _size(path: Path) -> int | None:
     try:
         return path.stat().st_size
@@ -408,10 +452,16 @@ def _reason(exc: BaseException) -> str:
     return one_line(str(exc) or type(exc).__name__, 120)
 
 
+@functools.lru_cache(maxsize=1024)  # a log has a few dozen topics and thousands of messages
+def _topic_spec(topic: str) -> keys.KeySpec | None:
+    """`keys.spec_for` of a logged topic, under the robot id it names."""
+    robot = topic.split("/", 2)[1] if topic.count("/") >= 2 else ""
+    return keys.spec_for(topic, robot)
+
+
 def decode_record(rec: Record) -> BusMessage | None:
     """The bus message of a msgpack record, or None (unknown key or malformed payload)."""
-    robot = rec.topic.split("/", 2)[1] if rec.topic.count("/") >= 2 else ""
-    spec = keys.spec_for(rec.topic, robot)
+    spec = _topic_spec(rec.topic)
     if spec is None:
         return None
     try:
