@@ -1,5 +1,6 @@
-"""The depth camera's render worker: it renders beside the sim and ends with it, and a Ctrl-C
-(SIGINT to the terminal's process group) is the sim's business, not the worker's."""
+"""The depth camera's render worker, spawned or forked ahead (`prefork`): it renders beside the
+sim and ends with it, and a Ctrl-C (SIGINT to the terminal's process group) is the sim's
+business, not the worker's."""
 
 from __future__ import annotations
 
@@ -8,7 +9,9 @@ import signal
 import time
 
 import numpy as np
+import pytest
 
+from services.sim import camera
 from services.sim.camera import LATENCY_TICKS, Capture, DepthCamera
 from services.sim.terrain import build_terrain
 from shared.config import RobotConfig
@@ -20,7 +23,36 @@ def capture(tick: int) -> Capture:
     return Capture(tick, np.array([0.0, 0.0, 0.12]), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(18))
 
 
-def test_the_worker_ignores_sigint_and_ends_with_the_camera() -> None:
+def frame(forked: bool) -> np.ndarray:
+    """The first frame of a camera whose worker was forked ahead or spawned."""
+    if forked:
+        camera.prefork()
+    cam = DepthCamera(CFG, build_terrain([]), seed=1)
+    try:
+        assert camera._spare is None  # taken
+        cam.request(capture(0))
+        return cam.collect()[1]
+    finally:
+        cam.close()
+
+
+def test_a_forked_worker_renders_what_a_spawned_one_does() -> None:
+    assert np.array_equal(frame(forked=True), frame(forked=False))
+
+
+def test_a_forked_worker_nobody_takes_ends_with_the_sim_end_of_its_pipe() -> None:
+    camera.prefork()
+    assert camera._spare is not None
+    (proc, conn), camera._spare = camera._spare, None
+    conn.close()  # as when the sim exits before it builds its camera
+    proc.join(5.0)
+    assert proc.exitcode == 0
+
+
+@pytest.mark.parametrize("forked", [False, True])
+def test_the_worker_ignores_sigint_and_ends_with_the_camera(forked: bool) -> None:
+    if forked:
+        camera.prefork()
     cam = DepthCamera(CFG, build_terrain([]), seed=1)
     try:
         pid = cam._proc.pid

@@ -10,7 +10,7 @@ publishes it once `ready` instead). The frame therefore shows the world exactly 
 stamp, and in lockstep it reaches the bus at a fixed tick, so those runs stay deterministic (the
 delay is also what a real camera has: ~60 ms here, RealSense ~30-70 ms).
 
-      sim (main)                         render worker (spawned)
+      sim (main)                         render worker (forked ahead: `prefork`)
    tick k:   pose, joints  --request-->  reset its robot to them, render, noise, Z16
    tick k+3: publish  <-----frame------
 """
@@ -23,6 +23,7 @@ import signal
 from collections import deque
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
+from typing import Any
 
 import numpy as np
 
@@ -64,24 +65,61 @@ def _worker(cfg: RobotConfig, terrain: Terrain, seed: int, conn: Connection) -> 
     world.close()
 
 
+def _forked_worker(parent: Connection, conn: Connection) -> None:
+    """A worker forked ahead (`prefork`): waits for its world (cfg, terrain, seed), then
+    renders; ends if the sim closes the pipe first."""
+    parent.close()  # the sim's end: this copy would keep the pipe open after the sim dies
+    try:
+        cfg, terrain, seed = conn.recv()
+    except EOFError:
+        return
+    _worker(cfg, terrain, seed, conn)
+
+
+_spare: tuple[mp.process.BaseProcess, Connection] | None = None  # `prefork`'s, until taken
+
+
+def _start(
+    ctx: mp.context.BaseContext, target: Any, args: tuple[Any, ...]
+) -> mp.process.BaseProcess:
+    """A daemon worker process, started with SIGINT ignored (which a new Python keeps from
+    its first line, a forked one inherits): a Ctrl-C in the terminal reaches the whole process
+    group, and the sim, not the worker, decides when rendering ends (the worker ends when the
+    sim closes the pipe or dies)."""
+    proc = ctx.Process(target=target, args=args, daemon=True, name="sim-depth")
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        proc.start()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    return proc
+
+
+def prefork() -> None:
+    """Fork the render worker now, while this process has no thread, no Zenoh session and no
+    physics client: it starts with the imports done (a spawned one spends ~0.3 CPU-s on its
+    interpreter and imports); the next `DepthCamera` takes it."""
+    global _spare
+    ctx = mp.get_context("fork")
+    conn, child = ctx.Pipe()
+    proc = _start(ctx, _forked_worker, (conn, child))
+    child.close()
+    _spare = (proc, conn)
+
+
 class DepthCamera:
     """Requests frames from the worker and hands them back at their delivery tick."""
 
     def __init__(self, cfg: RobotConfig, terrain: Terrain, seed: int) -> None:
-        ctx = mp.get_context("spawn")  # never fork a process that holds a physics client
-        self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(
-            target=_worker, args=(cfg, terrain, seed, child), daemon=True, name="sim-depth"
-        )
-        # Started with SIGINT ignored, which a new Python keeps from its first line: a Ctrl-C
-        # in the terminal reaches the whole process group, and the sim, not the worker, decides
-        # when rendering ends (the worker ends when the sim closes the pipe or dies).
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-        try:
-            self._proc.start()
-        finally:
-            signal.signal(signal.SIGINT, previous)
-        child.close()
+        global _spare
+        if _spare is not None:  # forked ahead: handed its world
+            (self._proc, self._conn), _spare = _spare, None
+            self._conn.send((cfg, terrain, seed))
+        else:
+            ctx = mp.get_context("spawn")  # never fork a process that holds a physics client
+            self._conn, child = ctx.Pipe()
+            self._proc = _start(ctx, _worker, (cfg, terrain, seed, child))
+            child.close()
         self._pending: deque[int] = deque()
 
     def request(self, capture: Capture) -> None:
