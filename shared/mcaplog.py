@@ -38,7 +38,6 @@ import functools
 import os
 import re
 import struct
-import zlib
 from collections.abc import Collection, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,7 +45,6 @@ from typing import IO, Any
 
 import zstandard
 from mcap.exceptions import McapError
-from mcap.opcode import Opcode
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message, Metadata, Schema, Statistics
 from mcap.stream_reader import StreamReader, breakup_chunk
@@ -212,7 +210,7 @@ class LogFile:
             try:
                 if record.uncompressed_size > MAX_CHUNK_BYTES:
                     raise ValueError(f"a chunk of {record.uncompressed_size} bytes")
-                inner = _split_chunk(record)
+                inner = breakup_chunk(record, validate_crc=True)
             except _TRUNCATION_ERRORS as exc:
                 if f.tell() >= size:
                     self._note_bad_tail(found, f.tell(), size, exc)
@@ -395,44 +393,6 @@ class Recording:
             return (0, 0, 0)
         start = min(s.message_start_time for s in counted)
         return (count, start, max(s.message_end_time for s in counted))
-
-
-_RECORD_HEAD = struct.Struct("<BQ")  # opcode, length (bytes) of an MCAP record
-_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log and publish time (ns)
-
-
-def _split_chunk(chunk: Chunk) -> list[Any]:
-    """`breakup_chunk(chunk, validate_crc=True)` of a chunk of messages only, parsed here at
-    a fraction of the reader's cost (it reads each field through a stream object); any other
-    chunk (a channel or schema in it, odd framing, another compression) goes to the reader."""
-    if chunk.compression not in ("zstd", ""):
-        return breakup_chunk(chunk, validate_crc=True)
-    data = chunk.data
-    if chunk.compression == "zstd":
-        data = zstandard.decompress(chunk.data, chunk.uncompressed_size)
-    if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
-        return breakup_chunk(chunk, validate_crc=True)  # raises the reader's CRC error
-    out: list[Any] = []
-    pos, end = 0, len(data)
-    while pos < end:
-        if end - pos < _RECORD_HEAD.size:
-            return breakup_chunk(chunk, validate_crc=True)
-        opcode, length = _RECORD_HEAD.unpack_from(data, pos)
-        body = pos + _RECORD_HEAD.size
-        if opcode != Opcode.MESSAGE or length < _MESSAGE_HEAD.size or body + length > end:
-            return breakup_chunk(chunk, validate_crc=True)
-        channel, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(data, body)
-        out.append(
-            Message(
-                channel_id=channel,
-                log_time=log_time,
-                data=data[body + _MESSAGE_HEAD.size : body + length],
-                publish_time=publish_time,
-                sequence=sequence,
-            )
-        )
-        pos = body + length
-    return out
 
 
 def _size(path: Path) -> int | None:
