@@ -34,6 +34,7 @@ one-line note in `problems`. A file that is not MCAP at all raises `LogError`.
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 import struct
@@ -81,10 +82,13 @@ class _BoundedReads:
 
     def __init__(self, f: IO[bytes], size: int) -> None:
         self._f, self._size = f, size
+        self._pos = f.tell()  # kept here: the reader reads in order, and tell() costs a call
 
     def read(self, n: int = -1) -> bytes:
-        left = max(0, self._size - self._f.tell())
-        return self._f.read(left if n < 0 else min(n, left))
+        left = max(0, self._size - self._pos)
+        data = self._f.read(left if n < 0 else min(n, left))
+        self._pos += len(data)
+        return data
 
 
 class LogError(ValueError):
@@ -408,10 +412,16 @@ def _reason(exc: BaseException) -> str:
     return one_line(str(exc) or type(exc).__name__, 120)
 
 
+@functools.lru_cache(maxsize=1024)  # a log has a few dozen topics and thousands of messages
+def _topic_spec(topic: str) -> keys.KeySpec | None:
+    """`keys.spec_for` of a logged topic, under the robot id it names."""
+    robot = topic.split("/", 2)[1] if topic.count("/") >= 2 else ""
+    return keys.spec_for(topic, robot)
+
+
 def decode_record(rec: Record) -> BusMessage | None:
     """The bus message of a msgpack record, or None (unknown key or malformed payload)."""
-    robot = rec.topic.split("/", 2)[1] if rec.topic.count("/") >= 2 else ""
-    spec = keys.spec_for(rec.topic, robot)
+    spec = _topic_spec(rec.topic)
     if spec is None:
         return None
     try:
