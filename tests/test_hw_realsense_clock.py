@@ -65,6 +65,16 @@ def test_throttle_keeps_the_mean_rate(stream_hz: float, rate_hz: float) -> None:
     assert np.diff(passed).min() >= 1 / stream_hz - 1e-9
 
 
+@pytest.mark.parametrize("epoch_s", [0.0, 1797581017.1653104, 1797580828.1743486])
+def test_throttle_after_a_gap_passes_no_burst(epoch_s: float) -> None:
+    """Frames 20-22 of a 30 Hz stream lost, thinned to 10 Hz: the frames after the gap pass
+    at least half a period apart, at any epoch (the float sums differ)."""
+    throttle = Throttle(10.0)
+    frames = [n for n in range(60) if n not in (20, 21, 22)]
+    passed = [n for n in frames if throttle.due(epoch_s + n / 30)]
+    assert np.diff(passed).min() >= 2, passed
+
+
 # --- DepthCamera against a stand-in pyrealsense2 ---------------------------------------------
 
 

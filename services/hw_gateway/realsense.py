@@ -85,7 +85,9 @@ def depth_image(
 
 class Throttle:
     """Passes events at `rate_hz` on average out of a faster stream (deadline-based, so the
-    mean rate holds even when the stream rate is not a multiple)."""
+    mean rate holds even when the stream rate is not a multiple); after a gap it catches up by
+    at most half a period, so no two events pass closer than that (an event on the deadline
+    to the last bit, which the float sum of an epoch stamp decides, does not matter)."""
 
     def __init__(self, rate_hz: float) -> None:
         self.period_s = 1.0 / rate_hz
@@ -94,7 +96,7 @@ class Throttle:
     def due(self, now: float) -> bool:
         if self._due is not None and now < self._due:
             return False
-        base = now if self._due is None else max(self._due, now - self.period_s)
+        base = now if self._due is None else max(self._due, now - self.period_s / 2)
         self._due = base + self.period_s
         return True
 
