@@ -83,6 +83,7 @@ timing:  # Rates and maximum input ages (design point 7).
   max_age_feet_s: 0.1  # s [0.01, 5.0]: foot targets max age (legs hold after)
   max_age_joints_s: 0.1  # s [0.01, 5.0]: joint command max age (sim/hw hold after)
   max_age_depth_s: 0.5  # s [0.05, 10.0]: depth image max age for a snapshot
+  mode_period_s: 0.05  # s [0.0, 1.0]: legs repeat an unchanged control/mode this often (0: every tick)
 tilt:  # Body tilt controller (paper section 3.4).
   kp: 0.5  # rad/rad [0.0, 10.0]: proportional gain on the attitude error
   ki: 5.0  # 1/s [0.0, 100.0]: integral gain (rad of command per rad s of error)

@@ -268,6 +268,11 @@ class Timing:
     max_age_feet_s: float = _f(0.1, "s", 0.01, 5.0, "foot targets max age (legs hold after)")
     max_age_joints_s: float = _f(0.1, "s", 0.01, 5.0, "joint command max age (sim/hw hold after)")
     max_age_depth_s: float = _f(0.5, "s", 0.05, 10.0, "depth image max age for a snapshot")
+    # Every tick's control/mode cost each reader (5 of them) a delivery for no news; below half
+    # of the shortest max age it is read at, a repeat is never stale.
+    mode_period_s: float = _f(
+        0.05, "s", 0.0, 1.0, "legs repeat an unchanged control/mode this often (0: every tick)"
+    )
 
 
 @dataclass(frozen=True)
@@ -530,6 +535,12 @@ def _check_relations(cfg: RobotConfig) -> None:
             )
     if cfg.gait.min_step_frequency_hz > cfg.gait.max_step_frequency_hz:
         raise ConfigError("gait.min_step_frequency_hz must not exceed gait.max_step_frequency_hz")
+    t = cfg.timing
+    if 2.0 * t.mode_period_s > min(t.max_age_command_s, t.max_age_joints_s):
+        raise ConfigError(
+            f"timing.mode_period_s: {t.mode_period_s} s must be at most half of"
+            f" timing.max_age_command_s and max_age_joints_s (the ages control/mode is read at)"
+        )
     if cfg.camera.median_filter_px not in (0, 3, 5, 7):
         raise ConfigError("camera.median_filter_px: expected one of 0, 3, 5, 7")
     reach = leg.femur_m + leg.tibia_m

@@ -97,7 +97,7 @@ KEYS: dict[str, KeySpec] = {
             m.RobotMode,
             ("legs",),
             ("guidance", "planner", "tilt", *_SENSOR_SOURCES, "viz"),
-            "control rate, with cmd/joints",
+            "on a change, with cmd/joints; else every timing.mode_period_s",
         ),
         KeySpec(
             "guidance/mission",

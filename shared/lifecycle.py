@@ -5,14 +5,17 @@
                                       +--------- SITTING <------disarm----------+
     estop, from any state but DISARMED --> ESTOP --arm--> ARMING (disarm: DISARMED at once)
 
-legs own the state (`services/legs/lifecycle.py`) and publish it with every joint command
-(`control/mode`); the sim and the gateway latch an e-stop themselves, from `operator/command`,
-so it holds within one control tick even when legs are gone.
+legs own the state (`services/legs/lifecycle.py`) and publish it (`control/mode`) on every
+change, with the joint command of that tick, and between changes every `timing.mode_period_s`
+(`ModeBeat`); the sim and the gateway latch an e-stop themselves, from `operator/command`, so it
+holds within one control tick even when legs are gone.
 """
 
 from __future__ import annotations
 
 import enum
+from dataclasses import dataclass
+from typing import Any
 
 HARDWARE_CLOCK = "hw_gateway"  # the clock source that is the real robot
 
@@ -51,6 +54,31 @@ def too_old(action: OperatorAction, stamp: float, bus_time: float, max_age_s: fl
     """An arm or a walk stamped more than `max_age_s` before bus time `bus_time` (s): refused,
     as it would start the robot late (a stop, disarm or e-stop is taken whatever its age)."""
     return action in MOVING_ACTIONS and bus_time - stamp > max_age_s
+
+
+STAMP_EPS_S = 1e-6  # s: stamps closer than this are the same instant
+
+
+@dataclass
+class ModeBeat:
+    """When legs publish `control/mode`: on a change of state, torque or e-stop at once, else
+    once `period_s` of bus time has passed since the last one (a repeat says only "legs are
+    alive and unchanged"; every reader's maximum age is over twice the period)."""
+
+    period_s: float
+    last: Any | None = None  # the RobotMode published last
+
+    def due(self, mode: Any) -> bool:
+        """Publish `mode` (a RobotMode) now? Remembers it when it is."""
+        last = self.last
+        if (
+            last is not None
+            and (last.state, last.torque, last.estop) == (mode.state, mode.torque, mode.estop)
+            and 0.0 <= mode.stamp - last.stamp < self.period_s - STAMP_EPS_S
+        ):
+            return False
+        self.last = mode
+        return True
 
 
 def following(mode: object | None) -> bool:

@@ -1,5 +1,6 @@
 """The legs' life cycle core (services/legs/lifecycle.py): transitions as plain data, the
-arming ramp's speed, the stand-up and sit-down with the feet in place, the e-stop's hold."""
+arming ramp's speed, the stand-up and sit-down with the feet in place, the e-stop's hold;
+when legs publish control/mode (`ModeBeat`)."""
 
 from __future__ import annotations
 
@@ -11,8 +12,10 @@ import pytest
 from services.legs.lifecycle import LifeCycle, smoothstep
 from shared.config import RobotConfig
 from shared.geometry import body_fk, joint_limits, neutral_feet
+from shared.lifecycle import ModeBeat
 from shared.lifecycle import OperatorAction as A
 from shared.lifecycle import RobotState as S
+from shared.messages import RobotMode
 
 CFG = RobotConfig()
 DT = CFG.control_period_s
@@ -131,3 +134,30 @@ def test_a_measured_pose_with_nan_is_not_taken() -> None:
 
 def test_smoothstep() -> None:
     assert [smoothstep(u) for u in (-1.0, 0.0, 0.5, 1.0, 2.0)] == [0.0, 0.0, 0.5, 1.0, 1.0]
+
+
+def _mode(stamp: float, state: S = S.READY, estop: bool = False) -> RobotMode:
+    return RobotMode(stamp=stamp, tick=0, state=state.value, torque=state.torque, estop=estop)
+
+
+# (stamp s, state, estop) per tick at 50 Hz with a 0.05 s period -> published?
+BEATS = [
+    ((0.00, S.READY, False), True),  # the first
+    ((0.02, S.READY, False), False),
+    ((0.04, S.READY, False), False),
+    ((0.06, S.READY, False), True),  # a period since the last
+    ((0.08, S.ESTOP, True), True),  # a change: at once
+    ((0.10, S.ESTOP, True), False),
+    ((0.12, S.DISARMED, False), True),
+    ((0.02, S.DISARMED, False), True),  # bus time went back (a restarted sim): at once
+]
+
+
+def test_mode_is_published_on_a_change_at_once_else_every_period() -> None:
+    beat = ModeBeat(0.05)
+    assert [beat.due(_mode(*tick)) for tick, _ in BEATS] == [due for _, due in BEATS]
+
+
+def test_a_zero_mode_period_publishes_every_tick() -> None:
+    beat = ModeBeat(0.0)
+    assert all(beat.due(_mode(k * DT)) for k in range(10))

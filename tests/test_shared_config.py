@@ -53,6 +53,7 @@ BAD_VALUES = [
     ("guidance.walk_mode", "fly", ["guidance.walk_mode", "crab", "turn"]),
     ("camera.fill_holes", 1, ["camera.fill_holes", "true or false"]),
     ("gait.body_height_m", 0.35, ["gait.body_height_m", "femur_m + tibia_m"]),
+    ("timing.mode_period_s", 0.06, ["timing.mode_period_s", "half", "max_age_joints_s"]),
 ]
 
 

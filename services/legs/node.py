@@ -27,7 +27,7 @@ import numpy as np
 
 from services.legs.core import LegController, LegOutput
 from services.legs.lifecycle import LifeCycle
-from shared.lifecycle import HARDWARE_CLOCK, OperatorAction, RobotState, too_old
+from shared.lifecycle import HARDWARE_CLOCK, ModeBeat, OperatorAction, RobotState, too_old
 from shared.messages import JointCommand, Message, OperatorCommand, RobotMode
 from shared.runtime import Node, Service, Tick, Timing, service_main
 
@@ -61,6 +61,7 @@ def build(node: Node, args: argparse.Namespace) -> Service:
     joints_in = node.subscribe("sensors/joints", max_age_s=timing.max_age_joints_s)
     legs = node.per_epoch(lambda: LegController(cfg))  # a restarted sim stands neutral
     life = node.per_epoch(lambda: LifeCycle(cfg, RobotState(cfg.lifecycle.power_up)))
+    beat = node.per_epoch(lambda: ModeBeat(timing.mode_period_s))
 
     def on_operator(msg: OperatorCommand, _tick: Tick) -> None:
         action = OperatorAction(msg.action)
@@ -102,7 +103,8 @@ def build(node: Node, args: argparse.Namespace) -> Service:
             estop=core.estop,
         )
         node.details["life_cycle"] = core.state.value
-        return [mode, JointCommand(stamp=clock.stamp, tick=clock.tick, position=q.copy())]
+        command = JointCommand(stamp=clock.stamp, tick=clock.tick, position=q.copy())
+        return [mode, command] if beat.current.due(mode) else [command]
 
     return Service(outputs=["control/mode", "cmd/joints"], tick=on_tick, on={operator: on_operator})
 
