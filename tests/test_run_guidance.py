@@ -4,11 +4,12 @@ figures, on the summary computed from the MCAP recording."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
-from test_run_scenarios import run_scenario
+from test_run_scenarios import SQUARE_RUN, run_scenario
 
 pytestmark = pytest.mark.integration
 
@@ -26,8 +27,9 @@ def check_mission(s: dict[str, Any]) -> None:
     assert s["completion_time_s"] is not None
 
 
-def test_waypoints_square_stays_on_the_track(tmp_path: Path) -> None:
-    s = run_scenario(tmp_path, "waypoints-square")
+@SQUARE_RUN
+def test_waypoints_square_stays_on_the_track(scenario_runs: Callable[..., dict[str, Any]]) -> None:
+    s = scenario_runs("waypoints-square")
     check_mission(s)
     cross = s["cross_track_error_m"]  # truth against guidance's own ground track
     assert cross["rms"] < 0.03 and cross["max"] < 0.08, cross

@@ -77,6 +77,8 @@ def check_walk(s: dict[str, Any], crab_deg: float) -> None:
 # The flat-straight runs are test_run_terrain's foothold runs as well (`scenario_runs`).
 SHARED_RUN = pytest.mark.xdist_group("flat-straight")
 SHARED_RUN_PX = pytest.mark.xdist_group("flat-straight-phantomx")
+# The default robot's waypoints-square (115 s of sim) serves test_run_guidance and test_run_steer.
+SQUARE_RUN = pytest.mark.xdist_group("waypoints-square")
 # (scenario, robot config, crab angle commanded, expected distance in m or None)
 WALKS = [
     pytest.param("flat-straight", ROBOTS[0], 0.0, 2.0, id="flat-straight", marks=SHARED_RUN),

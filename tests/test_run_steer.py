@@ -4,11 +4,13 @@ while crabbing, and the default (turn) mode on the square, `hexapod run` as a us
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 from conftest import ROBOTS, robot_id
-from test_run_scenarios import near_deg, run_scenario
+from test_run_scenarios import SQUARE_RUN, near_deg, run_scenario
 
 pytestmark = pytest.mark.integration
 
@@ -39,14 +41,16 @@ def test_crab_onto_a_step_looks_where_it_walks(
 @pytest.mark.parametrize(
     "config",
     [
-        pytest.param(ROBOTS[0], id="robot"),
+        pytest.param(ROBOTS[0], id="robot", marks=SQUARE_RUN),
         pytest.param(ROBOTS[1], id="phantomx"),
     ],
 )
-def test_waypoints_square_in_the_default_mode(tmp_path: Path, config: str) -> None:
+def test_waypoints_square_in_the_default_mode(
+    scenario_runs: Callable[..., dict[str, Any]], config: str
+) -> None:
     """4/4 waypoints on track, every foothold measured (declared flat at the start): the
     turns in place at the corners land on ground the kept snapshots saw on the way in."""
-    s = run_scenario(tmp_path, "waypoints-square", "--config", config)
+    s = scenario_runs("waypoints-square", config)
     assert not s["fell"] and s["missed_ticks"] == 0
     assert s["waypoints_reached"] == s["waypoints_total"] == 4, s["completion_time_s"]
     assert s["cross_track_error_m"]["rms"] < 0.03, s["cross_track_error_m"]
