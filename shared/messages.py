@@ -88,6 +88,11 @@ def counts(doc: str = "") -> Any:
     return field(metadata={"values": (0, 2**63 - 1), "doc": doc})
 
 
+def flag(doc: str = "") -> Any:
+    """A bool field added later: false where an older publisher or recording lacks it."""
+    return field(default_factory=bool, metadata={"doc": doc})
+
+
 def data(doc: str = "") -> Any:
     """A map of names (strings) to any plain data (strings, numbers, lists, maps)."""
     return field(metadata={"doc": doc})
@@ -129,6 +134,11 @@ def stamp_field() -> Any:
 def _encode_array(a: np.ndarray) -> dict[str, Any]:
     # tobytes is C order for any layout; a 0-d array travels as one element of shape [1].
     return {"dtype": a.dtype.str, "shape": list(a.shape) or [1], "data": a.tobytes()}
+
+
+def _wire(v: Any) -> Any:
+    """A field's value as msgpack carries it."""
+    return _encode_array(v) if isinstance(v, np.ndarray) else v
 
 
 ARRAY_RECORD = frozenset(("dtype", "shape", "data"))
@@ -296,8 +306,9 @@ _LATER: dict[type, dict[str, Callable[[], Any]]] = {}  # fields added later: the
 
 
 def _later_fields(cls: type) -> dict[str, Callable[[], Any]]:
-    """Name -> default factory of the fields of `cls` added later (`arr(..., empty=True)`):
-    a payload of an older publisher or recording without them decodes with their defaults."""
+    """Name -> default factory of the fields of `cls` added later (`arr(..., empty=True)`,
+    `flag`): a payload of an older publisher or recording without them decodes with their
+    defaults."""
     later = _LATER.get(cls)
     if later is None:
         later = _LATER[cls] = {
@@ -343,7 +354,7 @@ def encode(msg: Message) -> bytes:
     out: dict[str, Any] = {}
     for name in names:
         v = getattr(msg, name)
-        out[name] = _encode_array(v) if isinstance(v, np.ndarray) else v
+        out[name] = _wire(v)
     return msgpack.packb(out, use_bin_type=True)
 
 
@@ -366,7 +377,7 @@ def decode(cls: type[M], payload: bytes | bytearray | memoryview) -> M:
         later = _later_fields(cls)
         if not missing <= later.keys():
             raise DecodeError(f"{cls.NAME}: missing field {sorted(missing - later.keys())[0]}")
-        raw.update((name, _encode_array(later[name]())) for name in missing)
+        raw.update((name, _wire(later[name]())) for name in missing)
     values = {name: check(where, raw[name]) for name, where, check in schema}
     for group in cls.SAME_LENGTH:
         if len({len(values[name]) for name in group}) > 1:
@@ -460,12 +471,15 @@ class JointCommand(Message):
 @dataclass(frozen=True)
 class MotionCommand(Message):
     """What the planner should walk: speed (m/s) in direction `crab` (rad from body +x,
-    counter-clockwise) while turning at `yaw_rate` (rad/s, counter-clockwise)."""
+    counter-clockwise) while turning at `yaw_rate` (rad/s, counter-clockwise). `settle`: this
+    zero command ends the mission, so the planner settles on six feet at once; any other zero
+    command (a stale fix, a pause) halts with the swing feet up, ready to resume the step."""
 
     NAME: ClassVar[str] = "MotionCommand"
     speed: float = num(-10.0, 10.0, "m/s")
     crab: float = num(-TURN, TURN, "rad")
     yaw_rate: float = num(-10.0, 10.0, "rad/s")
+    settle: bool = flag("the mission is done: settle on six feet now (no halt)")
 
 
 @dataclass(frozen=True)

@@ -360,6 +360,8 @@ def test_guidance_turns_to_the_final_heading_at_the_last_waypoint(final: float) 
     last = states.index("turning", states.index("tracking"))  # the turn after the track
     assert all(c.speed == 0.0 for c, _ in outs[last:])
     assert all(p.waypoints_reached == 1 and not p.done for _, p in outs[last:] if p.state != DONE)
+    # the planner settles on six feet once the heading is reached, not before
+    assert all(c.settle == (p.state == DONE) for c, p in outs[last:])
     assert abs(math.remainder(yaw - final, 2 * math.pi)) <= TOLERANCE
     assert math.dist(pos, (1.0, 0.0)) < 0.05
 
@@ -438,8 +440,8 @@ def test_guidance_stale_lps_stops_and_resumes() -> None:
     for t in (0.2, 0.3):
         for xy, yaw in ((None, 0.0), (XY([0.0, 0.02]), None)):
             cmd, out = tick(g, t, xy, yaw)
-            assert out.state == STALE
-            assert (cmd.speed, cmd.crab, cmd.yaw_rate) == (0.0, 0.0, 0.0)
+            assert out.state == STALE  # a halt, not the mission's end: the step resumes
+            assert (cmd.speed, cmd.crab, cmd.yaw_rate, cmd.settle) == (0.0, 0.0, 0.0, False)
     back, resumed = tick(g, 0.4, XY([0.0, 0.02]), 0.0)
     assert resumed.state == TRACKING and back.speed == moving.speed
     assert resumed.leg_index == tracking.leg_index
@@ -448,11 +450,13 @@ def test_guidance_stale_lps_stops_and_resumes() -> None:
 def test_guidance_done_stays_done_without_sensors_or_when_pushed_off() -> None:
     g = mission((1.0, 0.0))
     tick(g, 0.0, XY([0.0, 0.0]), 0.0)
-    assert tick(g, 0.1, XY([1.2, 0.0]), 0.0)[1].state == DONE
-    assert tick(g, 0.2, None, None)[1].state == DONE
+    cmd, out = tick(g, 0.1, XY([1.2, 0.0]), 0.0)
+    assert out.state == DONE and cmd.settle  # the planner settles on six feet at once
+    cmd, out = tick(g, 0.2, None, None)
+    assert out.state == DONE and cmd.settle
     # pushed back behind the last waypoint: the mission is over, it does not walk back
     cmd, out = tick(g, 0.3, XY([0.5, 0.4]), 0.0)
-    assert out.state == DONE and (cmd.speed, cmd.crab, cmd.yaw_rate) == (0, 0, 0)
+    assert out.state == DONE and (cmd.speed, cmd.crab, cmd.yaw_rate) == (0, 0, 0) and cmd.settle
     assert out.waypoints_reached == out.waypoints_total == 1
 
 
@@ -500,6 +504,7 @@ def test_guidance_script_mode_publishes_the_timed_commands() -> None:
 def test_guidance_without_script_or_mission_is_idle() -> None:
     cmd, out = tick(guidance(), 1.0, XY([0.0, 0.0]), 0.0)
     assert out.state == IDLE and (cmd.speed, cmd.crab, cmd.yaw_rate) == (0, 0, 0)
+    assert not cmd.settle  # no mission ended: a halt
     assert out.waypoints_total == 0
 
 

@@ -196,7 +196,16 @@ def landing_errors(trace: Trace) -> list[float]:
     ]
 
 
-def constant(speed: float, crab_deg: float, yaw_dps: float = 0.0, until: float = math.inf):
+def constant(
+    speed: float,
+    crab_deg: float,
+    yaw_dps: float = 0.0,
+    until: float = math.inf,
+    settle_at: float = math.inf,
+):
+    """The command at t: walk until `until`, then zero; from `settle_at` on, zero with
+    `settle` set (guidance: the mission is done)."""
+
     def command(t: float) -> MotionCommand:
         on = t < until
         return MotionCommand(
@@ -204,6 +213,7 @@ def constant(speed: float, crab_deg: float, yaw_dps: float = 0.0, until: float =
             speed=speed if on else 0.0,
             crab=math.radians(crab_deg),
             yaw_rate=math.radians(yaw_dps) if on else 0.0,
+            settle=t >= settle_at,
         )
 
     return command
@@ -305,6 +315,36 @@ def test_halts_quickly_holds_the_feet_then_stands_at_neutral() -> None:
     # foot targets never jump
     feet = np.array([o.feet for o in trace.out])
     assert np.linalg.norm(np.diff(feet, axis=0), axis=2).max() < 0.01
+
+
+@pytest.mark.parametrize("halted_s", [0.0, 1.0])
+def test_the_missions_end_settles_on_six_feet_at_once(halted_s: float) -> None:
+    """A zero command with `settle` (guidance: the mission is done), while walking or from a
+    halt: no tripod stance of gait.halt_hold_s; the swing in progress ends, then one step per
+    tripod to neutral, all six feet down within three steps at the slowest step rate."""
+    stop_at, gait = 4.0, CFG.gait
+    settle_at = stop_at + halted_s
+    walk = constant(0.1, 30.0, until=stop_at, settle_at=settle_at)
+    trace, _ = simulate(walk, settle_at + 4.0)
+    t, states, steps = np.array(trace.t), trace.states(), [o.step_index for o in trace.out]
+    settle = int(np.searchsorted(t, settle_at - 1e-9))
+    assert (PlannerState.HALTED in states[:settle]) == (halted_s > 0)
+    assert states[settle] is PlannerState.STOPPING
+    stand = states.index(PlannerState.STANDING, settle)
+    assert set(states[settle:stand]) == {PlannerState.STOPPING}
+    assert all(s is PlannerState.STANDING for s in states[stand:])
+    assert steps[stand] - steps[settle] == 2
+    ticks = 3 * 0.5 / gait.min_step_frequency_hz / DT  # three steps, f >= f_min
+    assert stand - settle <= ticks < gait.halt_hold_s / DT
+    final = trace.out[-1]
+    assert not final.swing.any() and final.step_frequency_hz == 0.0
+    assert final.feet == pytest.approx(neutral_feet(CFG), abs=1e-9)
+    v = np.diff(trace.poses()[:, :2], axis=0) / DT
+    assert np.linalg.norm(np.diff(v, axis=0), axis=1).max() <= gait.halt_decel_mps2 * DT * 1.05
+    still = window(trace, t[stand], t[-1])
+    assert np.ptp(still, axis=0) == pytest.approx(np.zeros(4), abs=1e-12)
+    feet = np.array([o.feet for o in trace.out])
+    assert np.linalg.norm(np.diff(feet, axis=0), axis=2).max() < 0.01  # no target jumps
 
 
 def test_halt_resumes_the_step_where_it_stopped() -> None:

@@ -10,6 +10,8 @@ from typing import Any
 import pytest
 from test_run_scenarios import run_scenario
 
+from hexapod.runlog import read_log
+
 pytestmark = pytest.mark.integration
 
 # Body roll and pitch with tilt on, the issue's criterion: max under 2 deg.
@@ -17,13 +19,19 @@ MAX_TILT_DEG = 2.0
 
 
 def check_mission(s: dict[str, Any]) -> None:
-    """No fall, every tick answered, and the whole mission done."""
+    """No fall, every tick answered, the whole mission done, and the robot standing on six
+    feet at the end."""
     assert not s["fell"]
     assert s["missed_ticks"] == 0
     assert all(v == 0 for v in s["decode_errors"].values())
     assert s["waypoints_total"] > 0
     assert s["waypoints_reached"] == s["waypoints_total"], s["completion_time_s"]
     assert s["completion_time_s"] is not None
+    # the mission's end settles on six feet at once (no tripod halt of gait.halt_hold_s)
+    log = read_log(s["_record"])
+    feet, truth = log.get("control/feet")[-1], log.get("truth/state")[-1]
+    assert feet.state == "standing" and not feet.swing.any(), feet.state
+    assert truth.contact.all(), truth.contact
 
 
 def test_waypoints_square_stays_on_the_track(tmp_path: Path) -> None:

@@ -258,3 +258,13 @@ def test_a_payload_without_the_fields_added_later_decodes_with_their_defaults() 
     del old["valid"]
     with pytest.raises(m.DecodeError, match="missing field valid"):
         m.decode(m.HeightReply, msgpack.packb(old, use_bin_type=True))
+
+
+def test_a_motion_command_without_settle_decodes_as_a_halt() -> None:
+    """A recording from before MotionCommand.settle: its zero commands are halts."""
+    raw = msgpack.unpackb(m.MotionCommand(1.0, 0.0, 0.0, 0.0, settle=True).encode())
+    assert raw.pop("settle") is True
+    back = m.decode(m.MotionCommand, msgpack.packb(raw, use_bin_type=True))
+    assert back == m.MotionCommand(1.0, 0.0, 0.0, 0.0) and back.settle is False
+    with pytest.raises(m.DecodeError, match="settle: expected true or false"):
+        m.decode(m.MotionCommand, msgpack.packb({**raw, "settle": 1}, use_bin_type=True))

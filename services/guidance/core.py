@@ -286,12 +286,13 @@ class GuidanceState(Enum):
     STALE_STOP = "stale_stop"  # mission, but the LPS fix (older than timing.max_age_lps_s) or
     #                            the IMU yaw is stale: a zero command, the planner halts at once
     #                            and resumes the step when the fix returns
-    DONE = "done"  # the last waypoint is reached: zero command
+    DONE = "done"  # the last waypoint is reached: zero command that settles the robot
 
 
-def still(t: float) -> MotionCommand:
-    """The zero command at bus time `t` (s): stand, or halt."""
-    return MotionCommand(stamp=t, speed=0.0, crab=0.0, yaw_rate=0.0)
+def still(t: float, settle: bool = False) -> MotionCommand:
+    """The zero command at bus time `t` (s): stand, or halt; `settle`: the mission is done,
+    the planner settles on six feet at once (MotionCommand.settle)."""
+    return MotionCommand(stamp=t, speed=0.0, crab=0.0, yaw_rate=0.0, settle=settle)
 
 
 def fix_xy(msg: LpsFix | None) -> tuple[float, np.ndarray] | None:
@@ -381,7 +382,7 @@ class Guidance:
         if self._waypoints is None:
             return self._scripted(t, yaw)
         if self.done:
-            return GuidanceState.DONE, still(t)  # stays done whatever the sensors say
+            return GuidanceState.DONE, still(t, settle=True)  # whatever the sensors say
         if position is None or yaw is None:
             return GuidanceState.STALE_STOP, still(t)
         if self._points is None:
@@ -444,14 +445,14 @@ class Guidance:
     def _final_turn(self, t: float, yaw: float) -> tuple[GuidanceState, MotionCommand]:
         """At the last waypoint: turn in place to the final heading, DONE within tolerance."""
         if self._final_heading is None:
-            return GuidanceState.DONE, still(t)
+            return GuidanceState.DONE, still(t, settle=True)
         error = float(wrap_angle(self._final_heading - yaw))
         if not self._in_place.active and abs(error) > self._turn.tolerance:
             self._in_place.start(error)  # at the waypoint: any error beyond the tolerance
         rate = self._in_place.update(error, 0.0, self._step_end)
         if rate is None:
             self._aligned = True
-            return GuidanceState.DONE, still(t)
+            return GuidanceState.DONE, still(t, settle=True)
         return GuidanceState.TURNING, MotionCommand(stamp=t, speed=0.0, crab=0.0, yaw_rate=rate)
 
     def _progress(self, t: float, state: GuidanceState) -> GuidanceProgress:

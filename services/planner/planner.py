@@ -52,8 +52,10 @@ Stop (decision). A zero or stale command halts quickly (gait.halt_decel_mps2, 0.
 stops on a stale LPS fix, and a robot that does not know where it is should not walk on.
 Frozen, the support tripod carries the body (statically stable: the body centre is well
 inside its triangle) and nothing moves; when the command returns the step goes on from where
-it stopped, so a short dropout costs no steps. Only a zero command that lasts
-gait.halt_hold_s (the mission is done) settles the robot on six feet at neutral.
+it stopped, so a short dropout costs no steps. A zero command that lasts gait.halt_hold_s
+settles the robot on six feet at neutral. The mission's end settles at once: guidance's zero
+command with `settle` set (MotionCommand.settle, DONE) goes straight to STOPPING (the swing in
+progress ends, then the final steps to neutral), not to a halt on three feet.
 
 Hold (decision; `gait.blind_footholds: hold`, else the blind foothold is stepped on and
 counted). A step whose swing foothold is blind (neither measured nor declared flat,
@@ -151,14 +153,15 @@ class PlannerState(enum.Enum):
     #                                commands ignored
     STANDING = "standing"  # all six feet down and still; a non-zero command starts walking
     WALKING = "walking"  # tripod gait following the (ramped) non-zero command
-    HALTING = "halting"  # zero or stale command: the speed ramps down at gait.halt_decel_mps2
-    #                      while the gait goes on; at zero speed HALTED
+    HALTING = "halting"  # zero or stale command (not `settle`): the speed ramps down at
+    #                      gait.halt_decel_mps2 while the gait goes on; at zero speed HALTED
     HALTED = "halted"  # the gait frozen with the feet where they are: the support tripod holds
     #                    the body (statically stable), the swing tripod waits in the air; a
     #                    non-zero command resumes the step where it stopped; after
     #                    gait.halt_hold_s of zero command STOPPING
-    STOPPING = "stopping"  # the swing in progress ends, then each tripod makes one more step
-    #                        to neutral (at zero speed), then STANDING
+    STOPPING = "stopping"  # after a halt, or at once on a `settle` command (the mission is
+    #                        done): the speed ramps down as in HALTING, the swing in progress
+    #                        ends, then each tripod makes one more step to neutral, STANDING
     HOLDING = "holding"  # a swing foothold of the step was blind (neither measured nor declared
     #                      flat, `heights.footing`): the step was not taken, all six feet stand
     #                      where they are and the body stopped at once; a command that differs
@@ -390,13 +393,18 @@ def forecast(
         rate, h = 2.0 * f, inputs.dt
 
 
-def next_mode(mode: Mode, stamp: float, target: np.ndarray, twist: np.ndarray, gait: Gait) -> Mode:
+def next_mode(
+    mode: Mode, stamp: float, target: np.ndarray, twist: np.ndarray, gait: Gait, settle: bool
+) -> Mode:
     """The transitions of `PlannerState` (see there) at bus time `stamp` (s), for the
-    command's `target` twist and the ramped `twist`."""
+    command's `target` twist, the ramped `twist`, and whether a zero command is to `settle`
+    (the mission is done: no halt)."""
     if _moving(target):
         return Mode(PlannerState.WALKING)
     if mode.state is PlannerState.HOLDING:
         return Mode(PlannerState.STANDING)
+    if settle and mode.state in (PlannerState.WALKING, PlannerState.HALTING, PlannerState.HALTED):
+        return Mode(PlannerState.STOPPING, final_steps=FINAL_STEPS)
     if mode.state is PlannerState.WALKING:
         mode = replace(mode, state=PlannerState.HALTING)
     if mode.state is PlannerState.HALTING and not np.any(twist):
@@ -551,7 +559,8 @@ class FootPlanner:
         now = self.now
         now.twist, now.frequency = self._twist_tick.next(now.twist, inputs, self.params)
         if not held:
-            self.mode = next_mode(self.mode, stamp, inputs.target, now.twist, self.params.gait)
+            settle = command is not None and command.settle  # the mission's end
+            self.mode = next_mode(self.mode, stamp, target, now.twist, self.params.gait, settle)
         request = None
         if self.mode.state not in (
             PlannerState.STANDING,
