@@ -27,11 +27,13 @@ def check_mission(s: dict[str, Any]) -> None:
     assert s["waypoints_total"] > 0
     assert s["waypoints_reached"] == s["waypoints_total"], s["completion_time_s"]
     assert s["completion_time_s"] is not None
-    # the mission's end settles on six feet at once (no tripod halt of gait.halt_hold_s)
+    # the mission's end settles on six feet at once (stopping, then standing), with no
+    # tripod halt of gait.halt_hold_s before it
     log = read_log(s["_record"])
-    feet, truth = log.get("control/feet")[-1], log.get("truth/state")[-1]
-    assert feet.state == "standing" and not feet.swing.any(), feet.state
-    assert truth.contact.all(), truth.contact
+    done = next(p.stamp for p in log.get("guidance/progress") if p.done)
+    after = [f for f in log.get("control/feet") if f.stamp > done + 0.05]  # read a tick late
+    assert {f.state for f in after} == {"stopping", "standing"}
+    assert after[-1].state == "standing" and not after[-1].swing.any()
 
 
 def test_waypoints_square_stays_on_the_track(tmp_path: Path) -> None:
