@@ -11,6 +11,8 @@ from typing import Any
 import pytest
 from test_run_scenarios import SQUARE_RUN, run_scenario
 
+from hexapod.runlog import read_log
+
 pytestmark = pytest.mark.integration
 
 # Body roll and pitch with tilt on, the issue's criterion: max under 2 deg.
@@ -18,13 +20,21 @@ MAX_TILT_DEG = 2.0
 
 
 def check_mission(s: dict[str, Any]) -> None:
-    """No fall, every tick answered, and the whole mission done."""
+    """No fall, every tick answered, the whole mission done, and the robot standing on six
+    feet at the end."""
     assert not s["fell"]
     assert s["missed_ticks"] == 0
     assert all(v == 0 for v in s["decode_errors"].values())
     assert s["waypoints_total"] > 0
     assert s["waypoints_reached"] == s["waypoints_total"], s["completion_time_s"]
     assert s["completion_time_s"] is not None
+    # the mission's end settles on six feet at once (stopping, then standing), with no
+    # tripod halt of gait.halt_hold_s before it
+    log = read_log(s["_record"])
+    done = next(p.stamp for p in log.get("guidance/progress") if p.done)
+    after = [f for f in log.get("control/feet") if f.stamp > done + 0.05]  # read a tick late
+    assert {f.state for f in after} == {"stopping", "standing"}
+    assert after[-1].state == "standing" and not after[-1].swing.any()
 
 
 @SQUARE_RUN
