@@ -18,6 +18,8 @@ from shared.config import Gait
 from shared.messages import BLIND, FLAT, MEASURED
 
 RISE_BY_S = 0.5  # step progress (1) by which a rising body reaches its new height
+SHADOW_DROP_M = 0.006  # m, lower ground this far below the last support height is a drop's
+#                        lower side (edges.EDGE_M: less is depth noise between two views)
 
 
 @dataclass(frozen=True)
@@ -55,13 +57,17 @@ def foot_height_from_terrain(
     return body_z + float(plan_z @ offset)
 
 
-def step_heights(lift_z: float, end_z: float | None, gait: Gait) -> StepHeights:
+def step_heights(
+    lift_z: float, end_z: float | None, gait: Gait, lower_z: float | None = None
+) -> StepHeights:
     """The sec. 3.1.3 rules for one swing from `lift_z` (m) onto terrain `end_z` (m, None =
-    unknown): an unknown end or a rise above max_step_up_m keeps lift_z; start_z = max(lift_z,
-    end_z); apex_z = start_z + step_height_m; the travel ends at over_z = start_z (a step
-    down drops last)."""
+    unknown): an unknown end or a rise above max_step_up_m keeps lift_z, or lands on `lower_z`
+    (m, a blind foothold's `shadow_floor`) where that is given and more than SHADOW_DROP_M
+    below lift_z (a drop's shadow); start_z = max(lift_z, end_z); apex_z = start_z +
+    step_height_m; the travel ends at over_z = start_z (a step down drops last)."""
     known = end_z is not None and end_z - lift_z <= gait.max_step_up_m
-    end = end_z if known else lift_z
+    dropped = lower_z is not None and lower_z < lift_z - SHADOW_DROP_M
+    end = end_z if known else lower_z if dropped else lift_z
     start = max(lift_z, end)
     return StepHeights(lift_z, start, start + gait.step_height_m, end, known, start)
 

@@ -796,7 +796,8 @@ class FootPlanner:
                 if leg in terrain
                 else None
             )
-            heights[leg] = step_heights(heights[leg].lift_z, z, gait)
+            lower = None if z is not None or req.flat[k] else self._shadow_floor(req, k)
+            heights[leg] = step_heights(heights[leg].lift_z, z, gait, lower)
             feet[leg] = footing(heights[leg], bool(req.flat[k]))
         target = body_target(now.ground, heights, self.params)
         body = step.body.retargeted(now.s, target) if started else step.body.replanned(target)
@@ -819,6 +820,20 @@ class FootPlanner:
             footing=feet,
             body=body,
             request=replace(req, replied=True),
+        )
+
+    def _shadow_floor(self, req: Request, k: int) -> float | None:
+        """Plan-frame height (m) of the lowest terrain remembered within a stride (2 S_s) of
+        the request's blind foothold k, which `step_heights` lands on below a drop (a drop's
+        shadow hides the ground just past its edge; the lower ground is seen past the shadow,
+        where the same leg's next foothold grid was probed); None under `hold` or where
+        nothing is remembered there."""
+        gait, fh = self.params.gait, req.footholds
+        lowest = self.terrain.lowest(fh.world_xy[k], 2.0 * gait.step_size_m)
+        if gait.blind_footholds != "step" or not np.isfinite(lowest):
+            return None
+        return foot_height_from_terrain(
+            lowest, fh.world_xy[k], fh.body_pose, req.body_z, req.plan_z
         )
 
     def _blind(self, step: Step) -> bool:
