@@ -208,3 +208,20 @@ def edge_shift(
             return shift.copy()
         best, best_margin = shift, m
     return best.copy()
+
+
+def shadow_floor(
+    point: np.ndarray, lift_z: float, xy: np.ndarray, z: np.ndarray, reach_m: float
+) -> float:
+    """The lower side (m) of a drop that an unmeasured foothold `point` (2,) m lies beyond, from
+    the remembered terrain (`xy` (n, 2) m, `z` (n,) m, the frame of `lift_z`): the lowest point
+    within `reach_m` (m) more than EDGE_M below the leg's support height `lift_z` (m), where no
+    point at about lift_z (not that low) lies within SAFE_M of it. A drop's shadow hides the
+    ground just past its edge while the upper side is seen up to the edge and the lower one past
+    the shadow; a foothold that near the upper side may stand on the edge. nan: no such drop."""
+    d = np.hypot(*(np.asarray(xy) - point).T)
+    near = d < reach_m
+    low = z < lift_z - EDGE_M
+    if not (near & low).any() or (~low & (d < SAFE_M)).any():
+        return np.nan
+    return float(z[near & low].min())

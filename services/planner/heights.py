@@ -18,8 +18,6 @@ from shared.config import Gait
 from shared.messages import BLIND, FLAT, MEASURED
 
 RISE_BY_S = 0.5  # step progress (1) by which a rising body reaches its new height
-SHADOW_DROP_M = 0.006  # m, lower ground this far below the last support height is a drop's
-#                        lower side (edges.EDGE_M: less is depth noise between two views)
 
 
 @dataclass(frozen=True)
@@ -61,13 +59,13 @@ def step_heights(
     lift_z: float, end_z: float | None, gait: Gait, lower_z: float | None = None
 ) -> StepHeights:
     """The sec. 3.1.3 rules for one swing from `lift_z` (m) onto terrain `end_z` (m, None =
-    unknown): an unknown end or a rise above max_step_up_m keeps lift_z, or lands on `lower_z`
-    (m, a blind foothold's `shadow_floor`) where that is given and more than SHADOW_DROP_M
-    below lift_z (a drop's shadow); start_z = max(lift_z, end_z); apex_z = start_z +
-    step_height_m; the travel ends at over_z = start_z (a step down drops last)."""
+    unknown): an unknown end or a rise above max_step_up_m keeps lift_z, or lands on
+    `lower_z` (m) where given (a blind foothold beyond a drop, `edges.shadow_floor`);
+    start_z = max(lift_z, end_z); apex_z = start_z + step_height_m; the travel ends at
+    over_z = start_z (a step down drops last)."""
     known = end_z is not None and end_z - lift_z <= gait.max_step_up_m
-    dropped = lower_z is not None and lower_z < lift_z - SHADOW_DROP_M
-    end = end_z if known else lower_z if dropped else lift_z
+    unknown_z = lift_z if lower_z is None else lower_z
+    end = end_z if known and end_z is not None else unknown_z
     start = max(lift_z, end)
     return StepHeights(lift_z, start, start + gait.step_height_m, end, known, start)
 

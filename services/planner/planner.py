@@ -83,7 +83,7 @@ from services.planner.clearance import (
     raised_by,
     uncleared,
 )
-from services.planner.edges import EdgeMemory, edge_shift, probe_points
+from services.planner.edges import EdgeMemory, edge_shift, probe_points, shadow_floor
 from services.planner.estimator import (
     LPS_Z_TAU_S,
     PoseEstimator,
@@ -796,8 +796,9 @@ class FootPlanner:
                 if leg in terrain
                 else None
             )
-            lower = None if z is not None or req.flat[k] else self._shadow_floor(req, k)
-            heights[leg] = step_heights(heights[leg].lift_z, z, gait, lower)
+            lift_z = heights[leg].lift_z
+            lower = None if z is not None or req.flat[k] else self._shadow_floor(req, k, lift_z)
+            heights[leg] = step_heights(lift_z, z, gait, lower)
             feet[leg] = footing(heights[leg], bool(req.flat[k]))
         target = body_target(now.ground, heights, self.params)
         body = step.body.retargeted(now.s, target) if started else step.body.replanned(target)
@@ -822,19 +823,20 @@ class FootPlanner:
             request=replace(req, replied=True),
         )
 
-    def _shadow_floor(self, req: Request, k: int) -> float | None:
-        """Plan-frame height (m) of the lowest terrain remembered within a stride (2 S_s) of
-        the request's blind foothold k, which `step_heights` lands on below a drop (a drop's
-        shadow hides the ground just past its edge; the lower ground is seen past the shadow,
-        where the same leg's next foothold grid was probed); None under `hold` or where
-        nothing is remembered there."""
+    def _shadow_floor(self, req: Request, k: int, lift_z: float) -> float | None:
+        """Plan-frame height (m) the request's blind foothold k lands on under
+        `gait.blind_footholds: step` when it lies beyond a drop from its support height
+        `lift_z` (m, plan frame): the drop's lower side (`edges.shadow_floor`) within a stride
+        (2 S_s: the same leg's next foothold grid was probed past the shadow). None under
+        `hold` or where no drop is seen (the last support height, the paper's fallback)."""
         gait, fh = self.params.gait, req.footholds
-        lowest = self.terrain.lowest(fh.world_xy[k], 2.0 * gait.step_size_m)
-        if gait.blind_footholds != "step" or not np.isfinite(lowest):
+        if gait.blind_footholds != "step":
             return None
-        return foot_height_from_terrain(
-            lowest, fh.world_xy[k], fh.body_pose, req.body_z, req.plan_z
-        )
+        at = fh.world_xy[k]
+        plan_0 = foot_height_from_terrain(0.0, at, fh.body_pose, req.body_z, req.plan_z)
+        mem = self.terrain
+        lower = shadow_floor(at, lift_z - plan_0, mem.xy, mem.z, 2.0 * gait.step_size_m)
+        return None if np.isnan(lower) else plan_0 + lower
 
     def _blind(self, step: Step) -> bool:
         """A swing foothold of `step` is blind and blind steps are held (gait.blind_footholds)."""
