@@ -26,6 +26,7 @@ from services.planner.edges import (
     grid_jumps,
     line_jumps,
     probe_points,
+    shadow_floor,
     spikes,
 )
 from services.planner.footholds import predict_footholds, world_yaw
@@ -315,3 +316,71 @@ def test_a_world_shift_moves_the_prediction_by_as_much(yaw, offset, shift) -> No
     np.testing.assert_allclose(
         predict_footholds(*frame, moved) - predict_footholds(*frame, td), [shift], atol=1e-12
     )
+
+
+# A blind foothold beyond a drop lands on its lower side (D33), as data: PhantomX step-down's
+# step 7 of leg 1. The platform (50 mm) measured up to a swing path point at x = 0.85 m, its
+# edge at 0.86, the floor (2 mm) measured only in the leg's next foothold grid at 1.10-1.15;
+# the foothold at 0.925 lies in the shadow between.
+PLATFORM_Z, FLOOR_Z = 0.05, 0.002  # m
+TOP_XY = np.array([[0.85, -0.167], [0.77, -0.15], [0.74, -0.2]])  # m, the platform's points
+FLOOR_XY = probe_points(np.array([[1.125, -0.151]]))  # m, the floor's
+SHADOWED = np.array([0.925, -0.152])  # m, the foothold
+REACH = 0.2  # m, a stride of the PhantomX (2 S_s)
+
+
+def remembered(top_xy: np.ndarray, floor_z: float = FLOOR_Z) -> tuple[np.ndarray, np.ndarray]:
+    """The terrain memory: the platform's points `top_xy` and the floor grid at `floor_z`."""
+    xy = np.vstack([top_xy, FLOOR_XY])
+    return xy, np.concatenate([np.full(len(top_xy), PLATFORM_Z), np.full(len(FLOOR_XY), floor_z)])
+
+
+def test_a_foothold_in_a_drops_shadow_takes_the_lower_side() -> None:
+    xy, z = remembered(TOP_XY)
+    assert shadow_floor(SHADOWED, PLATFORM_Z, xy, z, REACH) == FLOOR_Z
+
+
+def test_the_lowest_of_the_lower_side_is_taken() -> None:
+    xy, z = remembered(TOP_XY)
+    z[len(TOP_XY)] = -0.01  # a dip at the floor grid's near corner
+    assert shadow_floor(SHADOWED, PLATFORM_Z, xy, z, REACH) == -0.01
+
+
+def test_no_drop_keeps_the_support_height() -> None:
+    """Nothing lower within the reach, a drop of less than EDGE_M (two views' noise), a leg on
+    the floor behind a box (the box is higher, not lower): no lower side (nan)."""
+    xy, z = remembered(TOP_XY)
+    assert np.isnan(shadow_floor(SHADOWED, PLATFORM_Z, xy, z, 0.17))
+    xy, z = remembered(TOP_XY, floor_z=PLATFORM_Z - 0.9 * EDGE_M)
+    assert np.isnan(shadow_floor(SHADOWED, PLATFORM_Z, xy, z, REACH))
+    xy, z = remembered(TOP_XY)
+    assert np.isnan(shadow_floor(SHADOWED, FLOOR_Z, xy, z, REACH))
+
+
+def test_a_foothold_near_the_upper_side_may_stand_on_the_edge() -> None:
+    """The upper side measured within SAFE_M of the foothold (course: 20 mm short of the
+    platform's north edge): the foothold may be on the edge, its support height is kept."""
+    for d in (0.5 * SAFE_M, 0.99 * SAFE_M):
+        xy, z = remembered(np.vstack([TOP_XY, SHADOWED - [d, 0.0]]))
+        assert np.isnan(shadow_floor(SHADOWED, PLATFORM_Z, xy, z, REACH))
+    xy, z = remembered(np.vstack([TOP_XY, SHADOWED - [1.01 * SAFE_M, 0.0]]))
+    assert shadow_floor(SHADOWED, PLATFORM_Z, xy, z, REACH) == FLOOR_Z
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    xy=st.lists(st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3)), min_size=1, max_size=30),
+    z=st.lists(st.floats(-0.1, 0.1), min_size=30, max_size=30),
+    lift=st.floats(-0.1, 0.1),
+)
+def test_the_lower_side_is_a_drop_below_the_support(xy, z, lift: float) -> None:
+    """Any memory: a lower side found is a remembered height within the reach, more than EDGE_M
+    below the support height, and no point not that low stands within SAFE_M of the foothold."""
+    pts, heights = np.array(xy), np.array(z[: len(xy)])
+    got = shadow_floor(np.zeros(2), lift, pts, heights, REACH)
+    d = np.hypot(*pts.T)
+    if np.isnan(got):
+        return
+    assert got < lift - EDGE_M
+    assert got in heights[d < REACH]
+    assert not ((heights >= lift - EDGE_M) & (d < SAFE_M)).any()

@@ -55,6 +55,16 @@ def test_height_rules(case: str, lift: float, terrain: float | None, rule: str) 
     assert h.apex_z - lift == pytest.approx(S_H + max(0.0, h.end_z - lift))
 
 
+def test_a_blind_foothold_beyond_a_drop_lands_on_its_lower_side() -> None:
+    """An unknown end with a lower side given (`edges.shadow_floor`) lands there, the travel
+    kept at the support height until it drops straight down; still not known (blind)."""
+    h = step_heights(0.05, None, G, lower_z=0.002)
+    assert (h.lift_z, h.start_z, h.over_z, h.end_z) == (0.05, 0.05, 0.05, 0.002)
+    assert h.apex_z == pytest.approx(0.05 + S_H)
+    assert not h.known and FOOTINGS[footing(h, False)] == FOOTINGS[BLIND]
+    assert step_heights(0.05, 0.03, G, lower_z=0.002).end_z == 0.03  # a measurement wins
+
+
 # Never step blind, as data: (case, terrain at the foothold or None, on declared-flat ground,
 # footing). Only a height the rules accept is measured; a rejected rise is no better than none.
 FOOTING_RULES = [

@@ -172,11 +172,15 @@ def test_two_obstacles_as_fig_14(scenario_runs: Callable[..., dict[str, Any]]) -
     assert set(surfaces(all_steps, 1)) == {FLOOR} and len(surfaces(all_steps, 1)) >= 8
 
 
-def test_step_down(tmp_path: Path) -> None:
+@pytest.mark.parametrize("config", ROBOTS, ids=robot_id)
+def test_step_down(tmp_path: Path, config: str) -> None:
     """Off the end of a 50 mm platform: leg 1 first, at its fourth step, and leg 6 at its
     fourth; each foot steps down once and stays on the floor (the start height kept until
-    the step ends). The default robot only: no one edge suits both (docs/decisions.md D26)."""
-    _, all_steps = run_with(tmp_path, "step-down", ROBOTS[0])
+    the step ends); the feet land where predicted. The PhantomX's leg 1 lands in the step's
+    shadow, on its lower side (docs/decisions.md D33)."""
+    s, all_steps = run_with(tmp_path, "step-down", config)
+    f = s["foothold_error_mm"]
+    assert f["n"] >= 50 and f["rms"] < 5.0 and f["max"] < 15.0, f
     first = first_on(all_steps, FLOOR)
     assert (first.leg, first.swing) == (1, 4)
     assert surfaces(all_steps, 6)[:4] == [PLATFORM, PLATFORM, PLATFORM, FLOOR]
