@@ -49,8 +49,9 @@ gait:  # Tripod gait of the foot trajectory planner (paper eqs. 1-5).
   max_step_up_m: 0.08  # m [0.0, 0.3]: highest terrain step the planner accepts
   flat_start_radius_m: 0.7  # m [0.0, 5.0]: declared flat: unmeasured ground this near the start pose (0 = none)
   # step, not the default hold: on rubble (box shadows) and step-down (the floor past the step
-  # edge) a foothold is in no kept snapshot and the hold stops the robot (docs/decisions.md D30)
-  blind_footholds: step  # -: a foothold neither measured nor declared flat: hold (do not take the step) or step (onto the last support height, counted blind)
+  # edge) a foothold is in no kept snapshot and the hold stops the robot (docs/decisions.md D30);
+  # one past a drop's edge lands on the drop's lower side (D33)
+  blind_footholds: step  # -: a foothold neither measured nor declared flat: hold (do not take the step) or step (onto the last support height, or a drop's lower side beyond one, counted blind)
   tilt_takeover_per_s: 0.25  # 1/s [0.0, 5.0]: rate at which the foot heights take over the tilt command
 camera:  # Depth camera mount and model (paper eq. 12, Fig. 6).
   height_m: 0.06  # m [0.0, 1.0]: H_cam: camera optical centre above the body origin

@@ -48,7 +48,7 @@ gait:  # Tripod gait of the foot trajectory planner (paper eqs. 1-5).
   halt_hold_s: 5.0  # s [0.0, 600.0]: a halt holds the feet where they are (tripod stance) this long, then settles on six
   max_step_up_m: 0.08  # m [0.0, 0.3]: highest terrain step the planner accepts
   flat_start_radius_m: 0.7  # m [0.0, 5.0]: declared flat: unmeasured ground this near the start pose (0 = none)
-  blind_footholds: hold  # -: a foothold neither measured nor declared flat: hold (do not take the step) or step (onto the last support height, counted blind)
+  blind_footholds: hold  # -: a foothold neither measured nor declared flat: hold (do not take the step) or step (onto the last support height, or a drop's lower side beyond one, counted blind)
   tilt_takeover_per_s: 0.25  # 1/s [0.0, 5.0]: rate at which the foot heights take over the tilt command
 camera:  # Depth camera mount and model (paper eq. 12, Fig. 6).
   height_m: 0.1  # m [0.0, 1.0]: H_cam: camera optical centre above the body origin

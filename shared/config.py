@@ -193,7 +193,7 @@ class Gait:
         "hold",
         ("hold", "step"),
         "a foothold neither measured nor declared flat: hold (do not take the step) "
-        "or step (onto the last support height, counted blind)",
+        "or step (onto the last support height, or a drop's lower side beyond one, counted blind)",
     )
     # The planner's heights are in the frame the legs tilt against (services.planner.heights);
     # taking the tilt command over into them brings that frame back to level, so tilt is left
