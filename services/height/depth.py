@@ -65,3 +65,17 @@ def sample_bilinear(
     top = c00 + fu * (c01 - c00)
     bottom = c10 + fu * (c11 - c10)
     return top + fv * (bottom - top), valid
+
+
+def bilinear_spread(
+    flat_depth: np.ndarray, width: int, height: int, image: np.ndarray, u: np.ndarray, v: np.ndarray
+) -> np.ndarray:
+    """The largest less the smallest (counts) of the four neighbours that `sample_bilinear`
+    blends at (u, v) (px) of image `image` (0 where they are not all inside the image)."""
+    u0, v0 = np.floor(u), np.floor(v)
+    with np.errstate(invalid="ignore"):  # NaN positions (masked by the caller) cast to junk
+        iu = np.clip(u0, 0, width - 2).astype(np.intp)
+        iv = np.clip(v0, 0, height - 2).astype(np.intp)
+    base = (image * height + iv) * width + iu
+    c = np.stack([flat_depth[base + k] for k in (0, 1, width, width + 1)]).astype(np.float64)
+    return np.where((iu == u0) & (iv == v0), c.max(axis=0) - c.min(axis=0), 0.0)

@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from services.height.depth import sample_bilinear
+from services.height.depth import bilinear_spread, sample_bilinear
 from services.height.frames import (
     CameraMount,
     body_to_camera,
@@ -35,7 +35,7 @@ from services.height.frames import (
     world_to_snapshot_body,
 )
 from services.height.ring import Snapshots
-from services.height.search import Heights, _lerp, shadow_edge
+from services.height.search import MIXED_FACTOR, Heights, _lerp, mixed_pixel, shadow_edge
 
 
 def terrain_heights_plain_loop(
@@ -74,7 +74,7 @@ def _crossing_plain(
     xy = world_to_snapshot_body(world_xy, snaps.pose[i])  # eq. 11, (2,)
     tilt = tilt_rotation(snaps.attitude[i])
     k = len(candidates)
-    ok, residual, measured = [False] * k, [0.0] * k, [0.0] * k
+    ok, residual, measured, spread = [False] * k, [0.0] * k, [0.0] * k, [0.0] * k
     x_c, y_c = [0.0] * k, [0.0] * k
     j = -1  # the highest hidden candidate so far
     for c in range(k):
@@ -85,6 +85,7 @@ def _crossing_plain(
         counts, valid = sample_bilinear(flat, cols, rows, i, u, v)
         ok[c] = bool(valid) and cam[2] > 0
         measured[c] = counts * snaps.scale_m[i]
+        spread[c] = bilinear_spread(flat, cols, rows, i, u, v) * snaps.scale_m[i]
         residual[c] = measured[c] - cam[2]
         x_c[c], y_c[c] = cam[0], cam[1]
         if ok[c] and residual[c] < 0:
@@ -93,6 +94,11 @@ def _crossing_plain(
         return 0.0, False
     jump, step = residual[j + 1] - residual[j], candidates[j + 1] - candidates[j]
     if shadow_edge(jump, measured[j], candidates[j], step, mount.origin[2]):
+        return 0.0, False
+    fy = snaps.intrinsics[i][1]
+    if any(
+        mixed_pixel(spread[c], measured[c], candidates[j], mount.origin[2], fy) for c in (j, j + 1)
+    ):
         return 0.0, False
     t = residual[j] / (residual[j] - residual[j + 1])
     crossing = np.array(  # measured = predicted z_c at the crossing
@@ -158,19 +164,23 @@ def _crossing(
         y_c += hl * math.sin(th_hl + th)
         z_c = math.sin(math.pi / 2 + th) * x_b + math.cos(math.pi / 2 + th) * h
         z_c -= hl * math.cos(th_hl + th)
-        counts = _bilinear(image, fx * x_c / z_c + cx, fy * y_c / z_c + cy) if z_c > 0 else None
-        if counts is None:
+        sample = _bilinear(image, fx * x_c / z_c + cx, fy * y_c / z_c + cy) if z_c > 0 else None
+        if sample is None:
             above = None
             continue
-        measured = counts * scale
+        measured, spread = sample[0] * scale, sample[1] * scale
         residual = measured - z_c
         if residual >= 0:
-            above = (residual, x_c, y_c, measured, h_l)
+            above = (residual, x_c, y_c, measured, h_l, spread)
             continue
         if above is None:
             return None
-        r1, x1, y1, m1, h1 = above
+        r1, x1, y1, m1, h1, s1 = above
         if shadow_edge(r1 - residual, measured, h_l, h1 - h_l, mount.height_m):
+            return None
+        if _mixed(spread, measured, h_l, mount.height_m, fy) or _mixed(
+            s1, m1, h_l, mount.height_m, fy
+        ):
             return None
         t = residual / (residual - r1)
         x_x, y_x = x_c + t * (x1 - x_c), y_c + t * (y1 - y_c)
@@ -187,8 +197,16 @@ def _crossing(
     return None
 
 
-def _bilinear(image: np.ndarray, u: float, v: float) -> float | None:
-    """Bilinear depth counts at (u, v); None outside the image or next to a 0 pixel."""
+def _mixed(spread: float, measured: float, h_l: float, camera_h: float, fy: float) -> bool:
+    """search.mixed_pixel in scalar math: the four pixels' depth `spread` (m) over
+    MIXED_FACTOR times a level surface's depth change a pixel, measured^2 / (fy D)."""
+    d = camera_h - h_l
+    return d > 0 and spread > MIXED_FACTOR * (measured * measured / (fy * d))
+
+
+def _bilinear(image: np.ndarray, u: float, v: float) -> tuple[float, int] | None:
+    """Bilinear depth counts at (u, v) and the spread (counts, largest less smallest) of the
+    four pixels it blends; None outside the image or next to a 0 pixel."""
     rows, cols = image.shape
     u0, v0 = math.floor(u), math.floor(v)
     if not (0 <= u0 <= cols - 2 and 0 <= v0 <= rows - 2):
@@ -200,4 +218,5 @@ def _bilinear(image: np.ndarray, u: float, v: float) -> float | None:
     fu, fv = u - u0, v - v0
     top = d00 + fu * (d01 - d00)
     bottom = d10 + fu * (d11 - d10)
-    return top + fv * (bottom - top)
+    corners = (d00, d01, d10, d11)
+    return top + fv * (bottom - top), max(corners) - min(corners)

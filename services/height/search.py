@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.height.depth import sample_bilinear
+from services.height.depth import bilinear_spread, sample_bilinear
 from services.height.frames import (
     CameraMount,
     body_to_camera,
@@ -23,6 +23,8 @@ from services.height.frames import (
 from services.height.ring import Snapshots
 
 SHADOW_FACTOR = 2.0  # 1: a residual jump beyond this many level-surface steps is a shadow's edge
+MIXED_FACTOR = 4.5  # 1: a sample whose four pixels span more depth than this many times a
+#   level surface's change a pixel blends two surfaces (`mixed_pixel`)
 SKIP_MARGIN_PX = 2.0  # px: a candidate this far beyond an image border stays out whatever the
 #   rounding of its projection (`may_see`)
 SKIP_MIN_DEPTH_M = 0.01  # m: only a vertical this far in front of the camera is skipped
@@ -38,6 +40,21 @@ def shadow_edge(
     with np.errstate(divide="ignore"):  # at the camera's own height any jump is a surface
         level = (measured / np.maximum(camera_h - height, 0.0) + 1.0) * dh
     return jump > SHADOW_FACTOR * level
+
+
+def mixed_pixel(
+    spread: np.ndarray, measured: np.ndarray, height: np.ndarray, camera_h: float, fy: float
+) -> np.ndarray:
+    """Whether a sample blends two surfaces: the depth `spread` (m) of its four pixels
+    (`bilinear_spread`) is over MIXED_FACTOR times measured^2 / (fy (camera_h - height)), a
+    level surface's depth change a pixel (to first order) at the `measured` depth (m) with
+    the depth origin `camera_h` (m) over its level-frame `height` (m), `fy` (px) the focal
+    length. Behind an edge the shadow's near side is such a pixel (the top's depth beside the
+    floor's far behind): its crossing is where the grazing ray passes over the edge, an upper
+    bound of the hidden terrain, not a surface (README.md, "Shadows"). Arrays broadcast."""
+    with np.errstate(divide="ignore"):  # at the camera's own height any spread is a surface
+        level = measured * measured / (fy * np.maximum(camera_h - height, 0.0))
+    return spread > MIXED_FACTOR * level
 
 
 @dataclass(frozen=True)
@@ -191,6 +208,10 @@ def snapshot_crossings(
     found = hidden.any(axis=-1) & (j < k - 1) & ok.reshape(-1)[hi]
     step = candidates[np.minimum(j + 1, k - 1)] - candidates[j]
     found &= ~shadow_edge(r[hi] - r[lo], z_m[lo], candidates[j], step, mount.origin[2])
+    flat, fy = snaps.depth[s].reshape(-1), snaps.intrinsics[s][1]
+    for c in (lo, hi):  # either candidate bracketing the crossing
+        spread = bilinear_spread(flat, cols, rows, 0, u.reshape(-1)[c], v.reshape(-1)[c])
+        found &= ~mixed_pixel(spread * snaps.scale_m[s], z_m[c], candidates[j], mount.origin[2], fy)
     t = np.divide(r[lo], r[lo] - r[hi], out=np.zeros(j.shape), where=found)  # r_j < 0 <= r_j+1
     x_c, y_c = cam[..., 0].reshape(-1), cam[..., 1].reshape(-1)
     crossing = np.stack(  # measured = predicted z_c there
