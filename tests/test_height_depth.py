@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from services.height.depth import (
+    bilinear_spread,
     fill_holes,
     median_filter,
     median_filter_numpy,
@@ -70,3 +71,14 @@ def test_bilinear_sampling_and_its_validity() -> None:
     np.testing.assert_allclose(got[:2], [300.0, 100.0])
     got, ok = sample_bilinear(flat, 3, 2, np.array([1]), np.array([0.25]), np.array([0.5]))
     assert ok[0] and np.isclose(got[0], 1275.0)  # rows 1125 and 1425, half way
+
+
+def test_the_spread_of_a_bilinear_sample_is_that_of_its_four_pixels() -> None:
+    a = np.array([[100, 200, 300], [400, 500, 0]], np.uint16)
+    stack = np.stack([a, 2 * a])
+    u = np.array([0.5, 0.0, 1.5, 2.0, -0.1])
+    v = np.array([0.5, 0.0, 0.5, 0.0, 0.0])
+    got = bilinear_spread(stack.reshape(-1), 3, 2, np.zeros(5, int), u, v)
+    np.testing.assert_array_equal(got, [400.0, 400.0, 500.0, 0.0, 0.0])  # the last two: outside
+    got = bilinear_spread(stack.reshape(-1), 3, 2, np.array([1]), np.array([0.5]), np.array([0.5]))
+    assert got[0] == 800.0

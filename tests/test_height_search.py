@@ -13,6 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from services.height import search
 from services.height.frames import (
     CameraMount,
     camera_to_body,
@@ -22,9 +23,11 @@ from services.height.frames import (
 from services.height.reference import terrain_heights_plain_loop, terrain_heights_scalar
 from services.height.ring import SnapshotRing, Snapshots
 from services.height.search import (
+    MIXED_FACTOR,
     Heights,
     Sweep,
     may_see,
+    mixed_pixel,
     snapshot_crossings,
     terrain_heights,
 )
@@ -138,6 +141,35 @@ def test_a_foothold_in_the_shadow_of_the_box_is_unknown(x: float) -> None:
     there from the edge to the floor behind, so it is a shadow's edge, not the surface."""
     got = query([(x, 0.0)], snapshots([np.array([0.0, 0.0, 0.10, 0.0])], (BOX,)))
     assert not got.valid[0] and got.height[0] == 0.0 and got.seq[0] == -1
+
+
+RUBBLE_BOX = box_on_floor(0.60, -0.10, 0.10, 0.08, 0.03)  # 30 mm; far edge x 0.65, y -0.14..-0.06
+
+
+@pytest.mark.parametrize("xy", [(0.652, -0.14), (0.656, -0.14), (0.656, -0.136)])
+def test_just_past_a_box_off_the_centre_line_no_grazing_ray_is_read(
+    xy: tuple[float, float], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """2-6 mm past a 30 mm box's far edge, off the camera's centre line, the first crossing
+    from above is the grazing ray over the edge (27-28 mm over the 0 mm floor) with no jump a
+    shadow's edge would show; its sample blends the top's pixels with the floor's far behind
+    (`mixed_pixel`): unknown. The top still reads 30 mm."""
+    snaps = snapshots([np.array([-0.1, 0.0, 0.12, 0.0])], (RUBBLE_BOX,))
+    got = query([xy, (0.60, -0.10)], snaps)
+    assert not got.valid[0] and got.valid[1] and abs(got.height[1] - 0.03) < 0.002
+    monkeypatch.setattr(search, "MIXED_FACTOR", np.inf)  # without the test: the grazing ray
+    assert query([xy], snaps).height[0] > 0.025
+
+
+def test_a_mixed_pixel_spans_more_than_the_factor_times_a_level_surfaces_step() -> None:
+    """The bound: measured^2 / (fy D) a pixel, D the camera over the candidate; at or below
+    the camera's height any spread is a surface."""
+    depth, d, fy = 0.4, 0.16, 213.5  # m, m, px
+    level = depth * depth / (fy * d)
+    h = MOUNT.origin[2] - d
+    assert not mixed_pixel(MIXED_FACTOR * level * 0.99, depth, h, MOUNT.origin[2], fy)
+    assert mixed_pixel(MIXED_FACTOR * level * 1.01, depth, h, MOUNT.origin[2], fy)
+    assert not mixed_pixel(1.0, depth, MOUNT.origin[2], MOUNT.origin[2], fy)
 
 
 def test_a_short_shadow_reads_its_grazing_ray_at_most_four_steps_high() -> None:
