@@ -190,23 +190,12 @@ def test_step_down(tmp_path: Path, config: str) -> None:
         assert down >= 2 and set(on[:down]) == {PLATFORM} and set(on[down:]) == {FLOOR}
 
 
-# Not reached (docs/decisions.md D28, D29): with the PhantomX, seed 3, leg 1 lands 20 mm past
-# a rotated box's corner in its shadow (its foothold unmeasured, the grazing rays there read
-# 22-31 mm over the floor), its foot meets the corner, and the body stalls behind the stuck
-# foot (foothold error over 8 mm rms). With the hexagon, seed 3 (since its camera mount of D30
-# met the edge rule of D29): at 19.24 s leg 6 comes down late on a box's edge, 23 mm off its
-# foothold, its foot meets the box's side and the body lurches 1.4 deg.
-EDGE_LEFT = pytest.mark.xfail(reason="one swing meets a box edge: D28, D29", strict=True)
-LEFT = {("phantomx", 3), ("robot", 3)}
-
-
 @pytest.mark.parametrize(
     ("config", "seed"),
     [
-        pytest.param(config, seed, id=f"{robot_id(config)}-{seed}", marks=marks)
+        pytest.param(config, seed, id=f"{robot_id(config)}-{seed}")
         for config in ROBOTS
         for seed in (1, 2, 3, 4)
-        for marks in [EDGE_LEFT if (robot_id(config), seed) in LEFT else ()]
     ],
 )
 def test_rubble(tmp_path: Path, config: str, seed: int) -> None:
