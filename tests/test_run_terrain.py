@@ -172,11 +172,15 @@ def test_two_obstacles_as_fig_14(scenario_runs: Callable[..., dict[str, Any]]) -
     assert set(surfaces(all_steps, 1)) == {FLOOR} and len(surfaces(all_steps, 1)) >= 8
 
 
-def test_step_down(tmp_path: Path) -> None:
+@pytest.mark.parametrize("config", ROBOTS, ids=robot_id)
+def test_step_down(tmp_path: Path, config: str) -> None:
     """Off the end of a 50 mm platform: leg 1 first, at its fourth step, and leg 6 at its
     fourth; each foot steps down once and stays on the floor (the start height kept until
-    the step ends). The default robot only: no one edge suits both (docs/decisions.md D26)."""
-    _, all_steps = run_with(tmp_path, "step-down", ROBOTS[0])
+    the step ends); the feet land where predicted. The PhantomX's leg 1 lands in the step's
+    shadow, on its lower side (docs/decisions.md D33)."""
+    s, all_steps = run_with(tmp_path, "step-down", config)
+    f = s["foothold_error_mm"]
+    assert f["n"] >= 50 and f["rms"] < 5.0 and f["max"] < 15.0, f
     first = first_on(all_steps, FLOOR)
     assert (first.leg, first.swing) == (1, 4)
     assert surfaces(all_steps, 6)[:4] == [PLATFORM, PLATFORM, PLATFORM, FLOOR]
@@ -186,23 +190,12 @@ def test_step_down(tmp_path: Path) -> None:
         assert down >= 2 and set(on[:down]) == {PLATFORM} and set(on[down:]) == {FLOOR}
 
 
-# Not reached (docs/decisions.md D28, D29): with the PhantomX, seed 3, leg 1 lands 20 mm past
-# a rotated box's corner in its shadow (its foothold unmeasured, the grazing rays there read
-# 22-31 mm over the floor), its foot meets the corner, and the body stalls behind the stuck
-# foot (foothold error over 8 mm rms). With the hexagon, seed 3 (since its camera mount of D30
-# met the edge rule of D29): at 19.24 s leg 6 comes down late on a box's edge, 23 mm off its
-# foothold, its foot meets the box's side and the body lurches 1.4 deg.
-EDGE_LEFT = pytest.mark.xfail(reason="one swing meets a box edge: D28, D29", strict=True)
-LEFT = {("phantomx", 3), ("robot", 3)}
-
-
 @pytest.mark.parametrize(
     ("config", "seed"),
     [
-        pytest.param(config, seed, id=f"{robot_id(config)}-{seed}", marks=marks)
+        pytest.param(config, seed, id=f"{robot_id(config)}-{seed}")
         for config in ROBOTS
         for seed in (1, 2, 3, 4)
-        for marks in [EDGE_LEFT if (robot_id(config), seed) in LEFT else ()]
     ],
 )
 def test_rubble(tmp_path: Path, config: str, seed: int) -> None:

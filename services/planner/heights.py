@@ -55,13 +55,17 @@ def foot_height_from_terrain(
     return body_z + float(plan_z @ offset)
 
 
-def step_heights(lift_z: float, end_z: float | None, gait: Gait) -> StepHeights:
+def step_heights(
+    lift_z: float, end_z: float | None, gait: Gait, lower_z: float | None = None
+) -> StepHeights:
     """The sec. 3.1.3 rules for one swing from `lift_z` (m) onto terrain `end_z` (m, None =
-    unknown): an unknown end or a rise above max_step_up_m keeps lift_z; start_z = max(lift_z,
-    end_z); apex_z = start_z + step_height_m; the travel ends at over_z = start_z (a step
-    down drops last)."""
+    unknown): an unknown end or a rise above max_step_up_m keeps lift_z, or lands on
+    `lower_z` (m) where given (a blind foothold beyond a drop, `edges.shadow_floor`);
+    start_z = max(lift_z, end_z); apex_z = start_z + step_height_m; the travel ends at
+    over_z = start_z (a step down drops last)."""
     known = end_z is not None and end_z - lift_z <= gait.max_step_up_m
-    end = end_z if known else lift_z
+    unknown_z = lift_z if lower_z is None else lower_z
+    end = end_z if known and end_z is not None else unknown_z
     start = max(lift_z, end)
     return StepHeights(lift_z, start, start + gait.step_height_m, end, known, start)
 
