@@ -147,6 +147,11 @@ def robot_id(config: str) -> str:
     return Path(config).stem
 
 
+# The shared runs recorded as a user's `hexapod run --record` leaves them, Foxglove channels
+# and all (test_vizlog checks them); the others are --raw.
+EXPORTED = {("flat-straight", ROBOTS[0])}
+
+
 @pytest.fixture(scope="session")
 def scenario_runs(
     tmp_path_factory: pytest.TempPathFactory,
@@ -160,9 +165,11 @@ def scenario_runs(
     runs: dict[tuple[str, str], dict[str, Any]] = {}
 
     def run(scenario: str, config: str = ROBOTS[0]) -> dict[str, Any]:
-        if (scenario, config) not in runs:
+        key = (scenario, config)
+        if key not in runs:
             tmp = tmp_path_factory.mktemp(f"{scenario}-{robot_id(config)}")
-            runs[(scenario, config)] = run_scenario(tmp, scenario, "--config", config)
-        return runs[(scenario, config)]
+            export = key in EXPORTED
+            runs[key] = run_scenario(tmp, scenario, "--config", config, export=export)
+        return runs[key]
 
     return run

@@ -23,9 +23,12 @@ def run_scenario(
     *extra: str,
     env: dict[str, str] | None = None,
     during: Callable[[], None] | None = None,
+    export: bool = False,
 ) -> dict[str, Any]:
     """`hexapod run` of a scenario (`env`: its environment; `during()` runs while it does), its
-    summary with the recording's path under `_record`."""
+    summary with the recording's path under `_record`. `export`: the recording gets its Foxglove
+    channels afterwards, as without `--raw` (the summary never reads them; they cost ~2.3 CPU-s
+    per 20 s of sim, so only the run that test_vizlog checks them on makes them)."""
     summary = tmp_path / "summary.json"
     record = tmp_path / "run.mcap"
     proc = subprocess.Popen(
@@ -40,6 +43,7 @@ def run_scenario(
             str(summary),
             "--record",
             str(record),
+            *(() if export else ("--raw",)),
             *extra,
         ],
         cwd=ROOT,
