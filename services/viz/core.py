@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shared.config import RobotConfig
-from shared.geometry import N_LEGS, hip_positions, hip_yaws, leg_fk, leg_to_body
+from shared.geometry import N_LEGS, HipFrames, hip_positions, hip_yaws, leg_fk
 from shared.messages import FootTargets, Imu, LpsFix
 
 WORLD, BODY, CAMERA, CAMERA_OPTICAL = "world", "body", "camera", "camera_optical"
@@ -111,7 +111,8 @@ def leg_points(cfg: RobotConfig, joints18: np.ndarray) -> np.ndarray:
         [reach * np.cos(q1), reach * np.sin(q1), leg.coxa_drop_m + leg.femur_m * np.sin(q2)], -1
     )
     in_leg = [np.zeros((N_LEGS, 3)), femur_axis, knee, leg_fk(cfg, q)]
-    return np.stack([leg_to_body(cfg, p) for p in in_leg], axis=1)
+    hips = HipFrames.of(cfg)  # once, not per point set
+    return np.stack([hips.to_body(p) for p in in_leg], axis=1)
 
 
 def body_pose(

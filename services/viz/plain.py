@@ -31,8 +31,9 @@ def copied(suffix: str) -> bool:
 
 def _plain(value: Any) -> Any:
     """A field as JSON has it: arrays as (nested) lists, a non-finite number as null."""
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
+    if isinstance(value, np.ndarray):  # finite ones as they are: per element is the cost
+        finite = value.dtype.kind != "f" or bool(np.isfinite(value).all())
+        return value.tolist() if finite else _plain(value.tolist())
     if isinstance(value, (list, tuple)):
         return [_plain(v) for v in value]
     if isinstance(value, dict):
