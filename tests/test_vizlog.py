@@ -140,6 +140,11 @@ def test_the_json_copy_holds_the_fields() -> None:
                       "gyro": [0.0, 0.0, 0.0], "accel": [0.0, 0.0, 9.81]}  # fmt: skip
 
 
+def test_an_array_with_a_non_finite_element_has_null_there_only() -> None:
+    att = dataclasses.replace(imu(1.5), gyro=np.array([0.25, np.inf, np.nan]))
+    assert json.loads(plain_json(att))["gyro"] == [0.25, None, None]
+
+
 def test_an_export_is_the_same_bytes_every_time(tmp_path: Path) -> None:
     log = recording(tmp_path)
     a, b = export(log, tmp_path / "a.mcap"), export(log, tmp_path / "b.mcap")
