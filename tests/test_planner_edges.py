@@ -10,6 +10,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from services.planner.clearance import MEMORY_RADIUS_M, TerrainMemory
 from services.planner.edges import (
     CANDIDATES,
     EDGE_M,
@@ -21,8 +22,10 @@ from services.planner.edges import (
     SAFE_M,
     TIBIA_SLOPE,
     EdgeMemory,
+    across,
     edge_margin,
     edge_shift,
+    fill_height,
     grid_jumps,
     line_jumps,
     probe_points,
@@ -384,3 +387,69 @@ def test_the_lower_side_is_a_drop_below_the_support(xy, z, lift: float) -> None:
     assert got < lift - EDGE_M
     assert got in heights[d < REACH]
     assert not ((heights >= lift - EDGE_M) & (d < SAFE_M)).any()
+
+
+# A foothold's height filled from the memory comes from its own side of a remembered edge
+# (D33): PhantomX step-down, sim seed 2, leg 3's step-11 foothold moved back to 5 mm past the
+# drop's edge (x = 0.86 m), the platform remembered 10 mm behind it.
+PAST_EDGE = np.array([0.865, -0.15])  # m, the foothold
+BEHIND, AHEAD = np.array([0.855, -0.15]), np.array([0.872, -0.152])  # m, platform and floor
+
+
+def drop_edges() -> EdgeMemory:
+    """The remembered edges of one probe grid over the drop (its jumps at x = 0.854-0.866)."""
+    return probed(np.array([[0.866, -0.15]]), wall_at(0.86, PLATFORM_Z, FLOOR_Z))[2]
+
+
+def test_a_foothold_past_an_edge_takes_its_own_sides_height() -> None:
+    """Both sides remembered within MEMORY_RADIUS_M: the floor's height, not the platform's
+    (the highest, as before the rule and with no edge remembered)."""
+    xy, z = np.array([BEHIND, AHEAD]), np.array([PLATFORM_Z, FLOOR_Z])
+    assert fill_height(PAST_EDGE, xy, z, drop_edges(), MEMORY_RADIUS_M) == FLOOR_Z
+    assert fill_height(PAST_EDGE, xy, z, EdgeMemory(), MEMORY_RADIUS_M) == PLATFORM_Z
+    on_top = PAST_EDGE - [0.01, 0.0]  # a foothold on the platform keeps the platform's
+    assert fill_height(on_top, xy, z, drop_edges(), MEMORY_RADIUS_M) == PLATFORM_Z
+
+
+def test_only_the_far_side_remembered_leaves_it_unknown() -> None:
+    """The platform alone near: no height (the blind rules apply)."""
+    got = fill_height(PAST_EDGE, BEHIND[None], np.array([PLATFORM_Z]), drop_edges(), 0.012)
+    assert np.isnan(got)
+
+
+def test_an_edge_ends_where_its_probes_do() -> None:
+    """One remembered jump: a point beside its end (the line to it passes the bisector more
+    than half a pitch from the probes' midpoint) is not across it; one beside it is."""
+    pair = EdgeMemory(
+        np.array([[[0.866, -0.15], [0.854, -0.15]]]), np.array([[FLOOR_Z, PLATFORM_Z]])
+    )
+    points = np.array(
+        [[0.855, -0.15 + 0.55 * PROBE_PITCH_M], [0.855, -0.15 + 0.45 * PROBE_PITCH_M]]
+    )
+    at, step = np.array([0.865, -0.15 + 0.5 * PROBE_PITCH_M]), np.array([0.0, 0.1 * PROBE_PITCH_M])
+    assert across(at + step, points, pair).tolist() == [False, False]
+    assert across(at - step, points, pair).tolist() == [True, True]
+    assert across(at, points, pair).tolist() == [False, True]
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    xy=st.lists(st.tuples(st.floats(-0.03, 0.03), st.floats(-0.03, 0.03)), min_size=1, max_size=30),
+    z=st.lists(st.floats(-0.1, 0.1), min_size=30, max_size=30),
+    edge=st.tuples(st.floats(-0.02, 0.02), st.floats(-3.2, 3.2)),
+)
+def test_with_no_edge_the_fill_is_as_before(xy, z, edge) -> None:
+    """Any memory: no edge remembered, the highest point within MEMORY_RADIUS_M (as
+    `TerrainMemory.filled`); with one, a remembered height no higher than that."""
+    pts, heights = np.array(xy), np.array(z[: len(xy)])
+    memory = TerrainMemory()
+    memory.add(pts, heights)
+    before = memory.filled(np.zeros((1, 2)), np.full(1, np.nan))[0]
+    got = fill_height(np.zeros(2), pts, heights, EdgeMemory(), MEMORY_RADIUS_M)
+    assert got == before or (np.isnan(got) and np.isnan(before))
+    offset, yaw = edge
+    d = np.array([np.cos(yaw), np.sin(yaw)]) * 0.5 * PROBE_PITCH_M
+    centre = np.array([offset, 0.0])
+    one = EdgeMemory(np.array([[centre - d, centre + d]]), np.array([[0.0, 0.05]]))
+    cut = fill_height(np.zeros(2), pts, heights, one, MEMORY_RADIUS_M)
+    assert np.isnan(cut) or (cut in heights and cut <= before)

@@ -225,3 +225,35 @@ def shadow_floor(
     if not (near & low).any() or (~low & (d < SAFE_M)).any():
         return np.nan
     return float(z[near & low].min())
+
+
+def across(at: np.ndarray, xy: np.ndarray, edges: EdgeMemory) -> np.ndarray:
+    """(n,) bool, the points `xy` (n, 2) m that stand across one of the remembered `edges` from
+    the point `at` (2,) m: on the other side of the bisector of its two probes (the edge lies
+    between them), the line from `at` to the point crossing that bisector within half the
+    probes' spacing of their midpoint (a grid's rows and columns, a pitch apart, each stand
+    for as much of the edge)."""
+    lo, hi = edges.xy[:, 0], edges.xy[:, 1]  # (m, 2) m
+    mid, span = 0.5 * (lo + hi), hi - lo
+    length = np.hypot(*span.T)  # (m,) m
+    u = span / length[:, None]
+    s_at = np.sum((at - mid) * u, axis=1)  # (m,) m, signed distance to each bisector
+    s_xy = np.einsum("nmk,mk->nm", xy[:, None] - mid[None], u)  # (n, m) m
+    opposite = s_at * s_xy < 0.0
+    t = s_at / np.where(opposite, s_at - s_xy, 1.0)  # where the line meets the bisector
+    meet = at + t[..., None] * (xy[:, None] - at)  # (n, m, 2) m
+    rel = meet - mid
+    lateral = np.abs(rel[..., 0] * u[:, 1] - rel[..., 1] * u[:, 0])  # (n, m) m, along the edge
+    return (opposite & (lateral <= 0.5 * length)).any(axis=1)
+
+
+def fill_height(
+    at: np.ndarray, xy: np.ndarray, z: np.ndarray, edges: EdgeMemory, radius_m: float
+) -> float:
+    """The height (m) an unmeasured foothold `at` (2,) m takes from the remembered terrain
+    (`xy` (n, 2) m, `z` (n,) m): the highest point within `radius_m` (m) that is not `across`
+    one of the remembered `edges` from it (a foothold just past a drop's edge is not planned on
+    the platform behind it); nan where there is none (the blind rules then apply)."""
+    near = np.flatnonzero(np.hypot(*(np.asarray(xy) - at).T) < radius_m)
+    keep = near[~across(np.asarray(at, dtype=float), xy[near], edges)]
+    return float(z[keep].max()) if len(keep) else float("nan")

@@ -78,6 +78,7 @@ from functools import cached_property
 import numpy as np
 
 from services.planner.clearance import (
+    MEMORY_RADIUS_M,
     PATH_POINTS,
     TerrainMemory,
     clear_swing,
@@ -85,7 +86,7 @@ from services.planner.clearance import (
     raised_by,
     uncleared,
 )
-from services.planner.edges import EdgeMemory, edge_shift, probe_points, shadow_floor
+from services.planner.edges import EdgeMemory, edge_shift, fill_height, probe_points, shadow_floor
 from services.planner.estimator import (
     LPS_Z_TAU_S,
     PoseEstimator,
@@ -889,13 +890,15 @@ class FootPlanner:
 
     def _remembered(self, fh: Footholds, terrain: dict[int, float]) -> dict[int, float]:
         """The reply's foothold heights `terrain` (leg id -> world z) with those it did not
-        measure filled from the terrain memory (`TerrainMemory.filled`: a point measured
+        measure filled from the terrain memory (`edges.fill_height`: a point measured
         earlier, e.g. a probe of the step before, when the leg's own links did not yet hide
-        it from the camera); counted in `remembered_heights`."""
+        it from the camera, on the foothold's side of the remembered edges); counted in
+        `remembered_heights`."""
         out = dict(terrain)
+        mem = self.terrain
         for k, leg in enumerate(int(x) for x in fh.legs):
             if leg not in out:
-                z = float(self.terrain.filled(fh.world_xy[k : k + 1], np.full(1, np.nan))[0])
+                z = fill_height(fh.world_xy[k], mem.xy, mem.z, self.edges, MEMORY_RADIUS_M)
                 if np.isfinite(z):
                     out[leg] = z
                     self.remembered_heights += 1
