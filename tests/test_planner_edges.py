@@ -390,8 +390,9 @@ def test_the_lower_side_is_a_drop_below_the_support(xy, z, lift: float) -> None:
 
 
 # A foothold's height filled from the memory comes from its own side of a remembered edge
-# (D33): PhantomX step-down, sim seed 2, leg 3's step-11 foothold moved back to 5 mm past the
-# drop's edge (x = 0.86 m), the platform remembered 10 mm behind it.
+# (D33): shaped on PhantomX step-down, sim seed 2, leg 3's step-11 foothold moved back to 5 mm
+# past the drop's edge (x = 0.86 m), the platform remembered 10 mm behind it; here a probe
+# grid measured both sides of the drop (in that run none did: no edge was remembered).
 PAST_EDGE = np.array([0.865, -0.15])  # m, the foothold
 BEHIND, AHEAD = np.array([0.855, -0.15]), np.array([0.872, -0.152])  # m, platform and floor
 
