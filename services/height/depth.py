@@ -47,19 +47,29 @@ def prepare_depth(depth: np.ndarray, median_px: int, holes: bool) -> np.ndarray:
     return fill_holes(out) if holes else out
 
 
-def sample_bilinear(
+def _neighbours(
     flat_depth: np.ndarray, width: int, height: int, image: np.ndarray, u: np.ndarray, v: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Bilinear depth (counts) at pixel positions (u, v) (px) of image index `image` in the
-    raveled (N, height, width) stack `flat_depth`; image, u, v broadcast together. Returns
-    (depth, valid): valid where all four neighbours are inside the image and none is 0."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The four pixels (counts, float64, stacked c00 c01 c10 c11) that bilinear sampling blends
+    at (u, v) (px) of image `image` (see `sample_bilinear`), whether all four are inside the
+    image, and floor(u), floor(v)."""
     u0, v0 = np.floor(u), np.floor(v)
     with np.errstate(invalid="ignore"):  # NaN positions (masked by the caller) cast to junk
         iu = np.clip(u0, 0, width - 2).astype(np.intp)
         iv = np.clip(v0, 0, height - 2).astype(np.intp)
     inside = (iu == u0) & (iv == v0)  # unclipped: all four neighbours are in the image
     base = (image * height + iv) * width + iu
-    c00, c01, c10, c11 = (flat_depth[base + k].astype(np.float64) for k in (0, 1, width, width + 1))
+    c = np.stack([flat_depth[base + k] for k in (0, 1, width, width + 1)]).astype(np.float64)
+    return c, inside, u0, v0
+
+
+def sample_bilinear(
+    flat_depth: np.ndarray, width: int, height: int, image: np.ndarray, u: np.ndarray, v: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Bilinear depth (counts) at pixel positions (u, v) (px) of image index `image` in the
+    raveled (N, height, width) stack `flat_depth`; image, u, v broadcast together. Returns
+    (depth, valid): valid where all four neighbours are inside the image and none is 0."""
+    (c00, c01, c10, c11), inside, u0, v0 = _neighbours(flat_depth, width, height, image, u, v)
     valid = inside & (c00 > 0) & (c01 > 0) & (c10 > 0) & (c11 > 0)
     fu, fv = u - u0, v - v0
     top = c00 + fu * (c01 - c00)
@@ -72,10 +82,5 @@ def bilinear_spread(
 ) -> np.ndarray:
     """The largest less the smallest (counts) of the four neighbours that `sample_bilinear`
     blends at (u, v) (px) of image `image` (0 where they are not all inside the image)."""
-    u0, v0 = np.floor(u), np.floor(v)
-    with np.errstate(invalid="ignore"):  # NaN positions (masked by the caller) cast to junk
-        iu = np.clip(u0, 0, width - 2).astype(np.intp)
-        iv = np.clip(v0, 0, height - 2).astype(np.intp)
-    base = (image * height + iv) * width + iu
-    c = np.stack([flat_depth[base + k] for k in (0, 1, width, width + 1)]).astype(np.float64)
-    return np.where((iu == u0) & (iv == v0), c.max(axis=0) - c.min(axis=0), 0.0)
+    c, inside, _, _ = _neighbours(flat_depth, width, height, image, u, v)
+    return np.where(inside, c.max(axis=0) - c.min(axis=0), 0.0)
