@@ -140,12 +140,6 @@ class TerrainMemory:
         self.xy = np.vstack([self.xy, xy[known]])[-MEMORY_POINTS:]
         self.z = np.concatenate([self.z, z[known]])[-MEMORY_POINTS:]
 
-    def lowest(self, xy: np.ndarray, radius_m: float) -> float:
-        """The lowest remembered height (m) within `radius_m` (m) of the point `xy` (2,) m; nan
-        where none is."""
-        near = np.hypot(*(self.xy - xy).T) < radius_m
-        return float(self.z[near].min()) if near.any() else np.nan
-
     def filled(self, xy: np.ndarray, z: np.ndarray) -> np.ndarray:
         """`z` (m) at the (n, 2) points `xy` with each unknown (nan) replaced by the highest
         remembered point within MEMORY_RADIUS_M (still nan where there is none)."""
