@@ -35,7 +35,7 @@ from services.height.frames import (
     world_to_snapshot_body,
 )
 from services.height.ring import Snapshots
-from services.height.search import MIXED_FACTOR, Heights, _lerp, mixed_pixel, shadow_edge
+from services.height.search import Heights, _lerp, mixed_pixel, shadow_edge
 
 
 def terrain_heights_plain_loop(
@@ -178,7 +178,7 @@ def _crossing(
         r1, x1, y1, m1, h1, s1 = above
         if shadow_edge(r1 - residual, measured, h_l, h1 - h_l, mount.height_m):
             return None
-        if _mixed(spread, measured, h_l, mount.height_m, fy) or _mixed(
+        if mixed_pixel(spread, measured, h_l, mount.height_m, fy) or mixed_pixel(
             s1, m1, h_l, mount.height_m, fy
         ):
             return None
@@ -195,13 +195,6 @@ def _crossing(
         y_b = li - x_x
         return -sp * x_b + cp * sr * y_b + cp * cr * z_b  # the level frame's z, P_L = R_t P_B
     return None
-
-
-def _mixed(spread: float, measured: float, h_l: float, camera_h: float, fy: float) -> bool:
-    """search.mixed_pixel in scalar math: the four pixels' depth `spread` (m) over
-    MIXED_FACTOR times a level surface's depth change a pixel, measured^2 / (fy D)."""
-    d = camera_h - h_l
-    return d > 0 and spread > MIXED_FACTOR * (measured * measured / (fy * d))
 
 
 def _bilinear(image: np.ndarray, u: float, v: float) -> tuple[float, int] | None:
