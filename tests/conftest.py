@@ -28,26 +28,30 @@ settings.register_profile("fuzz", max_examples=20_000, deadline=None)
 default_profile = "ci" if os.environ.get("CI") else "default"
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", default_profile))
 
-# Test modules, dearest first (the top 60 of `pytest --durations` on 3daa241, serial, loaded
-# machine: guidance 672 s, determinism 176, height_search 165, terrain 132, ...): `make test`'s
+# Test modules, dearest first (by their longest test in `pytest --durations` of 0786c68 on two
+# workers: guidance 57 s, steer 49, terrain 30, scenarios 10, determinism 8, ...): `make test`'s
 # two xdist workers take tests in collection order, so the long runs start first and the short
 # tests fill the end. Order only: no test depends on it.
 DEAREST_FIRST = (
     "test_run_guidance.py",
-    "test_determinism.py",
-    "test_height_search.py",
+    "test_run_steer.py",
     "test_run_terrain.py",
     "test_run_scenarios.py",
-    "test_up_supervision.py",
+    "test_determinism.py",
+    "test_recorder_bus.py",
+    "test_run_recording.py",
+    "test_replay_bus.py",
     "test_bad_files.py",
+    "test_height_search.py",
+    "test_up_supervision.py",
+    "test_health.py",
+    "test_config_check.py",
     "test_hw_marvelmind.py",
     "test_shared_config.py",
     "test_hw_gateway_integration.py",
     "test_hw_servo_link.py",
     "test_legs_core.py",
-    "test_recorder_bus.py",
     "test_height_frames.py",
-    "test_run_recording.py",
 )
 
 
