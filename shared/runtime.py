@@ -17,7 +17,8 @@ It declares
   trigger arrives before the handler took the older one, the older is dropped and counted in
   `overruns`, except lockstep clock ticks, which are all handled in order; a request/reply
   round trip is declared (`Node.exchange`, `Tick.ask`);
-- a liveliness token `alive/<service>` and a status message about once a second;
+- a liveliness token `alive/<service>` and a status message about once a second (every
+  `STARTUP_STATUS_PERIOD_S` in its first `STARTUP_S`, so that a waiting sim hears it soon);
 - clock epochs: when the bus clock goes back (a restarted sim starts again at 0), every input
   forgets the messages of the old epoch and every `node.per_epoch` object (a core that keeps
   stamps: estimators, filters, integrators) is built anew, before the first tick of the new
@@ -70,6 +71,12 @@ def sequence_of(attachment: bytes) -> tuple[int, int] | None:
 DEFAULT_HUB_PORT = 7447
 RECONNECT_MAX_MS = 1000  # ms: the longest wait between two tries to reach a lost hub or router
 STATUS_PERIOD_S = 1.0
+# s: a node's status period in its first STARTUP_S after going alive. The sim starts a run once
+# it has heard every service's status (its subscriptions have reached the sim by then), and a
+# service that starts after the sim learns the sim's subscription only ~0.5 s after going alive
+# (measured on loopback): its statuses before then reach nobody.
+STARTUP_STATUS_PERIOD_S = 0.05
+STARTUP_S = 2.0
 _STAMP_EPS = 1e-6
 # s: a message stamped further than this ahead of the bus (the highest clock stamp received) is
 # dropped and counted (`future_stamps`): it would pass every age check and satisfy every
@@ -832,7 +839,10 @@ class Node:
         )
 
     def _status_loop(self) -> None:
-        while not self._stop.wait(STATUS_PERIOD_S):
+        alive = time.monotonic()
+        while not self._stop.wait(
+            STARTUP_STATUS_PERIOD_S if time.monotonic() - alive < STARTUP_S else STATUS_PERIOD_S
+        ):
             if self.bus.orphaned():
                 self.log.warning("supervisor gone: stopping")
                 self.stop()

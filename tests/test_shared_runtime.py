@@ -21,6 +21,7 @@ from shared.runtime import (
     FUTURE_WINDOW_S,
     REPLAY_ATTACHMENT,
     SEQUENCE,
+    STARTUP_S,
     BusOptions,
     Node,
     Service,
@@ -297,6 +298,24 @@ def test_status_is_published_about_once_a_second(nodes: list[Node]) -> None:
         assert wait_until(lambda: len(got) >= 2, timeout_s=4.0)
         assert got[-1].service == "tilt" and got[-1].pid == os.getpid()
         assert "msgs_in" in got[-1].counters or got[-1].counters == {}
+    finally:
+        listener.close()
+
+
+def test_a_starting_node_publishes_its_status_often(nodes: list[Node]) -> None:
+    """Every STARTUP_STATUS_PERIOD_S at first: a sim waiting for it hears it soon after the
+    node's session knows the sim's subscriptions, not up to a status period later."""
+    node = make(nodes, "tilt")
+    got: list[float] = []
+    listener = zenoh.open(zenoh_config("peer", BusOptions.from_env()))
+    try:
+        listener.declare_subscriber(
+            f"hexapod/{node.robot}/status/tilt", lambda _: got.append(time.monotonic())
+        )
+        t0 = time.monotonic()
+        run_in_thread(node)
+        assert wait_until(lambda: len(got) >= 5, timeout_s=4.0)
+        assert got[4] - t0 < STARTUP_S  # at the steady period, five take 5 s
     finally:
         listener.close()
 

@@ -76,8 +76,9 @@ class Sim:
         node.state = "waiting"
         deadline = time.monotonic() + WAIT_FOR_TIMEOUT_S
         next_log = time.monotonic()
-        # Alive and heard from: a service's first status comes ~1 s after it went alive, by
-        # when its subscriptions have reached us, so tick 0 is not lost on anyone.
+        # Alive and heard from: a status reaches us once the service's session knows our
+        # subscriptions, and ours know its (runtime.STARTUP_STATUS_PERIOD_S), so tick 0 is
+        # lost on no one.
         while missing := [s for s in self.wait_for if s not in node.alive or s not in self.heard]:
             now = time.monotonic()
             if now >= deadline:
