@@ -75,6 +75,8 @@ class Host:
     procs: dict[str, subprocess.Popen] = field(default_factory=dict)
 
     def start(self, name: str, *cmd: str, stdin: bool = False) -> subprocess.Popen:
+        if name in self.procs:  # left by a test that failed: else it would outlive the topology
+            self.stop(name, signal.SIGKILL)
         p = subprocess.Popen(
             ["ip", "netns", "exec", self.ns, sys.executable, *cmd],
             cwd=ROOT,
