@@ -58,13 +58,16 @@ def test_records_every_key_and_finishes_on_sigterm(
     raw_key = f"hexapod/{node.robot}/debug/raw"
     node.session.put(raw_key, b"\x01 not msgpack")
     node.session.put(raw_key, msgpack.packb({"tick": 1}), encoding="application/msgpack")
-    status = watch.wait("recorder", lambda s: s.counters.get("recorded", 0) >= 2 * n + 10 + 2)
+    # The statuses of every node are recorded too (20 a second while one starts): this count is
+    # reached before the last samples are written, so the counters are read from the finished file.
+    watch.wait("recorder", lambda s: s.counters.get("recorded", 0) >= 2 * n + 10 + 2)
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(10) == 0
 
-    assert status.counters.get("dropped", 0) == 0
-    assert status.counters["no_stamp"] == 2
     log = mcaplog.LogFile(out)
+    counters = log.metadata()[mcaplog.META_RECORDER_COUNTERS]
+    assert counters.get("dropped", "0") == "0"
+    assert counters["no_stamp"] == "2"
     recs = list(log.messages())
     assert log.complete
     by_topic: dict[str, list[mcaplog.Record]] = {}
@@ -164,16 +167,20 @@ def test_counts_samples_lost_on_the_bus(
 ) -> None:
     """Gaps in a publisher's sequence numbers are reported as dropped."""
     watch = StatusWatch(node)
-    proc = start_recorder(bus_env, node, watch, "--out", str(tmp_path / "d.mcap"))
+    out = tmp_path / "d.mcap"
+    proc = start_recorder(bus_env, node, watch, "--out", str(out))
     pub = node.session.declare_publisher(f"hexapod/{node.robot}/clock")
     for sn in (0, 1, 2, 5, 6, 10, 2**60, 11, 12):  # 2**60: forged, or a restart: no drops
         pub.put(clock(sn % 100).encode(), attachment=SEQUENCE.pack(7, sn))
-    status = watch.wait("recorder", lambda s: s.counters.get("recorded", 0) >= 9)
+    key = f"hexapod/{node.robot}/clock"
+    # Waited for by what the last samples change: recorded statuses count towards `recorded`.
+    status = watch.wait("recorder", lambda s: s.details.get("dropped_by_key", {}).get(key, 0) >= 5)
     proc.terminate()
     assert proc.wait(10) == 0
-    assert status.counters["dropped"] == status.counters["dropped_bus"] == 5
-    assert status.counters["sequence_epochs"] == 2
-    assert status.details["dropped_by_key"] == {f"hexapod/{node.robot}/clock": 5}
+    assert status.details["dropped_by_key"] == {key: 5}
+    counters = mcaplog.LogFile(out).metadata()[mcaplog.META_RECORDER_COUNTERS]
+    assert counters["dropped"] == counters["dropped_bus"] == "5"
+    assert counters["sequence_epochs"] == "2"
 
 
 def test_a_restart_writes_the_next_file_of_the_set(
@@ -215,12 +222,12 @@ def test_a_bad_stamp_is_recorded_at_its_log_time_and_counted(
     bad = [1e18, -1.0, float("nan"), "x"]
     for stamp in [0.5, *bad, 1.0]:
         node.session.put(key, msgpack.packb({"stamp": stamp}), encoding="application/msgpack;Imu")
-    status = watch.wait("recorder", lambda s: s.counters.get("recorded", 0) >= 6)
+    watch.wait("recorder", lambda s: s.counters.get("bad_stamps", 0) >= 1)
     assert proc.poll() is None
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(10) == 0
     stderr = proc.stderr.read().decode()
-    assert status.counters["bad_stamps"] == 4
+    assert mcaplog.LogFile(out).metadata()[mcaplog.META_RECORDER_COUNTERS]["bad_stamps"] == "4"
     assert "bad stamp on " + key in stderr  # rate-limited: the first one at least
     recs = list(mcaplog.LogFile(out).messages({key}))
     assert [msgpack.unpackb(r.data)["stamp"] for r in recs][-1] == 1.0 and len(recs) == 6
