@@ -59,6 +59,7 @@ bench: bytecode ## benchmarks (reported, never asserted)
 	$(BIN)/hexapod bench height
 	$(BIN)/hexapod bench chain
 	$(BIN)/hexapod bench chain --realtime --viz  # `hexapod up`: paced, recorder and viz running
+	$(BIN)/hexapod bench bus  # the bus alone: the floor under the chain's CPU per tick
 
 determinism: bytecode ## flat-straight and rubble as is and under two busy loops: same summary
 	PYTHONPATH=. $(BIN)/python tests/determinism_support.py flat-straight rubble

@@ -2,6 +2,9 @@
 
 `hexapod bench height` times the height query (services/height/bench.py).
 
+`hexapod bench bus` is the floor under the chain: one lockstep tick's messages between seven
+processes over the stack's Zenoh config, with handlers that do nothing (hexapod/benchbus.py).
+
 `hexapod bench chain` runs the real stack (`hexapod run SCENARIO --record --summary`, a
 subprocess) once per control rate (`--set timing.control_rate_hz=R`) and reports, from the
 recording alone unless said otherwise:
@@ -47,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from hexapod import benchbus
 from hexapod.supervisor import ROOT
 from shared import messages as m
 from shared.mcaplog import Recording, decode_record
@@ -295,6 +299,12 @@ def cmd_external(args: argparse.Namespace) -> int:
     return subprocess.call(argv, cwd=ROOT)
 
 
+def cmd_bus(args: argparse.Namespace) -> int:
+    argv = [sys.executable, "-m", "hexapod.benchbus", "--ticks", str(args.ticks)]
+    argv += ["--ticks-per-s", str(args.ticks_per_s), *(["--json"] if args.json else [])]
+    return subprocess.call(argv, cwd=ROOT)
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "bench",
@@ -307,6 +317,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         b = benches.add_parser(name, help=f"the {name} benchmark ({BENCHES[name]})")
         b.add_argument("--json", action="store_true", help="machine-readable output")
         b.set_defaults(func=cmd_external)
+    bus = benches.add_parser(
+        "bus",
+        help="the bus alone: one lockstep tick's messages, null handlers",
+        description=benchbus.__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    benchbus.add_args(bus)
+    bus.set_defaults(func=cmd_bus)
     c = benches.add_parser("chain", help="the control chain over the bus, per control rate")
     c.add_argument("--scenario", default="flat-straight", help="scenario (default flat-straight)")
     c.add_argument("--duration", type=float, help="sim seconds (default: the scenario's)")
