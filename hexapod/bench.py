@@ -14,8 +14,10 @@ recording alone unless said otherwise:
                      growth of its status `cpu_s` (the process's own CPU time, all threads)
                      between its statuses received while the clock ran, over the sim time
                      between them (each status placed in sim time by the clocks the recorder
-                     received around it); `total` sums them. Neither the router, nor the
-                     `hexapod run` launcher, nor the sim's render worker process is in it.
+                     received around it); `render`, the sim's render worker process, the
+                     same way from the sim's status `render_cpu_s` (the worker's CPU time as
+                     of its last frame); `total` sums them. Neither the router nor the
+                     `hexapod run` launcher is in it.
   process_tree_cpu   CPU s of the whole `hexapod run` process tree (launcher, router, every
                      service, the render worker; start-up and shut-down included), from the
                      bench's rusage of its reaped children, and per sim second.
@@ -62,6 +64,7 @@ COMMAND_KEY = "cmd/joints"
 RATE_KEY = "timing.control_rate_hz"
 DEFAULT_RATES_HZ = (50.0, 100.0)
 NS_PER_S = 1e9
+RENDER, RENDER_FIELD = "render", "render_cpu_s"  # the sim's render worker, in the sim's status
 
 
 @dataclass
@@ -129,21 +132,16 @@ def latency_ms(log: ChainLog) -> dict[str, float | int] | None:
 def service_cpu(log: ChainLog) -> dict[str, dict[str, float]]:
     """Per service (and `total`): CPU ms per tick, CPU s per sim s and % of one core, over
     consecutive statuses of one process (a restart starts a new pair) received while the clock
-    ran; a service with fewer than two such statuses is left out."""
+    ran; a service with fewer than two such statuses is left out. `render`: the sim's render
+    worker, from the sim's `render_cpu_s`."""
     if len(log.clock_log_ns) < 2:
         return {}
-    first, last = log.clock_log_ns[0], log.clock_log_ns[-1]
     out: dict[str, dict[str, float]] = {}
     for service, statuses in sorted(log.status.items()):
-        inside = [(t, s) for t, s in statuses if first <= t <= last]
-        cpu = sim = wall = 0.0
-        for (t0, a), (t1, b) in itertools.pairwise(inside):
-            if a.pid == b.pid and _has_cpu(a) and _has_cpu(b):
-                cpu += float(b.details["cpu_s"]) - float(a.details["cpu_s"])
-                sim += float(np.diff(np.interp([t0, t1], log.clock_log_ns, log.clock_stamps))[0])
-                wall += (t1 - t0) / NS_PER_S
-        if sim > 0:
-            out[service] = _cpu_figures(cpu, sim, wall, log.period_s)
+        for name, key in ((service, "cpu_s"), (RENDER, RENDER_FIELD)):  # render: the sim's
+            figures = _cpu_rate(log, statuses, key)
+            if figures is not None:
+                out[name] = figures
     if out:
         # Each service's own window: the total is the sum of the per-service rates.
         out["total"] = {
@@ -153,8 +151,24 @@ def service_cpu(log: ChainLog) -> dict[str, dict[str, float]]:
     return out
 
 
-def _has_cpu(status: m.ServiceStatus) -> bool:
-    value = status.details.get("cpu_s")
+def _cpu_rate(
+    log: ChainLog, statuses: list[tuple[int, m.ServiceStatus]], key: str
+) -> dict[str, float] | None:
+    """The growth of the CPU seconds in `key` between consecutive statuses of one process
+    received while the clock ran, per tick, per sim s and per wall s (None: no such pair)."""
+    first, last = log.clock_log_ns[0], log.clock_log_ns[-1]
+    inside = [(t, s) for t, s in statuses if first <= t <= last]
+    cpu = sim = wall = 0.0
+    for (t0, a), (t1, b) in itertools.pairwise(inside):
+        if a.pid == b.pid and _has_cpu(a, key) and _has_cpu(b, key):
+            cpu += float(b.details[key]) - float(a.details[key])
+            sim += float(np.diff(np.interp([t0, t1], log.clock_log_ns, log.clock_stamps))[0])
+            wall += (t1 - t0) / NS_PER_S
+    return _cpu_figures(cpu, sim, wall, log.period_s) if sim > 0 else None
+
+
+def _has_cpu(status: m.ServiceStatus, key: str) -> bool:
+    value = status.details.get(key)
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 

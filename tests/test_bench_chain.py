@@ -26,7 +26,9 @@ def _put(f: McapFile, suffix: str, msg: m.Message, log_ns: int) -> None:
     f.write(Sample(f"hexapod/r/{suffix}", f"application/msgpack;{msg.NAME}", msg.encode(), log_ns))
 
 
-def _status(service: str, pid: int, cpu_s: float, wall_s: float) -> m.ServiceStatus:
+def _status(
+    service: str, pid: int, cpu_s: float, wall_s: float, **details: float
+) -> m.ServiceStatus:
     return m.ServiceStatus(
         stamp=wall_s,
         service=service,
@@ -34,14 +36,15 @@ def _status(service: str, pid: int, cpu_s: float, wall_s: float) -> m.ServiceSta
         state="running",
         bus_time=0.0,
         counters={},
-        details={"cpu_s": cpu_s, "up_s": 1.0},
+        details={"cpu_s": cpu_s, "up_s": 1.0, **details},
     )
 
 
 def write_log(path: Path) -> None:
     """Tick k: imu at +0.5 ms (received before the clock), clock at +1 ms, cmd/joints at
     +3 ms (later at the LATE_NS ticks). legs: a status every 50 ticks, 2 ms of CPU a tick, restarted
-    (new pid, counter from 0) after tick 100; planner: one status only."""
+    (new pid, counter from 0) after tick 100; sim: 3 ms a tick, its render worker 1 ms, a status
+    every 50 ticks; planner: one status only."""
     f = McapFile(path, {mcaplog.META_RECORDER: {"file_index": "0"}})
     for k in range(TICKS + 1):
         t = WALL0_NS + k * TICK_WALL_NS
@@ -59,6 +62,8 @@ def write_log(path: Path) -> None:
             _put(
                 f, "status/legs", _status("legs", pid, 0.002 * (k - since), t / 1e9), t + 2_000_000
             )
+            sim = _status("sim", 4, 0.003 * k, t / 1e9, render_cpu_s=0.001 * k)
+            _put(f, "status/sim", sim, t + 2_000_000)
         if k == 10:
             _put(f, "status/planner", _status("planner", 3, 1.0, t / 1e9), t + 2_000_000)
     end = m.RunInfo(
@@ -95,15 +100,18 @@ def test_latency_runs_from_the_first_sample_of_a_tick_to_its_command(figures: di
 
 def test_cpu_per_tick_skips_a_restart_and_a_lone_status(figures: dict) -> None:
     cpu = figures["cpu"]
-    assert set(cpu) == {"legs", "total"}  # planner: a single status spans no time
+    assert set(cpu) == {"legs", "sim", "render", "total"}  # planner: one status spans no time
     # 2 ms of CPU per tick, 0.2 s per sim s, 10 % of a core at 20 ms of wall time per tick;
     # the pair across the restart (cpu_s going back) is left out.
     assert cpu["legs"] == {"ms_per_tick": 2.0, "s_per_sim_s": 0.2, "percent_of_core": 10.0}
-    assert cpu["total"] == cpu["legs"]
+    assert cpu["sim"] == {"ms_per_tick": 3.0, "s_per_sim_s": 0.3, "percent_of_core": 15.0}
+    assert cpu["render"] == {"ms_per_tick": 1.0, "s_per_sim_s": 0.1, "percent_of_core": 5.0}
+    assert cpu["total"] == {"ms_per_tick": 6.0, "s_per_sim_s": 0.6, "percent_of_core": 30.0}
 
 
 def test_the_table_has_a_column_per_rate(figures: dict) -> None:
     doc = {"scenario": "flat", "realtime": False, "viz": False, "rates": {"100": figures}}
     text = chain_table(doc)
-    assert "cpu ms/tick legs" in text and "latency p99 (ms)" in text
+    assert "cpu ms/tick legs" in text and "cpu ms/tick render" in text
+    assert "latency p99 (ms)" in text
     assert text.splitlines()[1].split()[-1] == "100"

@@ -40,6 +40,20 @@ def test_a_forked_worker_renders_what_a_spawned_one_does() -> None:
     assert np.array_equal(frame(forked=True), frame(forked=False))
 
 
+def test_each_frame_comes_with_the_workers_cpu_time_so_far() -> None:
+    cam = DepthCamera(CFG, build_terrain([]), seed=1)
+    try:
+        seen = []
+        for k in range(3):
+            cam.request(capture(k))
+            cam.collect()
+            seen.append(cam.worker_cpu_s)
+        # its world and three 424x240 frames: well over a millisecond, and never less
+        assert seen[0] > 1e-3 and seen == sorted(seen)
+    finally:
+        cam.close()
+
+
 def test_a_forked_worker_nobody_takes_ends_with_the_sim_end_of_its_pipe() -> None:
     camera.prefork()
     assert camera._spare is not None

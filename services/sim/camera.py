@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 import signal
+import time
 from collections import deque
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
@@ -45,7 +46,8 @@ class Capture:
 
 
 def _worker(cfg: RobotConfig, terrain: Terrain, seed: int, conn: Connection) -> None:
-    """Render loop of the worker process; ends when the sim closes its end of the pipe."""
+    """Render loop of the worker process; ends when the sim closes its end of the pipe. Each
+    frame goes back with the worker's CPU time so far (s), which the sim reports."""
     from services.sim.world import World  # pybullet lives in this process only
 
     world = World(cfg, terrain)
@@ -61,7 +63,8 @@ def _worker(cfg: RobotConfig, terrain: Terrain, seed: int, conn: Connection) -> 
         world.pose_robot(cap.position, cap.orientation, cap.joints)
         z = world.render_depth(*sensors.camera_pose(cam, cap.position, world.body().rotation))
         z = sensors.stereo_noise(rng, z, cam.fx_px, cam.baseline_m, cam.noise_subpixel)
-        conn.send((cap.tick, sensors.depth_to_z16(z, cam.min_range_m, cam.max_range_m)))
+        image = sensors.depth_to_z16(z, cam.min_range_m, cam.max_range_m)
+        conn.send((cap.tick, image, time.process_time()))
     world.close()
 
 
@@ -121,6 +124,7 @@ class DepthCamera:
             self._proc = _start(ctx, _worker, (cfg, terrain, seed, child))
             child.close()
         self._pending: deque[int] = deque()
+        self.worker_cpu_s = 0.0  # the worker's CPU time (s) as of its last frame collected
 
     def request(self, capture: Capture) -> None:
         self._conn.send(capture)
@@ -137,7 +141,7 @@ class DepthCamera:
 
     def collect(self) -> tuple[int, np.ndarray]:
         """The oldest requested frame (capture tick, Z16 image); blocks until rendered."""
-        tick, image = self._conn.recv()
+        tick, image, self.worker_cpu_s = self._conn.recv()
         assert tick == self._pending.popleft(), "frames come back in request order"
         return tick, image
 

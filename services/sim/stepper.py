@@ -161,7 +161,7 @@ class Stepper:
 
     def stats(self) -> dict[str, float | int]:
         """Progress and the wall-clock cost per tick (physics, sensing) and per frame (waiting
-        for the worker), since `begin`."""
+        for the worker), since `begin`; the render worker's CPU time (s) as of its last frame."""
         wall = 0.0 if self.wall0 is None else time.monotonic() - self.wall0
         return {
             "sim_time": self.stamp,
@@ -173,6 +173,7 @@ class Stepper:
             "sense_ms": 1e3 * self.sense_s / (self.tick + 1),
             "render_wait_ms": 1e3 * self.render_s / max(self.frames, 1),
             "late_frames": self.late_frames,
+            "render_cpu_s": round(self.camera.worker_cpu_s, 3),
         }
 
     def close(self) -> None:
