@@ -16,7 +16,7 @@ from conftest import ROOT
 
 from services.legs.core import tilt_feet
 from services.planner.heights import RISE_BY_S
-from services.planner.planner import LATE_REPLY_S, FootPlanner, PlannerState
+from services.planner.planner import HOLD_RETRY_S, LATE_REPLY_S, FootPlanner, PlannerState
 from services.planner.reach import ReachCeiling
 from shared.config import RobotConfig, load_config
 from shared.geometry import neutral_feet
@@ -146,9 +146,11 @@ def simulate(
     start: tuple[float, float, float] = (0.3, -0.2, 0.0),
     sensors: bool = True,
     cfg: RobotConfig = CFG,
+    silent_until_s: float = 0.0,
 ) -> tuple[Trace, FootPlanner]:
     """Run the core for `seconds` over `terrain` (None: no height known); `sensors` False: LPS
-    and IMU only to initialise (pure legged odometry after that)."""
+    and IMU only to initialise (pure legged odometry after that); requests before
+    `silent_until_s` (s) get no reply (the height service down)."""
     core, body, trace = FootPlanner(cfg), IdealBody(*start), Trace()
     pending: list[tuple[int, HeightReply]] = []
     for k in range(round(seconds / DT)):
@@ -167,7 +169,8 @@ def simulate(
         req = core.advance(t, DT, command(t), lps, imu, None)
         if req is not None:
             trace.requests.append(req)
-            pending.append((k + reply_delay_ticks, reply_for(req, terrain)))
+            if t >= silent_until_s:
+                pending.append((k + reply_delay_ticks, reply_for(req, terrain)))
         for due, reply in [p for p in pending if p[0] <= k]:
             core.apply_heights(reply)
             pending.remove((due, reply))
@@ -454,7 +457,7 @@ def test_declared_flat_ground_keeps_the_last_support_height_and_is_counted() -> 
         assert world[2] == pytest.approx(0.0, abs=1e-9)  # the floor they stood on
 
 
-@pytest.mark.parametrize("delay", [0, 2, 1000])  # lockstep, a late reply, none at all
+@pytest.mark.parametrize("delay", [0, 2])  # lockstep, a late reply
 def test_a_blind_foothold_is_never_stepped_on_the_step_is_held(delay: int) -> None:
     """Beyond the declared-flat start the height service knows nothing: the robot steps while
     its footholds are within the radius, then holds (all six feet down, the body stopped) and
@@ -473,6 +476,28 @@ def test_a_blind_foothold_is_never_stepped_on_the_step_is_held(delay: int) -> No
     p = trace.poses()
     assert np.allclose(p[-20:], p[-1])  # stands still
     assert np.all(held.footing != BLIND)
+
+
+def test_a_step_held_for_a_silent_height_service_is_tried_again_until_it_answers() -> None:
+    """No reply at all (the height service down, e.g. restarting) off the declared-flat
+    ground: the step is held as for a blind one, but tried again every HOLD_RETRY_S under
+    the same command, and once the replies come the robot walks on, never landing blind."""
+    silent_s, start = 4.0, np.array([0.3, -0.2])
+    cfg = dataclasses.replace(HOLD, gait=dataclasses.replace(HOLD.gait, flat_start_radius_m=0.0))
+    trace, core = simulate(constant(0.1, 0.0), 9.0, start=(*start, 0), cfg=cfg,
+                           silent_until_s=silent_s)  # fmt: skip
+    states, t = trace.states(), np.array(trace.t)
+    assert states[round(0.5 / DT)] is PlannerState.HOLDING  # from the first lift-off
+    retries = [
+        i for i in range(1, len(states))
+        if states[i - 1] is PlannerState.HOLDING and states[i] is PlannerState.WALKING
+    ]  # fmt: skip
+    assert len(retries) >= 2 and np.all(np.diff(t[retries]) >= HOLD_RETRY_S - 1e-9)
+    assert core.blind_holds == len([i for i in retries if t[i] < silent_s]) + 1
+    assert core.landings["blind"] == core.landings["flat"] == 0
+    p = trace.poses()
+    assert np.hypot(*(p[np.searchsorted(t, silent_s)][:2] - start)) < 0.01  # held in place
+    assert p[-1, 0] - start[0] > 0.2 and states[-1] is PlannerState.WALKING  # then walked on
 
 
 def test_stepping_blind_when_the_operator_says_so_is_counted() -> None:

@@ -1,5 +1,6 @@
 """`hexapod up` as a user runs it: SIGKILL one service after another; each is reported and
-restarted within a second, the robot stands meanwhile and walks on after; Ctrl-C stops all."""
+restarted within a second, the robot stands meanwhile and walks on after (height killed off
+the declared-flat start ground, where a step waits for its reply); Ctrl-C stops all."""
 
 from __future__ import annotations
 
@@ -30,6 +31,7 @@ pytestmark = pytest.mark.integration
 
 KILLED = ("planner", "legs", "guidance", "tilt", "height", "recorder", "sim")
 STANDING_Z = 0.8  # of gait.body_height_m: the body stays up while a service is down
+OFF_FLAT_M = RobotConfig().gait.flat_start_radius_m + 0.1  # m from the start (0, 0)
 
 
 class Watch:
@@ -107,6 +109,8 @@ def test_killed_services_restart_within_a_second(
             assert watch.wait(
                 lambda s=start: np.linalg.norm(watch.position[:2] - s[:2]) > 0.02, 10
             ), f"the robot does not walk before killing {name}"
+            if name == "height":  # off the declared-flat start: the planner holds meanwhile
+                assert watch.wait(lambda: np.linalg.norm(watch.position[:2]) > OFF_FLAT_M, 15)
             old_pid = watch.pids[name]
             watch.lowest_z = np.inf
             t_kill = time.monotonic()

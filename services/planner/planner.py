@@ -167,7 +167,8 @@ class PlannerState(enum.Enum):
     #                      flat, `heights.footing`): the step was not taken, all six feet stand
     #                      where they are and the body stopped at once; a command that differs
     #                      from the held one tries the step again (at most every HOLD_RETRY_S),
-    #                      a zero one is STANDING
+    #                      as does any after a hold for a reply that never came (the height
+    #                      service silent); a zero one is STANDING
 
 
 @dataclass(frozen=True)
@@ -228,6 +229,7 @@ class Mode:
     final_steps: int | None = None  # STOPPING: steps still to make after the one in progress
     halted_at: float | None = None  # s, bus time at which the gait froze (or held)
     held: bytes | None = None  # HOLDING: the target twist (its bytes) whose step was blind
+    unanswered: bool = False  # HOLDING: for a height reply that never came, not a blind one
 
     def after_step(self) -> Mode:
         """The mode once a step has ended: a stop counts its final steps down to STANDING."""
@@ -416,11 +418,15 @@ def next_mode(
 
 
 def holding(mode: Mode, stamp: float, target: np.ndarray) -> bool:
-    """The hold goes on at bus time `stamp` (s) with the command's `target` twist: it is the
-    held one, or the hold is younger than HOLD_RETRY_S (a zero command ends it: `next_mode`)."""
+    """The hold goes on at bus time `stamp` (s) with the command's `target` twist: the hold is
+    younger than HOLD_RETRY_S, or it is the held command and the step's reply was blind (a
+    silent height service may answer again: that hold is retried under any command; a zero
+    command ends any: `next_mode`)."""
     if mode.state is not PlannerState.HOLDING or not _moving(target):
         return False
-    return target.tobytes() == mode.held or stamp - mode.halted_at < HOLD_RETRY_S - STAMP_EPS
+    if stamp - mode.halted_at < HOLD_RETRY_S - STAMP_EPS:
+        return True
+    return target.tobytes() == mode.held and not mode.unanswered
 
 
 def swing_mask(paths: Mapping[int, SwingPath]) -> np.ndarray:
@@ -857,9 +863,10 @@ class FootPlanner:
         the step is not to be taken."""
         return self._blind(step) and self.now.s <= HOLD_BY_S
 
-    def _held(self, step: Step, stamp: float) -> Step:
+    def _held(self, step: Step, stamp: float, unanswered: bool = False) -> Step:
         """Not taking `step` (its swing feet back down on their lift-off points, the body
-        stopped) from bus time `stamp` (s): HOLDING, counted; the step that stands instead."""
+        stopped) from bus time `stamp` (s), its reply blind or (`unanswered`) not come: HOLDING,
+        counted; the step that stands instead."""
         now = self.now
         frame = frame_pose(now.ground_ref)
         for leg in step.paths:
@@ -869,7 +876,8 @@ class FootPlanner:
             now.swing_shift[i] = 0.0
         now.s, now.twist, now.frequency = 0.0, np.zeros(3), 0.0
         self.blind_holds += 1
-        self.mode = Mode(PlannerState.HOLDING, halted_at=stamp, held=self._target[1].tobytes())
+        held = self._target[1].tobytes()
+        self.mode = Mode(PlannerState.HOLDING, halted_at=stamp, held=held, unanswered=unanswered)
         z = step.body.at(now.s)
         return Step(step.index - 1, body=BodyHeight(z, z))
 
@@ -879,7 +887,7 @@ class FootPlanner:
         req = self.step.request
         unanswered = req is not None and not req.replied and self.now.s >= HOLD_BY_S
         if unanswered and self._blind(self.step):
-            self.step = self._held(self.step, stamp)
+            self.step = self._held(self.step, stamp, unanswered=True)
 
     def _footing(self, step: Step) -> np.ndarray:
         """(6,) FOOTINGS code per leg: a swing leg's landing, a support leg's stance."""
