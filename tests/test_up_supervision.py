@@ -110,7 +110,9 @@ def test_killed_services_restart_within_a_second(
                 lambda s=start: np.linalg.norm(watch.position[:2] - s[:2]) > 0.02, 10
             ), f"the robot does not walk before killing {name}"
             if name == "height":  # off the declared-flat start: the planner holds meanwhile
-                assert watch.wait(lambda: np.linalg.norm(watch.position[:2]) > OFF_FLAT_M, 15)
+                assert watch.wait(lambda: np.linalg.norm(watch.position[:2]) > OFF_FLAT_M, 15), (
+                    "the robot does not walk off the declared-flat start ground"
+                )
             old_pid = watch.pids[name]
             watch.lowest_z = np.inf
             t_kill = time.monotonic()
