@@ -707,8 +707,10 @@ class Node:
         if service.tick is not None:
             tick_fn = service.tick
             self._on_clock(lambda clock: self.publish(tick_fn(Tick(self, clock))))
-        elif self.clock_input is None and any(i.timing is not Timing.LATEST for i in self._inputs):
-            self.subscribe("clock")  # events resolve their inputs at the clock of their stamp
+        elif any(i.timing is not Timing.LATEST for i in self._inputs):
+            # Events resolve their inputs at the clock of their stamp: the clock's epochs and
+            # this node's settling into a running chain count for them as for ticks.
+            self._on_clock(lambda _clock: None)
         for inp, handler in service.on.items():
             self._on(inp, self._event(inp, handler))
         self._step = service.step

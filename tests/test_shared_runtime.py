@@ -215,17 +215,28 @@ def test_a_node_that_joins_a_running_chain_waits_on_none_of_its_first_two_ticks(
     assert waited[0] < 0.3 and waited[1] < 0.3 and waited[2] >= 0.3
 
 
+def short_waits(nodes: list[Node], name: str) -> Node:
+    """A node whose lockstep waits give up after 0.3 s (`timing.sync_timeout_s`)."""
+    cfg = RobotConfig()
+    cfg = dataclasses.replace(cfg, timing=dataclasses.replace(cfg.timing, sync_timeout_s=0.3))
+    node = Node(name, cfg, BusOptions.from_env())
+    nodes.append(node)
+    return node
+
+
+def listing_lps_at(tick: int, lps_tick: int) -> m.Clock:
+    """The clock of `tick` listing the LPS sample of `lps_tick`."""
+    c = recorder_support.clock(tick)
+    return dataclasses.replace(c, sources={"sensors/lps": lps_tick * c.period_s})
+
+
 def test_a_joined_node_does_not_wait_for_a_sensor_sample_older_than_its_settling(
     nodes: list[Node],
 ) -> None:
     """LPS comes at 8-16 Hz and a clock lists its latest sample: a guidance restarted just after
     one was published got, on its first waiting tick, a sample it never received and stalled
     the whole chain for `sync_timeout_s` (seen in `hexapod up` after a SIGKILL)."""
-    cfg = RobotConfig()
-    cfg = dataclasses.replace(cfg, timing=dataclasses.replace(cfg.timing, sync_timeout_s=0.3))
-    sub = Node("guidance", cfg, BusOptions.from_env())
-    nodes.append(sub)
-    sim = make(nodes, "sim")
+    sub, sim = short_waits(nodes, "guidance"), make(nodes, "sim")
     clock_out = sim.publisher("clock")
     lps = sub.subscribe("sensors/lps", Timing.THIS_TICK)
     got: dict[int, tuple[float, object]] = {}  # tick -> (s waited, its sample)
@@ -234,10 +245,6 @@ def test_a_joined_node_does_not_wait_for_a_sensor_sample_older_than_its_settling
         t0 = time.monotonic()
         sample = tick[lps]
         got[tick.clock.tick] = (time.monotonic() - t0, sample)
-
-    def listing_lps_at(tick: int, lps_tick: int) -> m.Clock:
-        c = recorder_support.clock(tick)
-        return dataclasses.replace(c, sources={"sensors/lps": lps_tick * c.period_s})
 
     sub.serve(Service(tick=on_tick))
     for n in (sim, sub):
@@ -249,6 +256,41 @@ def test_a_joined_node_does_not_wait_for_a_sensor_sample_older_than_its_settling
     assert wait_until(lambda: 8 in got)
     assert got[8] == (pytest.approx(0.0, abs=0.1), None) and sub.counters["sync_timeouts"] == 0
     clock_out.put(listing_lps_at(9, 9))  # a sample published after settling: waited for
+    assert wait_until(lambda: 9 in got)
+    assert got[9][0] >= 0.3 and sub.counters["sync_timeouts"] == 1
+
+
+def test_an_event_node_that_joins_a_running_chain_does_not_wait_for_an_older_sample(
+    nodes: list[Node],
+) -> None:
+    """A height service restarted just before a touchdown got the request of a tick that listed
+    a depth frame published before its subscription reached the sim: an event node had no
+    settling (only a tick counted it), so it waited for the frame and the whole chain stalled
+    for `sync_timeout_s` (seen in `hexapod up` after a SIGKILL)."""
+    sub, sim, planner = short_waits(nodes, "height"), make(nodes, "sim"), make(nodes, "planner")
+    clock_out, feet_out = sim.publisher("clock"), planner.publisher("control/feet")
+    lps = sub.subscribe("sensors/lps", Timing.THIS_TICK)
+    trigger = sub.subscribe("control/feet")
+    got: dict[int, tuple[float, object]] = {}  # tick -> (s waited, its sample)
+
+    def on_feet(msg: m.FootTargets, tick: Tick) -> None:
+        t0 = time.monotonic()
+        sample = tick[lps]
+        got[tick.clock.tick] = (time.monotonic() - t0, sample)
+
+    sub.serve(Service(on={trigger: on_feet}))
+    for n in (sim, planner, sub):
+        run_in_thread(n)
+    assert wait_until(lambda: {"sim", "planner"} <= sub.alive and "height" in sim.alive)
+    assert wait_until(lambda: (clock_out.put(listing_lps_at(5, 3)), sub.clock_input.latest)[1])
+    for k in (6, 7, 8):  # settled by tick 7; 8 still lists the sample of tick 3
+        clock_out.put(listing_lps_at(k, 3))
+    assert wait_until(lambda: sub.clock_input.latest.tick == 8)
+    assert wait_until(lambda: (feet_out.put(feet(8 * 0.02)), 8 in got)[1])
+    assert got[8] == (pytest.approx(0.0, abs=0.1), None) and sub.counters["sync_timeouts"] == 0
+    clock_out.put(listing_lps_at(9, 9))  # a sample published after settling: waited for
+    assert wait_until(lambda: sub.clock_input.latest.tick == 9)
+    feet_out.put(feet(9 * 0.02))
     assert wait_until(lambda: 9 in got)
     assert got[9][0] >= 0.3 and sub.counters["sync_timeouts"] == 1
 
