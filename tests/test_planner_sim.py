@@ -147,10 +147,12 @@ def simulate(
     sensors: bool = True,
     cfg: RobotConfig = CFG,
     silent_until_s: float = 0.0,
+    unknown_until_s: float = 0.0,
 ) -> tuple[Trace, FootPlanner]:
     """Run the core for `seconds` over `terrain` (None: no height known); `sensors` False: LPS
     and IMU only to initialise (pure legged odometry after that); requests before
-    `silent_until_s` (s) get no reply (the height service down)."""
+    `silent_until_s` (s) get no reply (the height service down), those before
+    `unknown_until_s` (s) a reply that knows no height (a restarted one, no snapshot yet)."""
     core, body, trace = FootPlanner(cfg), IdealBody(*start), Trace()
     pending: list[tuple[int, HeightReply]] = []
     for k in range(round(seconds / DT)):
@@ -170,7 +172,8 @@ def simulate(
         if req is not None:
             trace.requests.append(req)
             if t >= silent_until_s:
-                pending.append((k + reply_delay_ticks, reply_for(req, terrain)))
+                known = terrain if t >= unknown_until_s else None
+                pending.append((k + reply_delay_ticks, reply_for(req, known)))
         for due, reply in [p for p in pending if p[0] <= k]:
             core.apply_heights(reply)
             pending.remove((due, reply))
@@ -467,36 +470,33 @@ def test_a_blind_foothold_is_never_stepped_on_the_step_is_held(delay: int) -> No
         constant(0.1, 0.0), 6.0, terrain=None, reply_delay_ticks=delay, start=(*start, 0), cfg=HOLD
     )
     assert core.landings["blind"] == 0 and core.landings["flat"] > 0
-    assert core.blind_holds == 1  # the same command: never tried again
-    assert trace.states()[-1] is PlannerState.HOLDING
-    held = trace.out[-1]
+    states = trace.states()
+    first = trace.t[states.index(PlannerState.HOLDING)]
+    assert 2 <= core.blind_holds <= 1 + (6.0 - first) / HOLD_RETRY_S  # tried again each second
+    held = trace.out[max(i for i, st in enumerate(states) if st is PlannerState.HOLDING)]
     assert not held.swing.any() and held.step_frequency_hz == 0.0
     for _, _, world in trace.landings:
         assert np.hypot(*(world[:2] - start)) <= radius + 0.02  # (the model's landing error)
     p = trace.poses()
-    assert np.allclose(p[-20:], p[-1])  # stands still
+    assert np.ptp(p[states.index(PlannerState.HOLDING) :, :2], axis=0).max() < 0.005  # stands
     assert np.all(held.footing != BLIND)
 
 
-def test_a_step_held_for_a_silent_height_service_is_tried_again_until_it_answers() -> None:
-    """No reply at all (the height service down, e.g. restarting) off the declared-flat
-    ground: the step is held as for a blind one, but tried again every HOLD_RETRY_S under
-    the same command, and once the replies come the robot walks on, never landing blind."""
-    silent_s, start = 4.0, np.array([0.3, -0.2])
+@pytest.mark.parametrize("outage", ["silent", "unknown"])
+def test_a_held_step_is_tried_again_each_second_and_walks_on_once_measured(outage: str) -> None:
+    """The height service down (no reply) or just restarted (a reply that knows nothing) off
+    the declared-flat ground: the step is held, tried again every HOLD_RETRY_S under the same
+    command, and once the footholds are measured the robot walks on, never landing blind."""
+    outage_s, start = 4.0, np.array([0.3, -0.2])
     cfg = dataclasses.replace(HOLD, gait=dataclasses.replace(HOLD.gait, flat_start_radius_m=0.0))
     trace, core = simulate(constant(0.1, 0.0), 9.0, start=(*start, 0), cfg=cfg,
-                           silent_until_s=silent_s)  # fmt: skip
+                           **{f"{outage}_until_s": outage_s})  # fmt: skip
     states, t = trace.states(), np.array(trace.t)
     assert states[round(0.5 / DT)] is PlannerState.HOLDING  # from the first lift-off
-    retries = [
-        i for i in range(1, len(states))
-        if states[i - 1] is PlannerState.HOLDING and states[i] is PlannerState.WALKING
-    ]  # fmt: skip
-    assert len(retries) >= 2 and np.all(np.diff(t[retries]) >= HOLD_RETRY_S - 1e-9)
-    assert core.blind_holds == len([i for i in retries if t[i] < silent_s]) + 1
+    assert outage_s / HOLD_RETRY_S - 1 <= core.blind_holds <= outage_s / HOLD_RETRY_S + 1
     assert core.landings["blind"] == core.landings["flat"] == 0
     p = trace.poses()
-    assert np.hypot(*(p[np.searchsorted(t, silent_s)][:2] - start)) < 0.01  # held in place
+    assert np.hypot(*(p[np.searchsorted(t, outage_s)][:2] - start)) < 0.01  # held in place
     assert p[-1, 0] - start[0] > 0.2 and states[-1] is PlannerState.WALKING  # then walked on
 
 

@@ -60,8 +60,9 @@ progress ends, then the final steps to neutral), not to a halt on three feet.
 Hold (decision; `gait.blind_footholds: hold`, else the blind foothold is stepped on and
 counted). A step whose swing foothold is blind (neither measured nor declared flat,
 `heights.footing`) is not taken: its swing feet go back down where they lifted off, the body
-stops at once and the gait holds (HOLDING) until the command changes; README.md, "Never step
-blind". Every tick's targets carry each leg's footing, so the log says what was done.
+stops at once and the gait holds (HOLDING), trying the step again every HOLD_RETRY_S while the
+command is not zero; README.md, "Never step blind". Every tick's targets carry each leg's
+footing, so the log says what was done.
 
 A step boundary inside a tick splits the tick, so the motion is exact (ds <= 1 per tick:
 max_step_frequency_hz <= 5 Hz and control_rate_hz >= 10 Hz in the config schema).
@@ -165,10 +166,10 @@ class PlannerState(enum.Enum):
     #                        ends, then each tripod makes one more step to neutral, STANDING
     HOLDING = "holding"  # a swing foothold of the step was blind (neither measured nor declared
     #                      flat, `heights.footing`): the step was not taken, all six feet stand
-    #                      where they are and the body stopped at once; a command that differs
-    #                      from the held one tries the step again (at most every HOLD_RETRY_S),
-    #                      as does any after a hold for a reply that never came (the height
-    #                      service silent); a zero one is STANDING
+    #                      where they are and the body stopped at once; every HOLD_RETRY_S
+    #                      a non-zero command tries the step again (what the height service
+    #                      knows may have changed: a restart, new frames), a zero one is
+    #                      STANDING
 
 
 @dataclass(frozen=True)
@@ -228,8 +229,6 @@ class Mode:
     state: PlannerState = PlannerState.INITIALISING
     final_steps: int | None = None  # STOPPING: steps still to make after the one in progress
     halted_at: float | None = None  # s, bus time at which the gait froze (or held)
-    held: bytes | None = None  # HOLDING: the target twist (its bytes) whose step was blind
-    unanswered: bool = False  # HOLDING: for a height reply that never came, not a blind one
 
     def after_step(self) -> Mode:
         """The mode once a step has ended: a stop counts its final steps down to STANDING."""
@@ -418,15 +417,12 @@ def next_mode(
 
 
 def holding(mode: Mode, stamp: float, target: np.ndarray) -> bool:
-    """The hold goes on at bus time `stamp` (s) with the command's `target` twist: the hold is
-    younger than HOLD_RETRY_S, or it is the held command and the step's reply was blind (a
-    silent height service may answer again: that hold is retried under any command; a zero
-    command ends any: `next_mode`)."""
+    """The hold goes on at bus time `stamp` (s) with the command's `target` twist: for
+    HOLD_RETRY_S, then any non-zero command tries the step again (a zero one ends the hold:
+    `next_mode`)."""
     if mode.state is not PlannerState.HOLDING or not _moving(target):
         return False
-    if stamp - mode.halted_at < HOLD_RETRY_S - STAMP_EPS:
-        return True
-    return target.tobytes() == mode.held and not mode.unanswered
+    return stamp - mode.halted_at < HOLD_RETRY_S - STAMP_EPS
 
 
 def swing_mask(paths: Mapping[int, SwingPath]) -> np.ndarray:
@@ -863,10 +859,9 @@ class FootPlanner:
         the step is not to be taken."""
         return self._blind(step) and self.now.s <= HOLD_BY_S
 
-    def _held(self, step: Step, stamp: float, unanswered: bool = False) -> Step:
+    def _held(self, step: Step, stamp: float) -> Step:
         """Not taking `step` (its swing feet back down on their lift-off points, the body
-        stopped) from bus time `stamp` (s), its reply blind or (`unanswered`) not come: HOLDING,
-        counted; the step that stands instead."""
+        stopped) from bus time `stamp` (s): HOLDING, counted; the step that stands instead."""
         now = self.now
         frame = frame_pose(now.ground_ref)
         for leg in step.paths:
@@ -876,8 +871,7 @@ class FootPlanner:
             now.swing_shift[i] = 0.0
         now.s, now.twist, now.frequency = 0.0, np.zeros(3), 0.0
         self.blind_holds += 1
-        held = self._target[1].tobytes()
-        self.mode = Mode(PlannerState.HOLDING, halted_at=stamp, held=held, unanswered=unanswered)
+        self.mode = Mode(PlannerState.HOLDING, halted_at=stamp)
         z = step.body.at(now.s)
         return Step(step.index - 1, body=BodyHeight(z, z))
 
@@ -887,7 +881,7 @@ class FootPlanner:
         req = self.step.request
         unanswered = req is not None and not req.replied and self.now.s >= HOLD_BY_S
         if unanswered and self._blind(self.step):
-            self.step = self._held(self.step, stamp, unanswered=True)
+            self.step = self._held(self.step, stamp)
 
     def _footing(self, step: Step) -> np.ndarray:
         """(6,) FOOTINGS code per leg: a swing leg's landing, a support leg's stance."""
