@@ -40,7 +40,8 @@ def test_the_documented_node_serves_every_tick(
         sim = nodes["sim"]
         tilt = Node("tilt", RobotConfig(), BusOptions.from_env())
         tilt.serve(example["build"](tilt, SimpleNamespace()))  # type: ignore[operator]
-        threading.Thread(target=tilt.run, daemon=True).start()
+        runner = threading.Thread(target=tilt.run, daemon=True)
+        runner.start()
         try:
             clock, imu = sim.publisher("clock"), sim.publisher("sensors/imu")
             answers = sim.subscribe("control/tilt")
@@ -63,3 +64,4 @@ def test_the_documented_node_serves_every_tick(
             assert tilt.counters["stale_inputs"] == 0
         finally:
             tilt.close()
+            runner.join(5.0)  # not still closing its session when the interpreter exits

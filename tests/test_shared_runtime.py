@@ -41,6 +41,10 @@ def nodes(bus_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Iterator[
     yield made
     for n in made:
         n.close()
+    # A run loop still closing its session when the interpreter exits is torn down inside
+    # Zenoh's code, and the process aborts ("FATAL: exception not rethrown", exit 134).
+    while RUNNING:
+        RUNNING.pop().join(5.0)
 
 
 def make(nodes: list[Node], name: str) -> Node:
@@ -54,9 +58,13 @@ def on_clock(node: Node, fn: Callable[[m.Clock], None]) -> None:
     node.serve(Service(tick=lambda tick: fn(tick.clock)))
 
 
+RUNNING: list[threading.Thread] = []  # the run loops of the test under way
+
+
 def run_in_thread(node: Node) -> threading.Thread:
     t = threading.Thread(target=node.run, daemon=True)
     t.start()
+    RUNNING.append(t)
     return t
 
 
