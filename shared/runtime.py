@@ -709,8 +709,12 @@ class Node:
             self._on_clock(lambda clock: self.publish(tick_fn(Tick(self, clock))))
         elif any(i.timing is not Timing.LATEST for i in self._inputs):
             # Events resolve their inputs at the clock of their stamp: the clock's epochs and
-            # this node's settling into a running chain count for them as for ticks.
-            self._on_clock(lambda _clock: None)
+            # this node's settling into a running chain count for them as for ticks. A `step`
+            # loop handles no events (its clock would queue up unread): the input alone.
+            if service.step is None:
+                self._on_clock(lambda _clock: None)
+            elif self.clock_input is None:
+                self.subscribe("clock")
         for inp, handler in service.on.items():
             self._on(inp, self._event(inp, handler))
         self._step = service.step

@@ -303,6 +303,20 @@ def test_an_event_node_that_joins_a_running_chain_does_not_wait_for_an_older_sam
     assert got[9][0] >= 0.3 and sub.counters["sync_timeouts"] == 1
 
 
+def test_a_step_service_queues_no_clock_events(nodes: list[Node]) -> None:
+    """A clock source's `step` loop handles no events: an event per clock it hears would queue
+    up unread, 50 a second for the whole run."""
+    sim, other = make(nodes, "sim"), make(nodes, "legs")
+    sim.subscribe("cmd/joints", Timing.THIS_TICK)
+    sim.serve(Service(step=lambda: time.sleep(0.01)))
+    clock_out = other.publisher("clock")
+    assert wait_until(lambda: (clock_out.put(recorder_support.clock(0)), sim.clock_input.latest)[1])
+    for k in range(1, 21):
+        clock_out.put(recorder_support.clock(k))
+    assert wait_until(lambda: sim.clock_input.latest.tick == 20)
+    assert sim._events.qsize() == 0
+
+
 def test_a_stopping_node_stops_waiting(nodes: list[Node]) -> None:
     """A lockstep wait lasts while the publisher is alive; SIGTERM (node.stop) ends it, so a
     service stops within the supervisor's grace period even while its peer is silent."""
